@@ -1,0 +1,36 @@
+"""The one place that decides how equations are compiled.
+
+Physics and controller laws are written once, as plain functions on floats and numpy
+arrays, and decorated with :func:`jit`. The same function object serves both paths:
+called from Python it runs the compiled code (and ``func.py_func`` is the readable
+interpreted original, used by tests to check that the two agree), and the engine's
+compiled hot loop calls it directly. Setting ``EHSERVO_DISABLE_JIT=1`` (or numba's own
+``NUMBA_DISABLE_JIT=1``) runs everything interpreted, for debugging.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+_DISABLED = os.environ.get("EHSERVO_DISABLE_JIT", "") not in ("", "0")
+
+if not _DISABLED:
+    import numba
+
+    def jit(func: F) -> F:
+        """Compile ``func`` in nopython mode, cached on disk, without fast-math.
+
+        fast-math is off on purpose: the reference-solver tests compare to 1e-8 m and
+        NaN checks in the divergence detector must not be optimised away.
+        """
+        return numba.njit(cache=True, nogil=True)(func)  # type: ignore[no-any-return]
+
+else:  # pragma: no cover - debugging aid
+
+    def jit(func: F) -> F:
+        func.py_func = func  # type: ignore[attr-defined]
+        return func

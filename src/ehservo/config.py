@@ -1,0 +1,259 @@
+"""Strict, documented configuration fields for frozen dataclasses.
+
+Every user-settable number in ehservo is a dataclass field declared with :func:`param`,
+which records its SI unit, allowed range, source and description. :func:`validate`
+(called from ``__post_init__``) checks type, finiteness and range, and
+:func:`from_mapping` builds a dataclass from a TOML table, rejecting unknown keys with a
+suggestion of the closest valid one. This replaces ad-hoc checks scattered through the
+equations: the equations may assume their inputs are valid.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from collections.abc import Mapping
+from typing import Any, TypeVar
+
+from ehservo.errors import ConfigError
+
+T = TypeVar("T")
+
+_META = "ehservo"
+
+
+def param(
+    default: Any,
+    *,
+    unit: str = "-",
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    choices: tuple[str, ...] | None = None,
+    source: str = "",
+    doc: str = "",
+    key: str | None = None,
+) -> Any:
+    """Declare a validated dataclass field.
+
+    Parameters
+    ----------
+    default:
+        Default value (its Python type is the field's type: float, int, bool or str).
+    unit:
+        SI unit, ``"-"`` for dimensionless.
+    lo, hi, lo_open, hi_open:
+        Allowed range; open ends exclude the bound.
+    choices:
+        For string fields, the allowed values.
+    source:
+        Where the default comes from (paper table, paper-notes section, ...).
+    doc:
+        One-line description.
+    key:
+        Name used in configuration files when it differs from the attribute name
+        (e.g. ``lambda`` is a Python keyword, so the attribute is ``lam``).
+    """
+    meta = {
+        "unit": unit,
+        "lo": lo,
+        "hi": hi,
+        "lo_open": lo_open,
+        "hi_open": hi_open,
+        "choices": choices,
+        "source": source,
+        "doc": doc,
+        "key": key,
+    }
+    return dataclasses.field(default=default, metadata={_META: meta})
+
+
+@dataclasses.dataclass(frozen=True)
+class FieldInfo:
+    """Description of one configuration field (for listings and error messages)."""
+
+    name: str
+    key: str
+    kind: type
+    default: Any
+    unit: str
+    lo: float | None
+    hi: float | None
+    lo_open: bool
+    hi_open: bool
+    choices: tuple[str, ...] | None
+    source: str
+    doc: str
+
+    def range_text(self) -> str:
+        """Human-readable allowed range, e.g. ``(0, inf)`` or ``one of 'a', 'b'``."""
+        if self.choices is not None:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.kind is bool:
+            return "true or false"
+        if self.kind is str:
+            return "a string"
+        lo = "-inf" if self.lo is None else f"{self.lo:g}"
+        hi = "inf" if self.hi is None else f"{self.hi:g}"
+        left = "(" if (self.lo is None or self.lo_open) else "["
+        right = ")" if (self.hi is None or self.hi_open) else "]"
+        what = "an integer" if self.kind is int else "a finite number"
+        return f"{what} in {left}{lo}, {hi}{right}"
+
+
+def fields_of(cls_or_obj: Any) -> list[FieldInfo]:
+    """The :class:`FieldInfo` of every :func:`param` field of a dataclass."""
+    out = []
+    for f in dataclasses.fields(cls_or_obj):
+        meta = f.metadata.get(_META)
+        if meta is None:
+            continue
+        kind = type(f.default)
+        out.append(
+            FieldInfo(
+                name=f.name,
+                key=meta["key"] or f.name,
+                kind=kind,
+                default=f.default,
+                unit=meta["unit"],
+                lo=meta["lo"],
+                hi=meta["hi"],
+                lo_open=meta["lo_open"],
+                hi_open=meta["hi_open"],
+                choices=meta["choices"],
+                source=meta["source"],
+                doc=meta["doc"],
+            )
+        )
+    return out
+
+
+def check_value(info: FieldInfo, value: Any, where: str) -> Any:
+    """Check (and normalise) one value against its field; raise :class:`ConfigError`."""
+    expected = info.range_text()
+    if info.kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(where, f"must be {expected}, got {value!r} ({type(value).__name__})")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(where, f"must be {expected}, got {value!r}")
+    elif info.kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            else:
+                raise ConfigError(where, f"must be {expected}, got {value!r}")
+    elif info.kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(where, f"must be {expected}, got {value!r}")
+        return value
+    elif info.kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(where, f"must be {expected}, got {value!r}")
+        if info.choices is not None and value not in info.choices:
+            hint = _closest(value, info.choices)
+            raise ConfigError(
+                where, f"must be {expected}, got {value!r}" + (f" (did you mean {hint!r}?)" if hint else "")
+            )
+        return value
+    # numeric range
+    lo, hi = info.lo, info.hi
+    bad = (
+        (lo is not None and (value < lo or (info.lo_open and value == lo)))
+        or (hi is not None and (value > hi or (info.hi_open and value == hi)))
+    )
+    if bad:
+        unit = "" if info.unit == "-" else f" {info.unit}"
+        raise ConfigError(where, f"must be {expected}{unit}, got {value!r}")
+    return value
+
+
+def validate(obj: Any, prefix: str = "") -> None:
+    """Validate every :func:`param` field of a dataclass instance (call from ``__post_init__``).
+
+    Integers given for float fields are converted to float in place.
+    """
+    pre = prefix or getattr(obj, "_config_prefix", "")
+    for info in fields_of(obj):
+        where = f"{pre}.{info.key}" if pre else info.key
+        value = check_value(info, getattr(obj, info.name), where)
+        object.__setattr__(obj, info.name, value)
+
+
+def _closest(name: str, options: Any) -> str | None:
+    match = difflib.get_close_matches(name, list(options), n=1, cutoff=0.5)
+    return match[0] if match else None
+
+
+def unknown_key_error(where: str, key: str, valid: Any) -> ConfigError:
+    """The error for a key that does not exist, suggesting the closest valid one."""
+    valid = sorted(valid)
+    full = f"{where}.{key}" if where else key
+    hint = _closest(key, valid)
+    msg = "unknown key"
+    if hint:
+        msg += f"; did you mean '{where + '.' if where else ''}{hint}'?"
+    msg += " Valid keys: " + ", ".join(valid)
+    return ConfigError(full, msg)
+
+
+def from_mapping(cls: type[T], mapping: Mapping[str, Any], prefix: str) -> T:
+    """Build dataclass ``cls`` from a configuration table, strictly.
+
+    Unknown keys and wrong types raise :class:`ConfigError` naming ``prefix.key``.
+    """
+    if not isinstance(mapping, Mapping):
+        raise ConfigError(prefix, f"must be a table, got {mapping!r}")
+    infos = {i.key: i for i in fields_of(cls)}
+    kwargs = {}
+    for key, value in mapping.items():
+        if key not in infos:
+            raise unknown_key_error(prefix, key, infos)
+        info = infos[key]
+        kwargs[info.name] = check_value(info, value, f"{prefix}.{key}")
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:  # pragma: no cover - defensive
+        raise ConfigError(prefix, str(exc)) from exc
+
+
+def to_mapping(obj: Any) -> dict[str, Any]:
+    """The configuration table of a :func:`param` dataclass (inverse of :func:`from_mapping`)."""
+    return {i.key: getattr(obj, i.name) for i in fields_of(obj)}
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse a ``key=value`` command-line override.
+
+    The value is read as a TOML value (``1e-4``, ``true``, ``"text"``, ``[1, 2]``); a bare
+    word that is not valid TOML is taken as a string, so ``controller.type=smc`` works.
+    """
+    if "=" not in text:
+        raise ConfigError(text, "an override must look like key=value (e.g. controller.K=3000)")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    raw = raw.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise ConfigError(text, "an override must look like key=value (e.g. controller.K=3000)")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def set_dotted(table: dict[str, Any], key: str, value: Any) -> None:
+    """Set ``table[a][b][c] = value`` for ``key = "a.b.c"``, creating sub-tables."""
+    parts = key.split(".")
+    node = table
+    for part in parts[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(key, f"'{part}' is a value, not a table")
+        node = child
+    node[parts[-1]] = value
