@@ -1,0 +1,55 @@
+"""PID position controller: the industrial baseline to compare the paper's law against.
+
+Discrete parallel form at the controller sample time Ts, on the error e = x_d − x_m:
+
+    u = Kff·ẋ_d + Kp·e + I + D
+    I(k) = I(k−1) + Ki·Ts·e(k)                     (skipped while saturated the same way: clamping anti-windup)
+    D(k) = Tf/(Tf+Ts)·D(k−1) + Kd/(Tf+Ts)·(e(k) − e(k−1))   (first-order filtered derivative, backward Euler)
+
+Velocity feed-forward Kff [V/(m/s)] defaults to the inverse no-load valve-cylinder gain
+A/(k_v·C_d·w·√(P_s/ρ)) of the design model, which is what a rig engineer sets first.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from ehservo._jit import jit
+from ehservo.config import param, validate
+from ehservo.params import PlantVector
+
+
+@dataclasses.dataclass(frozen=True)
+class PIDConfig:
+    """PID gains (keys ``controller.<name>``); defaults tuned by ehservo for the paper's plant."""
+
+    Kp: float = param(300.0, unit="V/m", lo=0.0, source="ehservo tuning", doc="proportional gain")
+    Ki: float = param(3000.0, unit="V/(m*s)", lo=0.0, source="ehservo tuning", doc="integral gain")
+    Kd: float = param(0.0, unit="V*s/m", lo=0.0, source="ehservo tuning", doc="derivative gain")
+    Tf: float = param(1e-3, unit="s", lo=0.0, lo_open=True, source="ehservo", doc="derivative filter time constant")
+    velocity_ff: bool = param(True, source="ehservo", doc="add the no-load velocity feed-forward A/(k_v·C_d·w·√(P_s/ρ))·ẋ_d")
+
+    def __post_init__(self) -> None:
+        validate(self, "controller")
+
+
+def velocity_feedforward_gain(pd: PlantVector) -> float:
+    """Inverse no-load velocity gain of valve and cylinder [V/(m/s)]."""
+    return pd.A / (pd.k_v * pd.C_d * pd.w * math.sqrt(pd.P_s / pd.rho))
+
+
+@jit
+def pid_update(
+    e: float, v_d: float, I: float, D: float, e_prev: float, Kp: float, Ki: float, Kd: float, Tf: float,
+    Kff: float, Ts: float, u_limit: float,
+) -> tuple[float, float, float, float]:
+    """(u [V], new I, new D, u_p) for error e [m] and desired velocity v_d [m/s]."""
+    u_p = Kp * e
+    D_new = Tf / (Tf + Ts) * D + Kd / (Tf + Ts) * (e - e_prev)
+    I_try = I + Ki * Ts * e
+    u_try = Kff * v_d + u_p + I_try + D_new
+    # clamping anti-windup: hold the integral while it would push further into saturation
+    if (u_try > u_limit and e > 0.0) or (u_try < -u_limit and e < 0.0):
+        I_try = I
+    return Kff * v_d + u_p + I_try + D_new, I_try, D_new, u_p

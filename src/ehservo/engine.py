@@ -1,0 +1,531 @@
+"""The simulation engine: a continuous plant under a sampled controller.
+
+``simulate(...)`` composes a plant (parameters), a controller, a reference, a disturbance
+and numerics into one run and returns a :class:`~ehservo.result.Result`.
+
+Timing (all times from integer ticks, never accumulated ``t += h``):
+
+- the plant is integrated with a fixed step ``h``; integration step i spans
+  [i·h, (i+1)·h); the external force is evaluated at i·h and held over the step;
+- the controller runs every ``Ts = n_sub·h`` (``Ts`` must be an integer multiple of
+  ``h``): at sample k, t_k = k·Ts, it reads the state, computes u and the engine holds u
+  (zero-order hold) until t_{k+1};
+- rows are logged every ``log_every`` integration steps (default: one per controller
+  sample, at the sample instant, before the step is taken).
+
+The hot loop (``_run_kernel``) is compiled with numba and calls the very same equation
+functions (``plant.servo.rhs_into``, ``controllers.composite.controller_step``) that
+Python code calls; ``simulate_reference`` runs the same controller with scipy's stiff
+solvers between samples, for verification and as the baseline a Python user would write.
+
+After every step the state is checked: a non-finite value or a state far outside its
+physical range stops the run, and the result says when and in which state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import math
+from typing import Any
+
+import numpy as np
+
+from ehservo import __version__
+from ehservo._jit import jit
+from ehservo.config import param, to_mapping, validate
+from ehservo.controllers.base import CTRL_SIGNALS, N_CTRL_SIGNALS, initial_controller_state
+from ehservo.controllers.composite import ControllerSpec, controller_step
+from ehservo.controllers.open_loop import OpenLoopConfig
+from ehservo.disturbance import NoForce
+from ehservo.errors import ConfigError
+from ehservo.fuzzy import paper_fuzzy_pi
+from ehservo.params import PlantParams, PlantVector
+from ehservo.plant.servo import N_STATES, STATE_NAMES, STATE_UNITS, initial_state, plant_outputs, rhs_into
+from ehservo.result import Result, Status
+from ehservo.trajectory import Constant
+
+METHODS = ("rk4", "heun", "euler")
+METHOD_ORDER = {"rk4": 4, "heun": 2, "euler": 1}
+
+# logged plant/reference signals (controller signals follow, see controllers.base)
+BASE_SIGNALS: tuple[tuple[str, str], ...] = (
+    ("t", "s"),
+    ("x_ref", "m"),
+    ("v_ref", "m/s"),
+    ("a_ref", "m/s^2"),
+    ("x", "m"),
+    ("v", "m/s"),
+    ("a", "m/s^2"),
+    ("p_L", "Pa"),
+    ("x_v", "m"),
+    ("v_v", "m/s"),
+    ("z", "m"),
+    ("u", "V"),
+    ("F_f", "N"),
+    ("F_ext", "N"),
+)
+N_BASE = len(BASE_SIGNALS)
+ALL_SIGNALS = BASE_SIGNALS + CTRL_SIGNALS
+
+# divergence: a state beyond these multiples of its physical range means the run blew up
+_DIVERGENCE_MULTIPLE = 100.0
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """Numerics of a run (keys ``sim.<name>``)."""
+
+    t_end: float = param(2.5, unit="s", lo=0.0, lo_open=True, hi=3600.0, source="paper-notes §4", doc="duration")
+    h: float = param(
+        1e-5, unit="s", lo=1e-8, hi=1e-2, source="paper-notes §4", doc="integration step (controller.Ts must be a multiple)"
+    )
+    method: str = param("rk4", choices=METHODS, source="ehservo", doc="fixed-step integrator")
+    log_every: int = param(
+        0, lo=0, source="ehservo", doc="log a row every this many integration steps (0 = once per controller sample)"
+    )
+    x0: float = param(0.0, unit="m", lo=-1.0, hi=1.0, source="paper-notes §4", doc="initial piston position")
+
+    def __post_init__(self) -> None:
+        validate(self, "sim")
+
+
+def ticks_per_sample(Ts: float, h: float) -> int:
+    """n with Ts = n·h, or a :class:`ConfigError` if Ts is not an integer multiple of h."""
+    n = round(Ts / h)
+    if n < 1 or abs(n * h - Ts) > 1e-9 * Ts:
+        raise ConfigError(
+            "controller.Ts",
+            f"must be an integer multiple of sim.h = {h:g} s, got {Ts:g} s (Ts/h = {Ts / h:.6g}); "
+            f"nearest valid: {max(n, 1) * h:g} s",
+        )
+    return n
+
+
+def _stability_function(z: np.ndarray, method: str) -> np.ndarray:
+    if method == "rk4":
+        return 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24
+    if method == "heun":
+        return 1 + z + z**2 / 2
+    return 1 + z
+
+
+def fastest_modes(p: PlantVector) -> dict[str, np.ndarray]:
+    """Estimated eigenvalues [1/s] of the plant's fastest dynamics, by mode.
+
+    Used to reject a step ``h`` the integrator cannot take stably; each estimate is a
+    local linearisation at its worst case (spool fully open for the flow stiffness).
+    """
+    modes: dict[str, np.ndarray] = {}
+    modes["valve"] = np.roots([1.0, 2 * p.xi_v * p.omega_v, p.omega_v**2])
+    modes["end stop"] = np.roots([p.m, p.c_stop, p.k_stop])
+    c = 4 * p.beta_e / p.V_t
+    flow_slope = p.C_d * p.w * p.xv_max / math.sqrt(p.rho) / math.sqrt(p.dp_lam)
+    modes["orifice pressure"] = np.array([-c * (flow_slope + p.C_tp)])
+    a1 = c * p.C_tp * p.k / p.m
+    a2 = p.k / p.m + c * p.A**2 / p.m
+    modes["hydraulic"] = np.roots([1.0, c * p.C_tp, a2, a1])
+    modes["bristles"] = np.roots([p.m, p.sigma_1 + p.sigma_2, p.sigma_0 + p.k])
+    if p.friction_model == 1.0:
+        modes["static friction"] = np.array([-(p.F_s / p.v_eps + p.sigma_2) / p.m])
+    return modes
+
+
+def check_step(p: PlantVector, h: float, method: str) -> None:
+    """Raise :class:`ConfigError` if the integrator is unstable at step h on a plant mode."""
+    for name, lam in fastest_modes(p).items():
+        amp = np.abs(_stability_function(h * lam.astype(complex), method))
+        if np.any(amp > 1.0 + 1e-12):
+            # largest stable step for this mode, by bisection on the amplification
+            lo, hi = 0.0, h
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                if np.all(np.abs(_stability_function(mid * lam.astype(complex), method)) <= 1.0):
+                    lo = mid
+                else:
+                    hi = mid
+            raise ConfigError(
+                "sim.h",
+                f"step {h:g} s is too large for {method}: the {name} mode (|λ| = {np.max(np.abs(lam)):.4g} 1/s) "
+                f"is unstable; use sim.h <= {lo:.3g} s",
+            )
+
+
+@jit
+def _rk_step(y, u, F, h, p, method, k1, k2, k3, k4, tmp):  # type: ignore[no-untyped-def]
+    """Advance y by one step h in place (0 = RK4, 1 = Heun, 2 = explicit Euler)."""
+    n = y.shape[0]
+    rhs_into(y, u, F, p, k1)
+    if method == 2:
+        for j in range(n):
+            y[j] += h * k1[j]
+        return
+    if method == 1:
+        for j in range(n):
+            tmp[j] = y[j] + h * k1[j]
+        rhs_into(tmp, u, F, p, k2)
+        for j in range(n):
+            y[j] += 0.5 * h * (k1[j] + k2[j])
+        return
+    for j in range(n):
+        tmp[j] = y[j] + 0.5 * h * k1[j]
+    rhs_into(tmp, u, F, p, k2)
+    for j in range(n):
+        tmp[j] = y[j] + 0.5 * h * k2[j]
+    rhs_into(tmp, u, F, p, k3)
+    for j in range(n):
+        tmp[j] = y[j] + h * k3[j]
+    rhs_into(tmp, u, F, p, k4)
+    for j in range(n):
+        y[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+
+
+@jit
+def _bad_state(y, limits):  # type: ignore[no-untyped-def]
+    """Index of the first non-finite or out-of-range state, or −1."""
+    for j in range(y.shape[0]):
+        if not (abs(y[j]) <= limits[j]):  # also catches NaN
+            return j
+    return -1
+
+
+@jit
+def _log_row(row, t, ref, y, a, F_f, F_ext, u, co):  # type: ignore[no-untyped-def]
+    row[0] = t
+    row[1] = ref[0]
+    row[2] = ref[1]
+    row[3] = ref[2]
+    row[4] = y[0]
+    row[5] = y[1]
+    row[6] = a
+    row[7] = y[2]
+    row[8] = y[4]
+    row[9] = y[5]
+    row[10] = y[3]
+    row[11] = u
+    row[12] = F_f
+    row[13] = F_ext
+    for j in range(co.shape[0]):
+        row[14 + j] = co[j]
+
+
+@jit
+def _run_kernel(y0, p, pd, cv, cs, ref, f_ext, u_open, noise, fz, dmat, h, n_sub, n_samples,
+                log_every, method, limits, log):  # type: ignore[no-untyped-def]
+    """The compiled hot loop. Returns (rows logged, failed step or −1, index of bad state, final y).
+
+    ``ref`` has shape (n_samples + 1, 4); ``f_ext`` length n_samples·n_sub + 1; ``log`` is
+    preallocated (rows, len(ALL_SIGNALS)).
+    """
+    y = y0.copy()
+    n = y.shape[0]
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    tmp = np.empty(n)
+    co = np.zeros(log.shape[1] - 14)
+    u_max = p.u_max
+    n_log = 0
+    for k in range(n_samples + 1):
+        i0 = k * n_sub
+        a, F_f = plant_outputs(y, f_ext[i0], p)
+        u_cmd = controller_step(k, cv, cs, y, a, ref[k], noise[k], u_open[k], fz, pd, dmat, co)
+        u = min(max(u_cmd, -u_max), u_max)
+        if k == n_samples:
+            if i0 % log_every == 0 and n_log < log.shape[0]:
+                _log_row(log[n_log], i0 * h, ref[k], y, a, F_f, f_ext[i0], u, co)
+                n_log += 1
+            break
+        for j in range(n_sub):
+            i = i0 + j
+            if i % log_every == 0 and n_log < log.shape[0]:
+                if j > 0:
+                    a, F_f = plant_outputs(y, f_ext[i], p)
+                _log_row(log[n_log], i * h, ref[k], y, a, F_f, f_ext[i], u, co)
+                n_log += 1
+            _rk_step(y, u, f_ext[i], h, p, method, k1, k2, k3, k4, tmp)
+            bad = _bad_state(y, limits)
+            if bad >= 0:
+                return n_log, i + 1, bad, y
+    return n_log, -1, -1, y
+
+
+def state_limits(p: PlantVector) -> np.ndarray:
+    """Bounds beyond which a state means the run diverged (far outside any physical motion)."""
+    M = _DIVERGENCE_MULTIPLE
+    return np.array(
+        [
+            2.0 * p.x_stop,  # through an end stop
+            M,  # m/s
+            M * p.P_s,
+            M * max(p.F_s, p.F_c) / p.sigma_0,  # the LuGre state never exceeds g(v) <= F_s/sigma_0
+            M * p.xv_max,
+            M * max(p.xv_rate_max, p.omega_v * p.xv_max),
+        ]
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class PreparedRun:
+    """Everything the compiled kernel needs, as arrays (built once; reusable by batch runs)."""
+
+    y0: np.ndarray
+    p: PlantVector
+    pd: PlantVector
+    cv: Any
+    ref: np.ndarray
+    f_ext: np.ndarray
+    u_open: np.ndarray
+    noise: np.ndarray
+    fz: Any
+    dmat: np.ndarray
+    h: float
+    n_sub: int
+    n_samples: int
+    log_every: int
+    method: int
+    limits: np.ndarray
+    n_rows: int
+
+
+def prepare(
+    plant: PlantParams,
+    controller: ControllerSpec,
+    reference: Any = None,
+    disturbance: Any = None,
+    sim: SimConfig | None = None,
+    *,
+    design: PlantParams | None = None,
+    fuzzy_system: Any = None,
+) -> PreparedRun:
+    """Validate the combination and tabulate inputs on the time grids (no simulation yet)."""
+    sim = sim or SimConfig()
+    reference = reference if reference is not None else Constant(sim.x0)
+    disturbance = disturbance if disturbance is not None else NoForce()
+    design = design or plant
+    Ts = controller.sampling.Ts
+    n_sub = ticks_per_sample(Ts, sim.h)
+    n_samples = round(sim.t_end / Ts)
+    if n_samples < 1 or abs(n_samples * Ts - sim.t_end) > 1e-9 * sim.t_end:
+        raise ConfigError(
+            "sim.t_end", f"must be an integer multiple of controller.Ts = {Ts:g} s, got {sim.t_end:g} s"
+        )
+    p = plant.vector()
+    check_step(p, sim.h, sim.method)
+    n_steps = n_samples * n_sub
+    k = np.arange(n_samples + 1)
+    t_samples = k * Ts
+    ref = np.ascontiguousarray(np.asarray(reference.evaluate(t_samples), float).T)
+    f_ext = np.asarray(disturbance.force(np.arange(n_steps + 1) * sim.h), float)
+    if not (np.all(np.isfinite(ref)) and np.all(np.isfinite(f_ext))):
+        raise ConfigError("reference", "the reference or disturbance evaluates to non-finite values")
+    ol = controller.law(OpenLoopConfig)
+    u_open = ol.voltage(t_samples) if ol is not None else np.zeros(n_samples + 1)
+    if not np.all(np.isfinite(u_open)):
+        raise ConfigError("controller", "the prescribed voltage has non-finite values")
+    log_every = sim.log_every or n_sub
+    n_rows = n_steps // log_every + 1
+    fz = (fuzzy_system or paper_fuzzy_pi()).compile()
+    return PreparedRun(
+        y0=initial_state(sim.x0),
+        p=p,
+        pd=design.vector(),
+        cv=controller.vector(design),
+        ref=ref,
+        f_ext=f_ext,
+        u_open=np.asarray(u_open, float),
+        noise=controller.measurement.noise_table(n_samples + 1),
+        fz=fz,
+        dmat=controller.measurement.differentiator_matrices(Ts),
+        h=sim.h,
+        n_sub=n_sub,
+        n_samples=n_samples,
+        log_every=log_every,
+        method=METHODS.index(sim.method),
+        limits=state_limits(p),
+        n_rows=n_rows,
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class RawRun:
+    """Output of the kernel: the logged table and how the run ended."""
+
+    log: np.ndarray
+    status: Status
+    message: str
+    y_final: np.ndarray
+
+
+def run_prepared(run: PreparedRun) -> RawRun:
+    """Execute the compiled kernel on a prepared run."""
+    log = np.full((run.n_rows, len(ALL_SIGNALS)), np.nan)
+    cs = initial_controller_state()
+    n_log, fail_step, bad, y = _run_kernel(
+        run.y0, run.p, run.pd, run.cv, cs, run.ref, run.f_ext, run.u_open, run.noise, run.fz, run.dmat,
+        run.h, run.n_sub, run.n_samples, run.log_every, run.method, run.limits, log,
+    )
+    log = log[:n_log]
+    if fail_step < 0:
+        return RawRun(log, Status.COMPLETED, "completed", y)
+    return RawRun(log, Status.DIVERGED, divergence_message(fail_step * run.h, y, bad, run.limits), y)
+
+
+def divergence_message(t: float, y: np.ndarray, bad: int, limits: np.ndarray) -> str:
+    state = ", ".join(f"{n}={v:.4g} {u}" for n, v, u in zip(STATE_NAMES, y, STATE_UNITS))
+    what = STATE_NAMES[bad]
+    why = "is not finite" if not np.isfinite(y[bad]) else f"left its range ±{limits[bad]:.3g} {STATE_UNITS[bad]}"
+    return f"diverged at t = {t:.6g} s: state {what} {why}; state: {state}"
+
+
+def build_result(
+    raw: RawRun,
+    controller: ControllerSpec,
+    config: dict[str, Any],
+) -> Result:
+    """Wrap a kernel output as a :class:`Result` with the controller's own signals and provenance."""
+    keep = {name for name, _ in BASE_SIGNALS} | set(controller.signal_names())
+    signals = {}
+    units = {}
+    for j, (name, unit) in enumerate(ALL_SIGNALS):
+        if name in keep:
+            signals[name] = raw.log[:, j].copy()
+            units[name] = unit
+    meta = {
+        "ehservo_version": __version__,
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "status": raw.status.value,
+        "message": raw.message,
+        "config": config,
+    }
+    return Result(signals=signals, units=units, meta=meta)
+
+
+def simulate(
+    plant: PlantParams | None = None,
+    controller: ControllerSpec | None = None,
+    reference: Any = None,
+    disturbance: Any = None,
+    sim: SimConfig | None = None,
+    *,
+    design: PlantParams | None = None,
+    fuzzy_system: Any = None,
+    config: dict[str, Any] | None = None,
+) -> Result:
+    """Simulate the full plant under a sampled controller; see the module docstring for timing.
+
+    Parameters
+    ----------
+    plant:
+        The simulated plant (default: the paper's :meth:`PlantParams.default`).
+    controller:
+        The controller (default: the paper's SMC+FB).
+    reference, disturbance:
+        Objects with ``evaluate(t) -> (4, n)`` and ``force(t) -> (n,)`` (default: hold x0, no force).
+    sim:
+        Numerics.
+    design:
+        Parameters the controller was designed for (default: ``plant``); differ for robustness studies.
+    config:
+        Resolved configuration to record in the result (the scenario loader fills it).
+    """
+    plant = plant or PlantParams.default()
+    controller = controller or ControllerSpec.from_config({"type": "smc+fuzzy"})
+    sim = sim or SimConfig()
+    run = prepare(plant, controller, reference, disturbance, sim, design=design, fuzzy_system=fuzzy_system)
+    raw = run_prepared(run)
+    if config is None:
+        config = {
+            "plant": plant.to_flat(),
+            "controller": controller.to_config(),
+            "sim": to_mapping(sim),
+            "reference": _describe(reference),
+            "disturbance": _describe(disturbance),
+        }
+    return build_result(raw, controller, config)
+
+
+def _describe(obj: Any) -> Any:
+    if obj is None:
+        return None
+    to_config = getattr(obj, "to_config", None)
+    return to_config() if callable(to_config) else repr(obj)
+
+
+def simulate_reference(
+    plant: PlantParams | None = None,
+    controller: ControllerSpec | None = None,
+    reference: Any = None,
+    disturbance: Any = None,
+    sim: SimConfig | None = None,
+    *,
+    design: PlantParams | None = None,
+    solver: str = "Radau",
+    rtol: float = 1e-9,
+    atol_scale: float = 1e-9,
+    hold_force: bool = True,
+) -> Result:
+    """The same closed loop with scipy's ``solve_ivp`` between controller samples.
+
+    Uses the same compiled ``rhs`` and ``controller_step`` as :func:`simulate`, restarting the
+    solver at every sample because u jumps there. Absolute tolerances are per state,
+    ``atol_scale`` times its typical magnitude. With ``hold_force`` the external force is
+    held at its value at each sample (as a step disturbance aligned to samples is in the
+    fixed-step engine); otherwise it is evaluated continuously. Logs once per sample.
+    This is the verification path, and the way a Python user would otherwise write it.
+    """
+    from scipy.integrate import solve_ivp
+
+    from ehservo.plant.servo import STATE_SCALES, rhs
+
+    plant = plant or PlantParams.default()
+    controller = controller or ControllerSpec.from_config({"type": "smc+fuzzy"})
+    sim = sim or SimConfig()
+    run = prepare(plant, controller, reference, disturbance, sim, design=design)
+    disturbance = disturbance if disturbance is not None else NoForce()
+    Ts = controller.sampling.Ts
+    y = run.y0.copy()
+    cs = initial_controller_state()
+    co = np.zeros(N_CTRL_SIGNALS)
+    rows = np.full((run.n_samples + 1, len(ALL_SIGNALS)), np.nan)
+    atol = atol_scale * np.asarray(STATE_SCALES)
+    status, message = Status.COMPLETED, "completed"
+    p = run.p
+    for k in range(run.n_samples + 1):
+        t_k = k * Ts
+        F_k = float(run.f_ext[k * run.n_sub])
+        a, F_f = plant_outputs(y, F_k, p)
+        u = min(max(controller_step(k, run.cv, cs, y, a, run.ref[k], run.noise[k], run.u_open[k], run.fz,
+                                    run.pd, run.dmat, co), -p.u_max), p.u_max)
+        _log_row(rows[k], t_k, run.ref[k], y, a, F_f, F_k, u, co)
+        if k == run.n_samples:
+            break
+        if hold_force:
+            def fun(t: float, yy: np.ndarray, u: float = u, F: float = F_k) -> np.ndarray:
+                return rhs(t, yy, u, F, p)  # type: ignore[no-any-return]
+        else:
+            def fun(t: float, yy: np.ndarray, u: float = u) -> np.ndarray:
+                return rhs(t, yy, u, float(disturbance.force(np.array([t]))[0]), p)  # type: ignore[no-any-return]
+        sol = solve_ivp(fun, (t_k, (k + 1) * Ts), y, method=solver, rtol=rtol, atol=atol)
+        if not sol.success or not np.all(np.isfinite(sol.y[:, -1])):
+            status = Status.DIVERGED
+            message = f"reference solver failed at t = {t_k:.6g} s: {sol.message}"
+            rows = rows[: k + 1]
+            break
+        y = sol.y[:, -1].copy()
+    raw = RawRun(rows, status, message, y)
+    return build_result(raw, controller, {"solver": solver, "rtol": rtol, "atol_scale": atol_scale})
+
+
+__all__ = [
+    "ALL_SIGNALS",
+    "METHODS",
+    "N_STATES",
+    "SimConfig",
+    "check_step",
+    "prepare",
+    "run_prepared",
+    "simulate",
+    "simulate_reference",
+]

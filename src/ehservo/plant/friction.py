@@ -1,0 +1,73 @@
+"""Cylinder friction: the LuGre dynamic model (paper eqs. 6-7) and a static alternative.
+
+State: the LuGre bristle deflection ``z`` [m]. Inputs: piston velocity ``v`` [m/s].
+Output: friction force ``F_f`` [N], positive when it opposes positive motion.
+
+All functions take the parameters as a :class:`~ehservo.params.PlantVector` ``p`` (or
+plain floats) and are compiled with :func:`ehservo._jit.jit`; the same functions run
+in the engine's compiled loop and when called from Python.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ehservo._jit import jit
+from ehservo.params import FRICTION_MODELS, FrictionParams, PlantVector
+
+LUGRE = FRICTION_MODELS.index("lugre")
+STATIC = FRICTION_MODELS.index("static")
+
+
+@jit
+def stribeck_curve(v, F_c, F_s, v_s):  # type: ignore[no-untyped-def]
+    """Magnitude of the steady sliding friction without viscous part [N] (eq. 7, σ0·g(v)).
+
+    Works on floats and on numpy arrays.
+    """
+    return F_c + (F_s - F_c) * np.exp(-((v / v_s) ** 2))
+
+
+@jit
+def lugre_dz(v: float, z: float, p: PlantVector) -> float:
+    """Bristle-deflection rate dz/dt [m/s], eq. (7): dz/dt = v − |v|·z/g(v)."""
+    g = stribeck_curve(v, p.F_c, p.F_s, p.v_s) / p.sigma_0
+    return v - abs(v) * z / g
+
+
+@jit
+def lugre_force(v: float, z: float, dz: float, p: PlantVector) -> float:
+    """LuGre friction force [N], eq. (6): F_f = σ0·z + σ1·dz/dt + σ2·v."""
+    return p.sigma_0 * z + p.sigma_1 * dz + p.sigma_2 * v
+
+
+@jit
+def static_force(v: float, p: PlantVector) -> float:
+    """Static Coulomb + Stribeck + viscous friction [N].
+
+    sgn(v) is replaced by tanh(v/v_eps): a fixed-step integrator cannot integrate the
+    jump of an ideal Coulomb law (it would chatter at v = 0).
+    """
+    return np.tanh(v / p.v_eps) * stribeck_curve(v, p.F_c, p.F_s, p.v_s) + p.sigma_2 * v
+
+
+@jit
+def friction(v: float, z: float, p: PlantVector) -> tuple[float, float]:
+    """Friction force [N] and dz/dt [m/s] for the selected model.
+
+    The static model has no internal state: its dz/dt is 0 so z stays at its initial value.
+    """
+    if p.friction_model == STATIC:
+        return static_force(v, p), 0.0
+    dz = lugre_dz(v, z, p)
+    return lugre_force(v, z, dz, p), dz
+
+
+def steady_state_friction(v: np.ndarray | float, fp: FrictionParams) -> np.ndarray:
+    """The steady-state friction-velocity curve [N] (paper Fig. 2), vectorised.
+
+    At constant velocity the LuGre state settles at z_ss = sgn(v)·g(v), so
+    F_ss = sgn(v)·σ0·g(v) + σ2·v — the Stribeck curve plus viscous friction.
+    """
+    v = np.asarray(v, dtype=float)
+    return np.sign(v) * stribeck_curve(v, fp.F_c, fp.F_s, fp.v_s) + fp.sigma_2 * v

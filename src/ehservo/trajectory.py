@@ -1,0 +1,1149 @@
+"""Reference trajectories: desired position and its first three derivatives.
+
+The sliding-mode controller of the paper (eq. 12, corrected in paper-notes §2) needs the
+*third* derivative of the desired position, so every reference returns four rows
+
+====  =========  ========
+row   quantity   unit
+====  =========  ========
+0     x_d        m
+1     ẋ_d        m/s
+2     ẍ_d        m/s²
+3     x⃛_d        m/s³
+====  =========  ========
+
+from :meth:`Reference.evaluate`, vectorised over a time array (the engine evaluates the
+reference once on the whole controller sample grid ``t = k·Ts``).
+
+Conventions
+-----------
+* Times are in s, positions in m. Every reference is a frozen dataclass whose numbers are
+  :func:`ehservo.config.param` fields, validated on construction.
+* Piecewise references are **right-continuous**: at a junction (the start or end of a
+  move) the value of the segment that *starts* there is returned. A sampled controller
+  holds that value over the following sample, so this is the consistent choice for a
+  zero-order hold. At t = t0 + duration a move already returns its target exactly, with
+  zero derivatives.
+* Outside a move, the reference is held constant (zero derivatives).
+* :func:`reference_from_config` is the strict TOML loader and ``to_config()`` its inverse.
+
+The paper's reference (paper-notes §4) is :func:`paper_reference`; :func:`check_feasibility`
+estimates the control voltage a reference needs from the reduced design model (paper
+eq. 5), which is how the paper chose its velocity and acceleration limits ("taking into
+account u_max = 10 V", paper §6).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import difflib
+import math
+import os
+from collections.abc import Mapping
+from collections.abc import Sequence as SequenceABC
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeVar, runtime_checkable
+
+import numpy as np
+import numpy.polynomial.polynomial as npoly
+from numpy.typing import ArrayLike, NDArray
+
+from ehservo.config import check_value, fields_of, param, to_mapping, unknown_key_error, validate
+from ehservo.errors import ConfigError
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from ehservo.params import PlantParams
+
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "TIME_TOL",
+    "Constant",
+    "CsvReference",
+    "Feasibility",
+    "Move",
+    "Quintic",
+    "Reference",
+    "SCurve",
+    "SCurveMove",
+    "Septic",
+    "Sequence",
+    "Sine",
+    "check_feasibility",
+    "paper_reference",
+    "read_csv_columns",
+    "reference_from_config",
+]
+
+#: Tolerance [s] when comparing times that were computed by different arithmetic (a move
+#: start written in a file against the end of the previous move, ``start + duration``).
+#: Far below any useful step size (≥ 1e-7 s) and far above double rounding at t ≤ 1e4 s
+#: (≈ 2e-12 s), so it only forgives rounding, never a real overlap.
+TIME_TOL = 1e-9
+
+#: Number of rows returned by :meth:`Reference.evaluate`: x, ẋ, ẍ, x⃛.
+N_DERIVATIVES = 4
+
+
+@runtime_checkable
+class Reference(Protocol):
+    """What the engine and the controllers need from a reference trajectory."""
+
+    def evaluate(self, t: ArrayLike) -> FloatArray:
+        """Desired (x, ẋ, ẍ, x⃛) at times ``t`` [s]; shape ``(4, len(t))``, SI units."""
+        ...
+
+    def to_config(self) -> dict[str, Any]:
+        """The configuration table that :func:`reference_from_config` turns back into ``self``."""
+        ...
+
+
+def _as_times(t: ArrayLike) -> FloatArray:
+    """``t`` as a 1-D float array (a scalar becomes one sample)."""
+    arr = np.atleast_1d(np.asarray(t, dtype=np.float64))
+    if arr.ndim != 1:
+        raise ValueError(f"t must be a 1-D array of times [s], got shape {arr.shape}")
+    return arr
+
+
+def _hold(t: FloatArray, x: float) -> FloatArray:
+    """A reference at rest at ``x`` [m] for every time in ``t``."""
+    out = np.zeros((N_DERIVATIVES, t.size))
+    out[0] = x
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# Rest-to-rest polynomial moves
+# --------------------------------------------------------------------------------------
+
+# Normalised shapes s(τ) on τ ∈ [0, 1] with s(0) = 0, s(1) = 1 (numpy coefficient order,
+# lowest degree first). Each is the unique polynomial of minimal degree whose first
+# derivatives vanish at both ends: up to the 2nd (quintic, 6 conditions → degree 5) or
+# the 3rd (septic, 8 conditions → degree 7). Derivatives are taken with polyder, so no
+# hand-derived coefficients beyond these two lines.
+_QUINTIC_SHAPE = np.array([0.0, 0.0, 0.0, 10.0, -15.0, 6.0])
+_SEPTIC_SHAPE = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])
+
+
+def _polynomial_move(
+    t: FloatArray, x0: float, x1: float, t0: float, duration: float, shape: FloatArray
+) -> FloatArray:
+    """Evaluate x0 + (x1 − x0)·s((t − t0)/duration) and its derivatives; held outside."""
+    out = _hold(t, x0)
+    # Compare with the same float t0 + duration as ``end_time``, so that evaluating at
+    # end_time gives the hold (τ computed from it can round to just below 1).
+    after = t >= t0 + duration
+    inside = (t >= t0) & ~after
+    out[0, after] = x1  # exactly the target, not x0 + Δx rounded
+    dx = x1 - x0
+    ti = (t[inside] - t0) / duration
+    coef = shape
+    for order in range(N_DERIVATIVES):
+        # d^n/dt^n s((t - t0)/T) = s^(n)(τ) / T^n
+        out[order, inside] = dx * npoly.polyval(ti, coef) / duration**order
+        coef = np.asarray(npoly.polyder(coef), dtype=np.float64)
+    out[0, inside] += x0
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Quintic:
+    """Rest-to-rest 5th-order polynomial move (zero velocity and acceleration at both ends).
+
+    x(t) = x0 + (x1 − x0)·(10τ³ − 15τ⁴ + 6τ⁵), τ = (t − t0)/duration, held at x0 before t0
+    and at x1 after t0 + duration. Peak velocity 1.875·Δx/T, peak acceleration
+    (10/√3)·Δx/T² ≈ 5.7735·Δx/T²; the jerk jumps from 0 to 60·Δx/T³ at both ends.
+
+    Parameters
+    ----------
+    x0, x1:
+        Start and target position [m].
+    t0:
+        Start time [s].
+    duration:
+        Duration T of the move [s], > 0.
+    """
+
+    x0: float = param(0.0, unit="m", doc="start position", source="paper-notes §4")
+    x1: float = param(0.05, unit="m", doc="target position", source="paper-notes §4")
+    t0: float = param(0.0, unit="s", lo=0.0, doc="start time", source="paper-notes §4")
+    duration: float = param(0.5, unit="s", lo=0.0, lo_open=True, doc="duration", source="paper-notes §4")
+
+    _config_prefix: ClassVar[str] = "reference"
+    _type: ClassVar[str] = "quintic"
+    _required: ClassVar[tuple[str, ...]] = ("x1", "duration")
+    _shape: ClassVar[FloatArray] = _QUINTIC_SHAPE
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @property
+    def end_time(self) -> float:
+        """Time [s] from which the reference is constant."""
+        return self.t0 + self.duration
+
+    def evaluate(self, t: ArrayLike) -> FloatArray:
+        """Desired (x [m], ẋ [m/s], ẍ [m/s²], x⃛ [m/s³]) at times ``t`` [s], shape (4, len(t))."""
+        return _polynomial_move(_as_times(t), self.x0, self.x1, self.t0, self.duration, self._shape)
+
+    def to_config(self) -> dict[str, Any]:
+        """Configuration table (inverse of :func:`reference_from_config`)."""
+        return {"type": self._type, **to_mapping(self)}
+
+
+@dataclasses.dataclass(frozen=True)
+class Septic(Quintic):
+    """Rest-to-rest 7th-order polynomial move: also zero jerk at both ends (continuous jerk).
+
+    x(t) = x0 + Δx·(35τ⁴ − 84τ⁵ + 70τ⁶ − 20τ⁷). Peak velocity 2.1875·Δx/T (higher than the
+    quintic's 1.875), the price of a jerk that starts and ends at zero. Same parameters as
+    :class:`Quintic`.
+    """
+
+    _type: ClassVar[str] = "septic"
+    _shape: ClassVar[FloatArray] = _SEPTIC_SHAPE
+
+
+# --------------------------------------------------------------------------------------
+# Jerk-limited S-curve
+# --------------------------------------------------------------------------------------
+
+
+def _accel_phase(v: float, a_max: float, j_max: float) -> tuple[float, float]:
+    """Jerk time and total duration [s] of a jerk-limited rise from rest to velocity v.
+
+    If v·j_max ≥ a_max² the acceleration reaches a_max (trapezoidal acceleration);
+    otherwise it peaks at √(v·j_max) < a_max (triangular acceleration).
+    """
+    if v * j_max >= a_max * a_max:
+        t_j = a_max / j_max
+        return t_j, v / a_max + t_j
+    t_j = math.sqrt(v / j_max)
+    return t_j, 2.0 * t_j
+
+
+@dataclasses.dataclass(frozen=True)
+class SCurve:
+    """Jerk-limited rest-to-rest move (7 segments, piecewise-constant jerk).
+
+    The jerk is +J, 0, −J (acceleration phase), 0 (cruise), −J, 0, +J (deceleration),
+    with segment lengths chosen to be time-optimal under |ẋ| ≤ v_max, |ẍ| ≤ a_max,
+    |x⃛| ≤ j_max. Short moves do not reach v_max (no cruise) and possibly not a_max
+    either (no constant-acceleration segments). The duration follows from the limits
+    (:attr:`duration`). The profile is point-symmetric about its midpoint, and the second
+    half is evaluated as the mirror image of the first measured from the target, so the
+    target is reached exactly (no accumulated rounding).
+
+    Parameters
+    ----------
+    x0, x1:
+        Start and target position [m].
+    t0:
+        Start time [s].
+    v_max, a_max, j_max:
+        Velocity [m/s], acceleration [m/s²] and jerk [m/s³] limits, > 0.
+    """
+
+    x0: float = param(0.0, unit="m", doc="start position")
+    x1: float = param(0.05, unit="m", doc="target position")
+    t0: float = param(0.0, unit="s", lo=0.0, doc="start time")
+    v_max: float = param(0.2, unit="m/s", lo=0.0, lo_open=True, doc="velocity limit")
+    a_max: float = param(1.0, unit="m/s^2", lo=0.0, lo_open=True, doc="acceleration limit")
+    j_max: float = param(20.0, unit="m/s^3", lo=0.0, lo_open=True, doc="jerk limit")
+
+    # Derived in __post_init__: jerk time, acceleration-phase time, cruise time [s].
+    _t_j: float = dataclasses.field(init=False, repr=False, compare=False, default=0.0)
+    _t_a: float = dataclasses.field(init=False, repr=False, compare=False, default=0.0)
+    _t_v: float = dataclasses.field(init=False, repr=False, compare=False, default=0.0)
+    _v_peak: float = dataclasses.field(init=False, repr=False, compare=False, default=0.0)
+
+    _config_prefix: ClassVar[str] = "reference"
+    _type: ClassVar[str] = "scurve"
+    _required: ClassVar[tuple[str, ...]] = ("x1", "v_max", "a_max", "j_max")
+
+    def __post_init__(self) -> None:
+        validate(self)
+        dist = abs(self.x1 - self.x0)
+        vm, am, jm = self.v_max, self.a_max, self.j_max
+        if dist == 0.0:
+            t_j = t_a = t_v = v_peak = 0.0
+        else:
+            t_j, t_a = _accel_phase(vm, am, jm)
+            # A symmetric rise from 0 to v covers v·t_a/2, so rise + fall cover v·t_a.
+            if dist >= vm * t_a:
+                v_peak = vm
+                t_v = dist / vm - t_a
+            else:
+                t_v = 0.0
+                # v_max not reached: peak velocity v with v·t_a(v) = dist. First assume
+                # a_max is reached: v²/a + v·a/j = dist (a quadratic in v) ...
+                v_peak = 0.5 * am * (-am / jm + math.sqrt((am / jm) ** 2 + 4.0 * dist / am))
+                if v_peak * jm < am * am:
+                    # ... else the acceleration is triangular: 2·v·√(v/j) = dist.
+                    v_peak = (dist * dist * jm / 4.0) ** (1.0 / 3.0)
+                t_j, t_a = _accel_phase(v_peak, am, jm)
+        object.__setattr__(self, "_t_j", t_j)
+        object.__setattr__(self, "_t_a", t_a)
+        object.__setattr__(self, "_t_v", t_v)
+        object.__setattr__(self, "_v_peak", v_peak)
+
+    @property
+    def duration(self) -> float:
+        """Total duration [s] of the move, derived from the limits."""
+        return 2.0 * self._t_a + self._t_v
+
+    @property
+    def end_time(self) -> float:
+        """Time [s] at which the target is reached (and from which it is held)."""
+        return self.t0 + self.duration
+
+    @property
+    def switch_times(self) -> tuple[float, ...]:
+        """The 8 segment boundaries [s] (start, 6 jerk switches, end); some may coincide."""
+        t_j, t_a, t_v = self._t_j, self._t_a, self._t_v
+        lengths = (t_j, t_a - 2.0 * t_j, t_j, t_v, t_j, t_a - 2.0 * t_j, t_j)
+        return (self.t0, *(self.t0 + float(c) for c in np.cumsum(lengths)))
+
+    @property
+    def v_peak(self) -> float:
+        """Peak velocity [m/s] actually reached (≤ v_max)."""
+        return self._v_peak
+
+    @property
+    def a_peak(self) -> float:
+        """Peak acceleration [m/s²] actually reached (≤ a_max)."""
+        return self.j_max * self._t_j
+
+    def _first_half(self, tau: FloatArray) -> FloatArray:
+        """Distance, velocity, acceleration, jerk of the unsigned profile for 0 ≤ τ ≤ T/2."""
+        t_j, t_a, jm = self._t_j, self._t_a, self.j_max
+        starts = np.array([0.0, t_j, t_a - t_j, t_a])
+        jerks = np.array([jm, 0.0, -jm, 0.0])
+        # State (s, v, a) at the start of each segment, in closed form. Written from the
+        # known end values (a_peak = J·t_j, v_peak, the symmetric rise covering
+        # v_peak·t_a/2) rather than by chaining differences of segment start times:
+        # t_a − (t_a − t_j) is not exactly t_j, and the residual acceleration (~1e-14)
+        # would otherwise grow the cruise velocity over a long cruise.
+        a_pk, v_pk = jm * t_j, self._v_peak
+        d_mid = t_a - 2.0 * t_j  # constant-acceleration time
+        s0 = np.array(
+            [
+                0.0,
+                jm * t_j**3 / 6.0,
+                jm * t_j**3 / 6.0 + 0.5 * jm * t_j**2 * d_mid + 0.5 * a_pk * d_mid**2,
+                0.5 * v_pk * t_a,
+            ]
+        )
+        v0 = np.array([0.0, 0.5 * jm * t_j**2, v_pk - 0.5 * jm * t_j**2, v_pk])
+        a0 = np.array([0.0, a_pk, a_pk, 0.0])
+        seg = np.searchsorted(starts[1:], tau, side="right")
+        dt = tau - starts[seg]
+        j = jerks[seg]
+        out = np.empty((N_DERIVATIVES, tau.size))
+        out[0] = s0[seg] + v0[seg] * dt + a0[seg] * dt**2 / 2.0 + j * dt**3 / 6.0
+        out[1] = v0[seg] + a0[seg] * dt + j * dt**2 / 2.0
+        out[2] = a0[seg] + j * dt
+        out[3] = j
+        return out
+
+    def evaluate(self, t: ArrayLike) -> FloatArray:
+        """Desired (x [m], ẋ [m/s], ẍ [m/s²], x⃛ [m/s³]) at times ``t`` [s], shape (4, len(t)).
+
+        At the jerk switching instants the jerk takes one of its one-sided values.
+        """
+        t = _as_times(t)
+        out = _hold(t, self.x0)
+        total = self.duration
+        after = t >= self.end_time  # the same float as end_time: exact target there
+        active = (t >= self.t0) & ~after
+        out[0, after] = self.x1
+        sign = 1.0 if self.x1 >= self.x0 else -1.0
+        tau = t - self.t0
+        first = active & (tau <= 0.5 * total)
+        second = active & ~first
+        h1 = self._first_half(tau[first])
+        out[0, first] = self.x0 + sign * h1[0]
+        out[1:, first] = sign * h1[1:]
+        # Mirror: s(T−τ) = D − s(τ), v even, a odd, jerk even about the midpoint.
+        h2 = self._first_half(np.maximum(total - tau[second], 0.0))  # ≥ 0 despite rounding
+        out[0, second] = self.x1 - sign * h2[0]
+        out[1, second] = sign * h2[1]
+        out[2, second] = -sign * h2[2]
+        out[3, second] = sign * h2[3]
+        return out
+
+    def to_config(self) -> dict[str, Any]:
+        """Configuration table (inverse of :func:`reference_from_config`)."""
+        return {"type": self._type, **to_mapping(self)}
+
+
+# --------------------------------------------------------------------------------------
+# Sequences of moves
+# --------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Move:
+    """One polynomial move of a :class:`Sequence`, from the previous target to ``to``.
+
+    Parameters
+    ----------
+    to:
+        Target position [m].
+    start:
+        Start time [s].
+    duration:
+        Duration [s], > 0.
+    shape:
+        ``"quintic"`` (zero v, a at the ends) or ``"septic"`` (also zero jerk).
+    """
+
+    to: float = param(0.05, unit="m", doc="target position")
+    start: float = param(0.0, unit="s", lo=0.0, doc="start time")
+    duration: float = param(0.5, unit="s", lo=0.0, lo_open=True, doc="duration")
+    shape: str = param("quintic", choices=("quintic", "septic"), doc="polynomial shape")
+
+    _config_prefix: ClassVar[str] = "move"
+    _required: ClassVar[tuple[str, ...]] = ("to", "start", "duration")
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    def piece(self, x_from: float) -> Quintic:
+        """The reference of this move starting at position ``x_from`` [m]."""
+        cls = Septic if self.shape == "septic" else Quintic
+        return cls(x0=x_from, x1=self.to, t0=self.start, duration=self.duration)
+
+    def to_config(self) -> dict[str, Any]:
+        """Configuration table of the move (an entry of ``moves``)."""
+        return to_mapping(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class SCurveMove:
+    """One jerk-limited move of a :class:`Sequence` (``shape = "scurve"`` in a file).
+
+    Parameters
+    ----------
+    to:
+        Target position [m].
+    start:
+        Start time [s].
+    v_max, a_max, j_max:
+        Limits [m/s], [m/s²], [m/s³], > 0; the duration follows from them.
+    """
+
+    to: float = param(0.05, unit="m", doc="target position")
+    start: float = param(0.0, unit="s", lo=0.0, doc="start time")
+    v_max: float = param(0.2, unit="m/s", lo=0.0, lo_open=True, doc="velocity limit")
+    a_max: float = param(1.0, unit="m/s^2", lo=0.0, lo_open=True, doc="acceleration limit")
+    j_max: float = param(20.0, unit="m/s^3", lo=0.0, lo_open=True, doc="jerk limit")
+
+    _config_prefix: ClassVar[str] = "move"
+    _required: ClassVar[tuple[str, ...]] = ("to", "start", "v_max", "a_max", "j_max")
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    def piece(self, x_from: float) -> SCurve:
+        """The reference of this move starting at position ``x_from`` [m]."""
+        return SCurve(
+            x0=x_from, x1=self.to, t0=self.start, v_max=self.v_max, a_max=self.a_max, j_max=self.j_max
+        )
+
+    def to_config(self) -> dict[str, Any]:
+        """Configuration table of the move (an entry of ``moves``)."""
+        return {"shape": "scurve", **to_mapping(self)}
+
+
+@dataclasses.dataclass(frozen=True)
+class Sequence:
+    """A sequence of moves with holds between them, starting at rest at ``x0``.
+
+    Each move starts from the previous target. Moves must not overlap (a move may start
+    exactly when the previous one ends, within :data:`TIME_TOL`); between moves the
+    position is held.
+
+    Parameters
+    ----------
+    x0:
+        Initial position [m].
+    moves:
+        :class:`Move` and :class:`SCurveMove` items in time order (at least one).
+    """
+
+    x0: float = param(0.0, unit="m", doc="initial position")
+    moves: tuple[Move | SCurveMove, ...] = ()
+
+    _pieces: tuple[Quintic | SCurve, ...] = dataclasses.field(
+        init=False, repr=False, compare=False, default=()
+    )
+
+    _config_prefix: ClassVar[str] = "reference"
+    _type: ClassVar[str] = "sequence"
+
+    def __post_init__(self) -> None:
+        validate(self)
+        pre = self._config_prefix
+        moves = tuple(self.moves)
+        object.__setattr__(self, "moves", moves)
+        if not moves:
+            raise ConfigError(f"{pre}.moves", "must contain at least one move")
+        pieces: list[Quintic | SCurve] = []
+        x_from = self.x0
+        for i, move in enumerate(moves):
+            if not isinstance(move, (Move, SCurveMove)):
+                raise ConfigError(f"{pre}.moves[{i}]", f"must be a Move or SCurveMove, got {move!r}")
+            piece = move.piece(x_from)
+            if pieces and piece.t0 < pieces[-1].end_time - TIME_TOL:
+                raise ConfigError(
+                    f"{pre}.moves[{i}].start",
+                    f"move {i} starts at {piece.t0:g} s, before move {i - 1} ends at "
+                    f"{pieces[-1].end_time:g} s; moves must not overlap "
+                    f"(start must be >= {pieces[-1].end_time:g} s)",
+                )
+            pieces.append(piece)
+            x_from = move.to
+        object.__setattr__(self, "_pieces", tuple(pieces))
+
+    @property
+    def pieces(self) -> tuple[Quintic | SCurve, ...]:
+        """The single-move references, each starting where the previous one ends."""
+        return self._pieces
+
+    @property
+    def end_time(self) -> float:
+        """Time [s] at which the last move ends."""
+        return self._pieces[-1].end_time
+
+    def evaluate(self, t: ArrayLike) -> FloatArray:
+        """Desired (x [m], ẋ [m/s], ẍ [m/s²], x⃛ [m/s³]) at times ``t`` [s], shape (4, len(t)).
+
+        Each sample takes the value of the last move that has started; since a move holds
+        its target until the next one starts, this equals the pieces exactly.
+        """
+        t = _as_times(t)
+        out = _hold(t, self.x0)
+        for piece in self._pieces:
+            active = t >= piece.t0
+            out[:, active] = piece.evaluate(t[active])
+        return out
+
+    def to_config(self) -> dict[str, Any]:
+        """Configuration table (inverse of :func:`reference_from_config`)."""
+        return {"type": self._type, "x0": self.x0, "moves": [m.to_config() for m in self.moves]}
+
+
+# --------------------------------------------------------------------------------------
+# Periodic and constant references
+# --------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Sine:
+    """Sinusoidal reference x(t) = offset + amplitude·sin(2π·frequency·t + phase).
+
+    Note that it does not start at rest unless the phase is ±π/2: from a state at rest the
+    tracking error is then not zero at t = 0.
+
+    Parameters
+    ----------
+    amplitude:
+        Amplitude [m], ≥ 0.
+    frequency:
+        Frequency [Hz], > 0.
+    offset:
+        Mean position [m].
+    phase:
+        Phase at t = 0 [rad].
+    """
+
+    amplitude: float = param(0.01, unit="m", lo=0.0, doc="amplitude")
+    frequency: float = param(1.0, unit="Hz", lo=0.0, lo_open=True, doc="frequency")
+    offset: float = param(0.0, unit="m", doc="mean position")
+    phase: float = param(0.0, unit="rad", doc="phase at t = 0")
+
+    _config_prefix: ClassVar[str] = "reference"
+    _type: ClassVar[str] = "sine"
+    _required: ClassVar[tuple[str, ...]] = ("amplitude", "frequency")
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @property
+    def end_time(self) -> float:
+        """A sine never comes to rest: ``inf``."""
+        return math.inf
+
+    @property
+    def period(self) -> float:
+        """Period [s]."""
+        return 1.0 / self.frequency
+
+    def evaluate(self, t: ArrayLike) -> FloatArray:
+        """Desired (x [m], ẋ [m/s], ẍ [m/s²], x⃛ [m/s³]) at times ``t`` [s], shape (4, len(t))."""
+        t = _as_times(t)
+        w = 2.0 * math.pi * self.frequency
+        arg = w * t + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        amp = self.amplitude
+        return np.stack([self.offset + amp * s, amp * w * c, -amp * w**2 * s, -amp * w**3 * c])
+
+    def to_config(self) -> dict[str, Any]:
+        """Configuration table (inverse of :func:`reference_from_config`)."""
+        return {"type": self._type, **to_mapping(self)}
+
+
+@dataclasses.dataclass(frozen=True)
+class Constant:
+    """Constant reference (regulation to a set point).
+
+    Parameters
+    ----------
+    x0:
+        Set point [m].
+    """
+
+    x0: float = param(0.0, unit="m", doc="set point")
+
+    _config_prefix: ClassVar[str] = "reference"
+    _type: ClassVar[str] = "constant"
+    _required: ClassVar[tuple[str, ...]] = ()
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @property
+    def end_time(self) -> float:
+        """Constant from the start: 0 s."""
+        return 0.0
+
+    def evaluate(self, t: ArrayLike) -> FloatArray:
+        """Desired (x [m], 0, 0, 0) at times ``t`` [s], shape (4, len(t))."""
+        return _hold(_as_times(t), self.x0)
+
+    def to_config(self) -> dict[str, Any]:
+        """Configuration table (inverse of :func:`reference_from_config`)."""
+        return {"type": self._type, **to_mapping(self)}
+
+
+# --------------------------------------------------------------------------------------
+# Tabulated reference
+# --------------------------------------------------------------------------------------
+
+
+def read_csv_columns(
+    path: str | os.PathLike[str], columns: SequenceABC[str], where: str, min_rows: int = 2
+) -> dict[str, FloatArray]:
+    """Read named numeric columns from a CSV file with a header line, strictly.
+
+    Extra columns are ignored. The first requested column is a time that must be strictly
+    increasing.
+
+    Parameters
+    ----------
+    path:
+        The CSV file.
+    columns:
+        Column names to return; the first is the time column [s].
+    where:
+        Configuration key used in error messages (e.g. ``"reference.path"``).
+    min_rows:
+        Minimum number of data rows.
+
+    Returns
+    -------
+    dict
+        Column name → float array.
+
+    Raises
+    ------
+    ConfigError
+        Missing/unreadable file, no header, missing column, non-numeric or non-finite
+        value, too few rows, time not strictly increasing.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(where, f"file not found: {str(p)!r}")
+    try:
+        with p.open(newline="", encoding="utf-8") as fh:
+            rows = [r for r in csv.reader(fh, skipinitialspace=True) if any(c.strip() for c in r)]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ConfigError(where, f"cannot read {str(p)!r}: {exc}") from exc
+    if not rows:
+        raise ConfigError(where, f"{str(p)!r} is empty; expected a header line naming {', '.join(columns)}")
+    header = [c.strip() for c in rows[0]]
+    cols: dict[str, FloatArray] = {}
+    for name in columns:
+        if name not in header:
+            if all(_is_number(c) for c in header):
+                raise ConfigError(
+                    where,
+                    f"{str(p)!r} has no header line: the first line must name the columns "
+                    f"({', '.join(columns)})",
+                )
+            hint = difflib.get_close_matches(name, header, n=1, cutoff=0.5)
+            raise ConfigError(
+                where,
+                f"{str(p)!r} has no column {name!r} (columns: {', '.join(header)})"
+                + (f"; did you mean {hint[0]!r}?" if hint else ""),
+            )
+    index = {name: header.index(name) for name in columns}
+    data = rows[1:]
+    if len(data) < min_rows:
+        raise ConfigError(where, f"{str(p)!r} has {len(data)} data rows; at least {min_rows} are needed")
+    for name, j in index.items():
+        values = np.empty(len(data))
+        for i, row in enumerate(data):
+            line = i + 2  # 1-based, after the header
+            if j >= len(row):
+                raise ConfigError(where, f"{str(p)!r} line {line}: missing value for column {name!r}")
+            try:
+                values[i] = float(row[j])
+            except ValueError:
+                raise ConfigError(
+                    where, f"{str(p)!r} line {line}: column {name!r} is not a number: {row[j]!r}"
+                ) from None
+            if not math.isfinite(values[i]):
+                raise ConfigError(
+                    where, f"{str(p)!r} line {line}: column {name!r} must be finite, got {row[j]!r}"
+                )
+        cols[name] = values
+    t = cols[columns[0]]
+    bad = np.flatnonzero(np.diff(t) <= 0.0)
+    if bad.size:
+        line = int(bad[0]) + 3  # the second row of the offending pair, 1-based after header
+        raise ConfigError(
+            where,
+            f"{str(p)!r} line {line}: column {columns[0]!r} must be strictly increasing "
+            f"({t[bad[0]]!r} then {t[bad[0] + 1]!r})",
+        )
+    return cols
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+#: Degree of the interpolating spline of :class:`CsvReference`: 5 gives a continuous
+#: (piecewise quadratic) third derivative and reproduces quintic polynomials exactly.
+_CSV_SPLINE_DEGREE = 5
+
+
+@dataclasses.dataclass(frozen=True)
+class CsvReference:
+    """Reference tabulated in a CSV file with columns ``t`` [s] and ``x`` [m].
+
+    The derivatives up to the third come from a quintic interpolating spline
+    (``scipy.interpolate.make_interp_spline(k=5)``, not-a-knot ends). Outside the table
+    the first/last position is held with zero derivatives (from the last time on, as for
+    the moves), so a table that does not start and end at rest gives jumps in the
+    derivatives there. The spline interpolates: noisy data give noisy derivatives (smooth
+    the data first), and a tabulated kink (e.g. a move followed by a hold, where the jerk
+    jumps) makes the spline's jerk ring near it. A table sampled from a single quintic
+    move reproduces it to rounding (see the tests for measured tolerances).
+
+    Parameters
+    ----------
+    path:
+        The CSV file (a header line naming ``t`` and ``x`` is required; other columns are
+        ignored). At least 6 rows; ``t`` strictly increasing, all values finite. Stored as
+        an absolute path.
+    """
+
+    path: str = param("", doc="CSV file with columns t [s], x [m]")
+
+    _t: FloatArray = dataclasses.field(
+        init=False, repr=False, compare=False, default_factory=lambda: np.empty(0)
+    )
+    _x: FloatArray = dataclasses.field(
+        init=False, repr=False, compare=False, default_factory=lambda: np.empty(0)
+    )
+    _splines: tuple[Any, ...] = dataclasses.field(init=False, repr=False, compare=False, default=())
+
+    _config_prefix: ClassVar[str] = "reference"
+    _type: ClassVar[str] = "csv"
+    _required: ClassVar[tuple[str, ...]] = ("path",)
+
+    def __post_init__(self) -> None:
+        from scipy.interpolate import make_interp_spline
+
+        if isinstance(self.path, os.PathLike):
+            object.__setattr__(self, "path", os.fspath(self.path))
+        validate(self)
+        where = f"{self._config_prefix}.path"
+        if not self.path:
+            raise ConfigError(where, "must name a CSV file with columns t, x")
+        object.__setattr__(self, "path", os.path.abspath(self.path))
+        cols = read_csv_columns(self.path, ("t", "x"), where, min_rows=_CSV_SPLINE_DEGREE + 1)
+        t, x = cols["t"], cols["x"]
+        spline = make_interp_spline(t, x, k=_CSV_SPLINE_DEGREE)
+        splines = tuple(spline.derivative(n) if n else spline for n in range(N_DERIVATIVES))
+        object.__setattr__(self, "_t", t)
+        object.__setattr__(self, "_x", x)
+        object.__setattr__(self, "_splines", splines)
+
+    @property
+    def end_time(self) -> float:
+        """Last time [s] of the table (held afterwards)."""
+        return float(self._t[-1])
+
+    def evaluate(self, t: ArrayLike) -> FloatArray:
+        """Desired (x [m], ẋ [m/s], ẍ [m/s²], x⃛ [m/s³]) at times ``t`` [s], shape (4, len(t))."""
+        t = _as_times(t)
+        out = np.zeros((N_DERIVATIVES, t.size))
+        before = t < self._t[0]
+        # Right-continuous like the moves: from the last tabulated time on, held at rest.
+        after = t >= self._t[-1]
+        inside = ~(before | after)
+        out[0, before] = self._x[0]
+        out[0, after] = self._x[-1]
+        for n, spl in enumerate(self._splines):
+            out[n, inside] = spl(t[inside])
+        return out
+
+    def to_config(self) -> dict[str, Any]:
+        """Configuration table (inverse of :func:`reference_from_config`)."""
+        return {"type": self._type, "path": self.path}
+
+
+# --------------------------------------------------------------------------------------
+# Strict loading
+# --------------------------------------------------------------------------------------
+
+_C = TypeVar("_C")
+
+
+def _rekeyed(err: ConfigError, old: str, new: str) -> ConfigError:
+    """``err`` with the key prefix ``old`` (a class's default prefix) replaced by ``new``."""
+    key = err.key
+    if old != new and (key == old or key.startswith((old + ".", old + "["))):
+        return ConfigError(new + key[len(old) :], err.message)
+    return err
+
+
+def require_table(table: Any, prefix: str) -> Mapping[str, Any]:
+    """``table`` if it is a mapping, else a :class:`ConfigError` naming ``prefix``."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(prefix, f"must be a table, got {table!r} ({type(table).__name__})")
+    return table
+
+
+def choice_error(where: str, value: Any, choices: SequenceABC[str]) -> ConfigError:
+    """The error for ``value`` not among ``choices``, suggesting the closest one."""
+    hint = difflib.get_close_matches(value, list(choices), n=1, cutoff=0.5) if isinstance(value, str) else []
+    return ConfigError(
+        where,
+        f"must be one of {', '.join(repr(c) for c in choices)}, got {value!r}"
+        + (f" (did you mean {hint[0]!r}?)" if hint else ""),
+    )
+
+
+def choose_type(table: Mapping[str, Any], prefix: str, types: SequenceABC[str]) -> str:
+    """The value of ``table["type"]``, checked against ``types`` (with a suggestion)."""
+    where = f"{prefix}.type"
+    if "type" not in table:
+        raise ConfigError(where, "missing; must be one of " + ", ".join(repr(t) for t in types))
+    kind = table["type"]
+    if not isinstance(kind, str) or kind not in types:
+        raise choice_error(where, kind, types)
+    return kind
+
+
+def load_fields(
+    cls: type[_C],
+    table: Mapping[str, Any],
+    prefix: str,
+    *,
+    ignore: SequenceABC[str] = ("type",),
+    extra: Mapping[str, Any] | None = None,
+) -> _C:
+    """Build the :func:`~ehservo.config.param` dataclass ``cls`` from ``table``, strictly.
+
+    Unknown keys (with a suggestion), missing required keys (``cls._required``), wrong
+    types and out-of-range values raise :class:`ConfigError` naming ``prefix.key``. Keys in
+    ``ignore`` are accepted and skipped (they were handled by the caller); ``extra`` are
+    further constructor arguments. Cross-field errors raised by the constructor under
+    the class's default prefix are re-keyed to ``prefix``.
+    """
+    table = require_table(table, prefix)
+    keys = {i.key for i in fields_of(cls)}
+    for key in table:
+        if key not in keys and key not in ignore:
+            same = [k for k in keys if isinstance(key, str) and k.lower() == key.lower()]
+            if same:  # difflib's suggestion is case-sensitive: "f" would not find "F"
+                raise ConfigError(
+                    f"{prefix}.{key}",
+                    f"unknown key; did you mean '{prefix}.{same[0]}'? (keys are case-sensitive)",
+                )
+            raise unknown_key_error(prefix, str(key), keys | set(ignore))
+    for key in getattr(cls, "_required", ()):
+        if key not in table:
+            info = next(i for i in fields_of(cls) if i.key == key)
+            unit = "" if info.unit == "-" else f" [{info.unit}]"
+            raise ConfigError(
+                f"{prefix}.{key}", f"missing required key: {info.doc}{unit}, {info.range_text()}"
+            )
+    infos = {i.key: i for i in fields_of(cls)}
+    kwargs = {infos[k].name: check_value(infos[k], v, f"{prefix}.{k}") for k, v in table.items() if k in keys}
+    kwargs.update(extra or {})
+    try:
+        return cls(**kwargs)
+    except ConfigError as err:
+        raise _rekeyed(err, getattr(cls, "_config_prefix", prefix), prefix) from None
+
+
+_MOVE_SHAPES = ("quintic", "septic", "scurve")
+
+
+def _move_from_config(table: Any, where: str) -> Move | SCurveMove:
+    table = require_table(table, where)
+    shape = table.get("shape", "quintic")
+    if not isinstance(shape, str) or shape not in _MOVE_SHAPES:
+        raise choice_error(f"{where}.shape", shape, _MOVE_SHAPES)
+    if shape == "scurve":
+        if "duration" in table:
+            raise ConfigError(
+                f"{where}.duration",
+                "not used by shape 'scurve': its duration follows from v_max, a_max, j_max",
+            )
+        return load_fields(SCurveMove, table, where, ignore=("shape",))
+    for key in ("v_max", "a_max", "j_max"):
+        if key in table:
+            raise ConfigError(f"{where}.{key}", f"only used by shape 'scurve' (this move is {shape!r})")
+    return load_fields(Move, table, where, ignore=())
+
+
+def _sequence_from_config(table: Mapping[str, Any], prefix: str) -> Sequence:
+    for key in table:
+        if key not in ("type", "x0", "moves"):
+            raise unknown_key_error(prefix, str(key), ("type", "x0", "moves"))
+    if "moves" not in table:
+        raise ConfigError(f"{prefix}.moves", "missing: a sequence needs [[reference.moves]] tables")
+    raw = table["moves"]
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(f"{prefix}.moves", f"must be a non-empty array of tables, got {raw!r}")
+    moves = tuple(_move_from_config(m, f"{prefix}.moves[{i}]") for i, m in enumerate(raw))
+    return load_fields(Sequence, table, prefix, ignore=("type", "moves"), extra={"moves": moves})
+
+
+_REFERENCE_TYPES: dict[str, type] = {
+    "quintic": Quintic,
+    "septic": Septic,
+    "scurve": SCurve,
+    "sequence": Sequence,
+    "sine": Sine,
+    "constant": Constant,
+    "csv": CsvReference,
+}
+
+
+def reference_from_config(
+    table: Mapping[str, Any], prefix: str = "reference", *, base_dir: str | os.PathLike[str] | None = None
+) -> Reference:
+    """Build a reference from its configuration table, strictly.
+
+    Parameters
+    ----------
+    table:
+        The ``[reference]`` table; ``type`` is one of ``"quintic"``, ``"septic"``,
+        ``"scurve"``, ``"sequence"``, ``"sine"``, ``"constant"``, ``"csv"``; the other keys
+        are the class's fields (a sequence has ``x0`` and an array of ``moves`` tables
+        with ``to``, ``start``, ``duration``, ``shape`` or, for ``shape = "scurve"``,
+        ``v_max``, ``a_max``, ``j_max``).
+    prefix:
+        Key prefix used in error messages.
+    base_dir:
+        Directory that a relative CSV ``path`` is relative to (e.g. the scenario file's
+        directory); default the current directory.
+
+    Returns
+    -------
+    Reference
+
+    Raises
+    ------
+    ConfigError
+        Unknown type or key (with the closest valid one), missing key, wrong type, NaN,
+        infinite or out-of-range value, overlapping moves, unreadable CSV file.
+    """
+    table = require_table(table, prefix)
+    kind = choose_type(table, prefix, tuple(_REFERENCE_TYPES))
+    if kind == "sequence":
+        return _sequence_from_config(table, prefix)
+    if kind == "csv" and base_dir is not None and isinstance(table.get("path"), str):
+        table = {**table, "path": os.path.join(os.fspath(base_dir), table["path"])}
+    ref: Reference = load_fields(_REFERENCE_TYPES[kind], table, prefix)
+    return ref
+
+
+def paper_reference() -> Sequence:
+    """The paper's reference (paper-notes §4).
+
+    Rest-to-rest quintic 0 → 0.05 m over 0.5 s from t = 0, hold, back to 0 over 0.5 s
+    starting at 1.5 s (the paper's runs last 2.5 s).
+    """
+    return Sequence(
+        x0=0.0,
+        moves=(
+            Move(to=0.05, start=0.0, duration=0.5, shape="quintic"),
+            Move(to=0.0, start=1.5, duration=0.5, shape="quintic"),
+        ),
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Feasibility against the input saturation
+# --------------------------------------------------------------------------------------
+
+#: Velocity step [m/s] of the central difference for the friction slope dF_f/dv: well
+#: below the Stribeck velocity (0.1 m/s; truncation error ∝ (δv/v_s)²) and well above
+#: rounding (∝ ε·F_s/δv ≈ 3e-8 N·s/m).
+_FRICTION_DV = 1e-6
+
+#: Window [s] used for a reference that never moves (Constant): its demand is constant.
+_REST_WINDOW = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Feasibility:
+    """Control voltage a reference needs, estimated with the reduced design model.
+
+    Attributes
+    ----------
+    u_peak:
+        Peak |u| over the window [V] (``inf`` if the load pressure would reach the supply
+        pressure, i.e. the force exceeds the stall force).
+    t_peak:
+        Time of the peak [s].
+    u_max:
+        Saturation limit of the valve input [V].
+    fits:
+        ``u_peak <= u_max``.
+    margin:
+        ``u_max / u_peak`` (> 1 means headroom; ``inf`` for a reference at rest at 0).
+    v_peak, a_peak, j_peak:
+        Peak |ẋ_d| [m/s], |ẍ_d| [m/s²], |x⃛_d| [m/s³].
+    t, u:
+        The evaluation grid [s] and the voltage along it [V] (for plotting).
+    """
+
+    u_peak: float
+    t_peak: float
+    u_max: float
+    fits: bool
+    margin: float
+    v_peak: float
+    a_peak: float
+    j_peak: float
+    t: FloatArray = dataclasses.field(repr=False, compare=False)
+    u: FloatArray = dataclasses.field(repr=False, compare=False)
+
+
+def _friction_slope(v: FloatArray, friction: Any) -> FloatArray:
+    """dF_f/dv of the steady-state friction [N·s/m], away from the jump at v = 0.
+
+    The Stribeck curve is odd in v, so its slope is even: it is evaluated on the positive
+    side at max(|v|, 2δv), which gives the one-sided limit at v = 0 instead of the
+    infinite slope of the sign jump (see :func:`check_feasibility`).
+    """
+    from ehservo.plant.friction import steady_state_friction
+
+    w = np.maximum(np.abs(v), 2.0 * _FRICTION_DV)
+    hi = np.asarray(steady_state_friction(w + _FRICTION_DV, friction), dtype=np.float64)
+    lo = np.asarray(steady_state_friction(w - _FRICTION_DV, friction), dtype=np.float64)
+    return (hi - lo) / (2.0 * _FRICTION_DV)
+
+
+def check_feasibility(
+    reference: Reference,
+    params: PlantParams | None = None,
+    t_end: float | None = None,
+    n: int = 2001,
+) -> Feasibility:
+    """Estimate the control voltage ``reference`` needs and compare it with u_max.
+
+    With the reduced design model (paper eq. 5, corrected in paper-notes §2),
+    x⃛ = −a1·x − a2·ẋ − a3·ẍ + b·u + d, the voltage that makes the plant follow the
+    reference exactly is
+
+        u = (x⃛_d + a1·x_d + a2·ẋ_d + a3·ẍ_d − d) / b(P_L, sgn x_v),
+
+    with the load pressure from the force balance P_L = (m·ẍ_d + k·x_d + F_f(ẋ_d))/A,
+    the steady-state (Stribeck + viscous) friction F_f, and
+    d = −(a3/m)·F_f − (dF_f/dt)/m. Since x_v = k_v·u and b > 0, sgn x_v = sgn(numerator).
+    dF_f/dt = (dF_f/dv)·ẍ_d is computed by the chain rule with a central difference in
+    velocity; the Dirac impulse of the sign jump of friction at a velocity reversal is
+    ignored (the plant absorbs it as a finite velocity change), so at rest F_f = 0 and
+    at a reversal u jumps between the two one-sided values. No external force is
+    included.
+
+    Parameters
+    ----------
+    reference:
+        The reference to check.
+    params:
+        Plant parameters; default ``PlantParams.default()`` (the paper's set).
+    t_end:
+        End of the window [0, t_end] [s]; default the reference's ``end_time`` (one
+        period for a :class:`Sine`; 1 s for a reference that never moves).
+    n:
+        Number of evaluation points (≥ 2).
+
+    Returns
+    -------
+    Feasibility
+    """
+    # Imported here, not at module level: the plant modules are heavier (numba) and the
+    # references must stay usable (and importable by them) without the plant stack.
+    from ehservo.params import PlantParams
+    from ehservo.plant.friction import steady_state_friction
+    from ehservo.plant.reduced import DesignModel
+
+    p = PlantParams.default() if params is None else params
+    if t_end is None:
+        end = float(getattr(reference, "end_time", math.nan))
+        if math.isinf(end) and isinstance(reference, Sine):
+            end = reference.period
+        if not math.isfinite(end):
+            raise ConfigError("t_end", "this reference has no end time; pass t_end [s] > 0")
+        t_end = end if end > 0.0 else _REST_WINDOW
+    if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end > 0.0):
+        raise ConfigError("t_end", f"must be a finite number in (0, inf) s, got {t_end!r}")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+        raise ConfigError("n", f"must be an integer in [2, inf), got {n!r}")
+
+    dm = DesignModel.from_params(p)
+    t = np.linspace(0.0, float(t_end), n)
+    x, v, a, j = reference.evaluate(t)
+    friction = np.asarray(steady_state_friction(v, p.friction), dtype=np.float64)
+    dfriction_dt = _friction_slope(v, p.friction) * a
+    p_load = (dm.m * a + dm.k * x + friction) / dm.A
+    d = np.asarray(dm.disturbance(friction, dfriction_dt), dtype=np.float64)
+    numerator = j + dm.a1 * x + dm.a2 * v + dm.a3 * a - d
+    with np.errstate(invalid="ignore", divide="ignore"):
+        b = np.asarray(dm.b(p_load, np.sign(numerator)), dtype=np.float64)
+        valid = np.isfinite(b) & (b > 0.0)
+        # |P_L| >= P_s: no valve opening can produce the flow, the reference is infeasible.
+        u = np.where(valid, numerator / np.where(valid, b, 1.0), np.inf)
+    k_peak = int(np.argmax(np.abs(u)))
+    u_peak = float(abs(u[k_peak]))
+    u_max = float(p.valve.u_max)
+    return Feasibility(
+        u_peak=u_peak,
+        t_peak=float(t[k_peak]),
+        u_max=u_max,
+        fits=bool(u_peak <= u_max),
+        margin=u_max / u_peak if u_peak > 0.0 else math.inf,
+        v_peak=float(np.max(np.abs(v))),
+        a_peak=float(np.max(np.abs(a))),
+        j_peak=float(np.max(np.abs(j))),
+        t=t,
+        u=u,
+    )
