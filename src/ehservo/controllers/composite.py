@@ -118,17 +118,21 @@ class ControllerSpec:
                 f"unknown controller {ctype!r}; must be one of " + ", ".join(repr(c) for c in CONTROLLER_TYPES)
                 + _suggest(str(ctype), CONTROLLER_TYPES),
             )
-        groups = (SamplingConfig, MeasurementConfig, *_LAWS[ctype])
+        # Keys of every law are accepted (and validated) whatever the type, so one scenario
+        # can hold the gains of SMC and fuzzy PI and `--set controller.type=smc` still loads;
+        # only the laws of the selected type are used.
+        all_laws = tuple(dict.fromkeys(g for laws in _LAWS.values() for g in laws))
+        groups = (SamplingConfig, MeasurementConfig, *all_laws)
         owner: dict[str, type] = {}
         for g in groups:
             for info in fields_of(g):
-                owner[info.key] = g
+                owner.setdefault(info.key, g)
         parts: dict[type, dict[str, Any]] = {g: {} for g in groups}
         for key, value in table.items():
             if key == "type":
                 continue
             if key not in owner:
-                raise _unknown_for_type(prefix, key, ctype, owner)
+                raise unknown_key_error(prefix, key, owner)
             parts[owner[key]][key] = value
         built = {g: from_mapping(g, parts[g], prefix) for g in groups}
         return cls(
@@ -197,17 +201,6 @@ def _suggest(name: str, options: tuple[str, ...]) -> str:
 
     m = difflib.get_close_matches(name, options, n=1, cutoff=0.4)
     return f" (did you mean {m[0]!r}?)" if m else ""
-
-
-def _unknown_for_type(prefix: str, key: str, ctype: str, owner: Mapping[str, type]) -> ConfigError:
-    for other, laws in _LAWS.items():
-        if other != ctype and any(key in {i.key for i in fields_of(g)} for g in laws):
-            return ConfigError(
-                f"{prefix}.{key}",
-                f"not a setting of controller type {ctype!r} (it belongs to {other!r}); valid keys: "
-                + ", ".join(sorted(owner)),
-            )
-    return unknown_key_error(prefix, key, owner)
 
 
 @jit
