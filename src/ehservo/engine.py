@@ -34,7 +34,7 @@ import numpy as np
 from ehservo import __version__
 from ehservo._jit import jit
 from ehservo.config import param, to_mapping, validate
-from ehservo.controllers.base import CTRL_SIGNALS, N_CTRL_SIGNALS, initial_controller_state
+from ehservo.controllers.base import CTRL_SIGNALS, N_CTRL_SIGNALS, Controller, initial_controller_state
 from ehservo.controllers.composite import ControllerSpec, controller_step
 from ehservo.controllers.open_loop import OpenLoopConfig
 from ehservo.disturbance import NoForce
@@ -455,7 +455,7 @@ def _describe(obj: Any) -> Any:
 
 def simulate_reference(
     plant: PlantParams | None = None,
-    controller: ControllerSpec | None = None,
+    controller: ControllerSpec | Controller | None = None,
     reference: Any = None,
     disturbance: Any = None,
     sim: SimConfig | None = None,
@@ -464,58 +464,77 @@ def simulate_reference(
     solver: str = "Radau",
     rtol: float = 1e-9,
     atol_scale: float = 1e-9,
-    hold_force: bool = True,
 ) -> Result:
-    """The same closed loop with scipy's ``solve_ivp`` between controller samples.
+    """The same closed loop, driven from Python, between controller samples.
 
-    Uses the same compiled ``rhs`` and ``controller_step`` as :func:`simulate`, restarting the
-    solver at every sample because u jumps there. Absolute tolerances are per state,
-    ``atol_scale`` times its typical magnitude. With ``hold_force`` the external force is
-    held at its value at each sample (as a step disturbance aligned to samples is in the
-    fixed-step engine); otherwise it is evaluated continuously. Logs once per sample.
-    This is the verification path, and the way a Python user would otherwise write it.
+    ``controller`` is a :class:`ControllerSpec` (run through :class:`CompiledController`, the
+    same compiled law as :func:`simulate`) or any object following the
+    :class:`~ehservo.controllers.base.Controller` protocol (a user's own controller).
+    ``solver`` is a ``scipy.integrate.solve_ivp`` method ("Radau", "LSODA", "BDF", "RK45",
+    ...), restarted at every sample because u jumps there, with per-state absolute
+    tolerances ``atol_scale`` × the state's typical magnitude; or ``"fixed"`` for the
+    engine's fixed-step integrator ``sim.method`` at step ``sim.h`` (the external force
+    then held per step exactly as in :func:`simulate`). With scipy solvers the force is
+    held at its value at each sample (exact for steps at sample instants). Logs once per
+    sample. This is the verification path, and how a Python user would otherwise write it.
     """
     from scipy.integrate import solve_ivp
 
+    from ehservo.controllers.compiled import CompiledController
     from ehservo.plant.servo import STATE_SCALES, rhs
 
     plant = plant or PlantParams.default()
-    controller = controller or ControllerSpec.from_config({"type": "smc+fuzzy"})
+    if controller is None:
+        controller = ControllerSpec.from_config({"type": "smc+fuzzy"})
     sim = sim or SimConfig()
-    run = prepare(plant, controller, reference, disturbance, sim, design=design)
-    disturbance = disturbance if disturbance is not None else NoForce()
-    Ts = controller.sampling.Ts
+    if isinstance(controller, ControllerSpec):
+        spec = controller
+        ctrl: Controller = CompiledController(spec, design or plant, n_samples=round(sim.t_end / spec.sampling.Ts) + 1)
+    else:
+        ctrl = controller
+        spec = ControllerSpec.from_config({"type": "open-loop", "Ts": ctrl.Ts, "signal": "step", "amp": 0.0})
+    run = prepare(plant, spec, reference, disturbance, sim, design=design)
+    ctrl.reset()
+    Ts = ctrl.Ts
     y = run.y0.copy()
-    cs = initial_controller_state()
-    co = np.zeros(N_CTRL_SIGNALS)
     rows = np.full((run.n_samples + 1, len(ALL_SIGNALS)), np.nan)
+    co = np.zeros(N_CTRL_SIGNALS)
+    names = [n for n, _ in CTRL_SIGNALS]
     atol = atol_scale * np.asarray(STATE_SCALES)
+    work = [np.empty(N_STATES) for _ in range(5)]
     status, message = Status.COMPLETED, "completed"
     p = run.p
     for k in range(run.n_samples + 1):
-        t_k = k * Ts
-        F_k = float(run.f_ext[k * run.n_sub])
+        i0 = k * run.n_sub
+        F_k = float(run.f_ext[i0])
         a, F_f = plant_outputs(y, F_k, p)
-        u = min(max(controller_step(k, run.cv, cs, y, a, run.ref[k], run.noise[k], run.u_open[k], run.fz,
-                                    run.pd, run.dmat, co), -p.u_max), p.u_max)
-        _log_row(rows[k], t_k, run.ref[k], y, a, F_f, F_k, u, co)
+        u = min(max(ctrl.step(k, y, a, run.ref[k]), -p.u_max), p.u_max)
+        for name, value in ctrl.signals().items():
+            if name in names:
+                co[names.index(name)] = value
+        _log_row(rows[k], k * Ts, run.ref[k], y, a, F_f, F_k, u, co)
         if k == run.n_samples:
             break
-        if hold_force:
+        if solver == "fixed":
+            for j in range(run.n_sub):
+                _rk_step(y, u, run.f_ext[i0 + j], run.h, p, run.method, *work)
+            ok = _bad_state(y, run.limits) < 0
+            why = "" if ok else divergence_message((k + 1) * Ts, y, max(_bad_state(y, run.limits), 0), run.limits)
+        else:
             def fun(t: float, yy: np.ndarray, u: float = u, F: float = F_k) -> np.ndarray:
                 return rhs(t, yy, u, F, p)  # type: ignore[no-any-return]
-        else:
-            def fun(t: float, yy: np.ndarray, u: float = u) -> np.ndarray:
-                return rhs(t, yy, u, float(disturbance.force(np.array([t]))[0]), p)  # type: ignore[no-any-return]
-        sol = solve_ivp(fun, (t_k, (k + 1) * Ts), y, method=solver, rtol=rtol, atol=atol)
-        if not sol.success or not np.all(np.isfinite(sol.y[:, -1])):
-            status = Status.DIVERGED
-            message = f"reference solver failed at t = {t_k:.6g} s: {sol.message}"
+
+            sol = solve_ivp(fun, (k * Ts, (k + 1) * Ts), y, method=solver, rtol=rtol, atol=atol)
+            ok = bool(sol.success) and bool(np.all(np.isfinite(sol.y[:, -1])))
+            why = f"reference solver failed at t = {k * Ts:.6g} s: {sol.message}"
+            if ok:
+                y = sol.y[:, -1].copy()
+        if not ok:
+            status, message = Status.DIVERGED, why
             rows = rows[: k + 1]
             break
-        y = sol.y[:, -1].copy()
     raw = RawRun(rows, status, message, y)
-    return build_result(raw, controller, {"solver": solver, "rtol": rtol, "atol_scale": atol_scale})
+    return build_result(raw, spec, {"solver": solver, "rtol": rtol, "atol_scale": atol_scale})
 
 
 __all__ = [

@@ -10,7 +10,7 @@ so the engine compiles once), the state lives in a float array laid out by the
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -71,3 +71,22 @@ N_CTRL_SIGNALS = len(CTRL_SIGNALS)
 def initial_controller_state() -> np.ndarray:
     """Controller state at reset: previous output, u_fb, PID integral and filter all zero."""
     return np.zeros(N_CTRL_STATE)
+
+
+class Controller(Protocol):
+    """What the engine needs from a controller (the Python-level protocol).
+
+    The engine calls :meth:`step` once per sample k (t_k = k·Ts) with the true plant state
+    ``y`` (layout of :mod:`ehservo.plant.servo`), its acceleration ``a`` [m/s²] and the
+    reference row (x_d, ẋ_d, ẍ_d, x⃛_d), and holds the returned voltage [V] until the next
+    sample. All state must be explicit and restored by :meth:`reset`.
+    """
+
+    @property
+    def Ts(self) -> float: ...
+
+    def reset(self) -> None: ...
+
+    def step(self, k: int, y: np.ndarray, a: float, ref: np.ndarray) -> float: ...
+
+    def signals(self) -> dict[str, float]: ...

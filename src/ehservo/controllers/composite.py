@@ -67,6 +67,10 @@ from ehservo.controllers.smc import SWITCHING, SMCConfig, smc_law
 from ehservo.errors import ConfigError
 from ehservo.params import PlantParams, PlantVector
 
+# above this the differentiator reacts to each held step of its input: its acceleration
+# estimate is then dominated by the staircase (measured: 6x too large at omega_f*Ts = 1)
+MAX_DIFFERENTIATOR_OMEGA_TS = 0.5
+
 CONTROLLER_TYPES = ("smc", "smc+fuzzy", "fuzzy-pi", "pid", "open-loop")
 
 # which law configurations each type takes
@@ -135,6 +139,13 @@ class ControllerSpec:
                 raise unknown_key_error(prefix, key, owner)
             parts[owner[key]][key] = value
         built = {g: from_mapping(g, parts[g], prefix) for g in groups}
+        meas, Ts = built[MeasurementConfig], built[SamplingConfig].Ts
+        if meas.acceleration == "differentiator" and meas.omega_f * Ts > MAX_DIFFERENTIATOR_OMEGA_TS:
+            raise ConfigError(
+                f"{prefix}.omega_f",
+                f"must be <= {MAX_DIFFERENTIATOR_OMEGA_TS / Ts:g} rad/s at Ts = {Ts:g} s "
+                f"(omega_f*Ts <= {MAX_DIFFERENTIATOR_OMEGA_TS}), got {meas.omega_f:g}",
+            )
         return cls(
             type=ctype,
             sampling=built[SamplingConfig],

@@ -35,8 +35,9 @@ class MeasurementConfig:
         "or a filtered differentiator of measured position (which then also gives the velocity)",
     )
     omega_f: float = param(
-        2000.0, unit="rad/s", lo=0.0, lo_open=True, source="ehservo",
-        doc="bandwidth of the differentiator (triple real pole)",
+        300.0, unit="rad/s", lo=0.0, lo_open=True, source="ehservo",
+        doc="bandwidth of the differentiator (triple real pole); omega_f*Ts <= 0.5, or the held "
+        "staircase input shows through in the acceleration",
     )
 
     def __post_init__(self) -> None:
