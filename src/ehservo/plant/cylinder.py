@@ -6,7 +6,7 @@ States: piston position ``x`` [m] (0 = mid-stroke), velocity ``v`` [m/s], load p
 
 from __future__ import annotations
 
-from ehservo._jit import jit
+from ehservo._jit import jit_inline as jit
 from ehservo.params import PlantVector
 
 

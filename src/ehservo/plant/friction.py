@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ehservo._jit import jit
+from ehservo._jit import jit_inline as jit
 from ehservo.params import FRICTION_MODELS, FrictionParams, PlantVector
 
 LUGRE = FRICTION_MODELS.index("lugre")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from ehservo._jit import jit
+from ehservo._jit import jit_inline as jit
 from ehservo.params import PlantVector
 
 
