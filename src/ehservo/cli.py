@@ -100,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _register_extra(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def _register_extra(sub: argparse._SubParsersAction) -> None:
     """Commands defined in other modules (paper reproduction, batch runs)."""
     for module_name in ("ehservo.paper", "ehservo.batch"):
         try:

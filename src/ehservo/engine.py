@@ -78,7 +78,8 @@ class SimConfig:
 
     t_end: float = param(2.5, unit="s", lo=0.0, lo_open=True, hi=3600.0, source="paper-notes §4", doc="duration")
     h: float = param(
-        1e-5, unit="s", lo=1e-8, hi=1e-2, source="paper-notes §4", doc="integration step (controller.Ts must be a multiple)"
+        1e-5, unit="s", lo=1e-8, hi=1e-2, source="paper-notes §4",
+        doc="integration step (controller.Ts must be a multiple)",
     )
     method: str = param("rk4", choices=METHODS, source="ehservo", doc="fixed-step integrator")
     log_every: int = param(
@@ -210,8 +211,9 @@ def _log_row(row, t, ref, y, a, F_f, F_ext, u, co):  # type: ignore[no-untyped-d
 
 
 @jit
-def _run_kernel(y0, p, pd, cv, cs, ref, f_ext, u_open, noise, fz, dmat, h, n_sub, n_samples,
-                log_every, method, limits, log):  # type: ignore[no-untyped-def]
+def _run_kernel(  # type: ignore[no-untyped-def]
+    y0, p, pd, cv, cs, ref, f_ext, u_open, noise, fz, dmat, h, n_sub, n_samples, log_every, method, limits, log
+):
     """The compiled hot loop. Returns (rows logged, failed step or −1, index of bad state, final y).
 
     ``ref`` has shape (n_samples + 1, 4); ``f_ext`` length n_samples·n_sub + 1; ``log`` is
@@ -522,7 +524,7 @@ def simulate_reference(
             why = "" if ok else divergence_message((k + 1) * Ts, y, max(_bad_state(y, run.limits), 0), run.limits)
         else:
             def fun(t: float, yy: np.ndarray, u: float = u, F: float = F_k) -> np.ndarray:
-                return rhs(t, yy, u, F, p)  # type: ignore[no-any-return]
+                return rhs(t, yy, u, F, p)
 
             sol = solve_ivp(fun, (k * Ts, (k + 1) * Ts), y, method=solver, rtol=rtol, atol=atol)
             ok = bool(sol.success) and bool(np.all(np.isfinite(sol.y[:, -1])))

@@ -51,7 +51,8 @@ class ValveParams:
         5e-5, unit="m/V", lo=0.0, lo_open=True, source=NOTES + " (D633-class valve)", doc="valve gain x_v/u"
     )
     omega_v: float = param(
-        2.0 * math.pi * 250.0, unit="rad/s", lo=0.0, lo_open=True, source=NOTES + " (2*pi*250)", doc="valve natural frequency"
+        2.0 * math.pi * 250.0, unit="rad/s", lo=0.0, lo_open=True, source=NOTES + " (2*pi*250)",
+        doc="valve natural frequency",
     )
     xi_v: float = param(0.7, unit="-", lo=0.0, lo_open=True, source=NOTES, doc="valve damping ratio")
     C_d: float = param(0.6, unit="-", lo=0.0, hi=1.0, lo_open=True, source=TABLE1, doc="discharge coefficient")

@@ -163,12 +163,12 @@ def write_files_atomically(out_dir: Path, files: Mapping[str, str | bytes]) -> N
     temps: list[tuple[str, Path]] = []
     try:
         for name, content in files.items():
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out_dir)
+            fd, tmp_name = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out_dir)
             with os.fdopen(fd, "wb") as fh:
                 fh.write(content.encode("utf-8") if isinstance(content, str) else content)
                 fh.flush()
                 os.fsync(fh.fileno())
-            temps.append((name, Path(tmp)))
+            temps.append((name, Path(tmp_name)))
         for name, tmp in temps:
             os.replace(tmp, out_dir / name)
     finally:

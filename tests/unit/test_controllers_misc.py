@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from ehservo.controllers import (
-    CONTROLLER_TYPES, CompiledController, ConformanceError, ControllerSpec, assert_conforms, check_builtin,
+    CONTROLLER_TYPES,
+    CompiledController,
+    ConformanceError,
+    ControllerSpec,
+    assert_conforms,
+    check_builtin,
 )
 from ehservo.controllers.fuzzy_pi import fuzzy_pi_update
 from ehservo.controllers.measurement import MeasurementConfig, quantise
@@ -147,7 +152,7 @@ def test_conformance_catches_hidden_state() -> None:
         def signals(self) -> dict[str, float]:
             return {}
 
-    with pytest.raises(ConformanceError, match="deterministic.*reset"):
+    with pytest.raises(ConformanceError, match=r"deterministic.*reset"):
         assert_conforms(Leaky())
 
 

@@ -21,6 +21,7 @@ until t_{k+1}. There is no computation delay.
 
 from __future__ import annotations
 
+import builtins
 import dataclasses
 from collections.abc import Mapping
 from typing import Any
@@ -65,6 +66,7 @@ from ehservo.controllers.open_loop import OpenLoopConfig
 from ehservo.controllers.pid import PIDConfig, pid_update, velocity_feedforward_gain
 from ehservo.controllers.smc import SWITCHING, SMCConfig, smc_law
 from ehservo.errors import ConfigError
+from ehservo.fuzzy import CompiledMamdani
 from ehservo.params import PlantParams, PlantVector
 
 # above this the differentiator reacts to each held step of its input: its acceleration
@@ -138,7 +140,7 @@ class ControllerSpec:
             if key not in owner:
                 raise unknown_key_error(prefix, key, owner)
             parts[owner[key]][key] = value
-        built = {g: from_mapping(g, parts[g], prefix) for g in groups}
+        built: dict[type, Any] = {g: from_mapping(g, parts[g], prefix) for g in groups}
         meas, Ts = built[MeasurementConfig], built[SamplingConfig].Ts
         if meas.acceleration == "differentiator" and meas.omega_f * Ts > MAX_DIFFERENTIATOR_OMEGA_TS:
             raise ConfigError(
@@ -153,7 +155,7 @@ class ControllerSpec:
             laws=tuple(built[g] for g in _LAWS[ctype]),
         )
 
-    def law(self, kind: type) -> Any:
+    def law(self, kind: builtins.type) -> Any:
         for law in self.laws:
             if isinstance(law, kind):
                 return law
@@ -224,7 +226,7 @@ def controller_step(
     ref: np.ndarray,
     noise: float,
     u_open: float,
-    fz,  # type: ignore[no-untyped-def]
+    fz: CompiledMamdani,
     pd: PlantVector,
     dmat: np.ndarray,
     co: np.ndarray,

@@ -14,7 +14,7 @@ import dataclasses
 
 from ehservo._jit import jit
 from ehservo.config import param, validate
-from ehservo.fuzzy import infer2
+from ehservo.fuzzy import CompiledMamdani, infer2
 
 PAPER = "paper section 6"
 
@@ -38,8 +38,9 @@ class FuzzyPIConfig:
 
 
 @jit
-def fuzzy_pi_update(u_fb: float, e1: float, e2: float, N_e1: float, N_e2: float, N_du: float,
-                    u_fb_max: float, fz) -> float:  # type: ignore[no-untyped-def]
+def fuzzy_pi_update(
+    u_fb: float, e1: float, e2: float, N_e1: float, N_e2: float, N_du: float, u_fb_max: float, fz: CompiledMamdani
+) -> float:
     """The next u_fb [V] from the previous one and the errors e1 [m], e2 [m/s]."""
     E = min(max(N_e1 * e1, -1.0), 1.0)
     CE = min(max(N_e2 * e2, -1.0), 1.0)

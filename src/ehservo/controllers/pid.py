@@ -33,7 +33,9 @@ class PIDConfig:
     Ki: float = param(5000.0, unit="V/(m*s)", lo=0.0, source="ehservo tuning", doc="integral gain")
     Kd: float = param(0.0, unit="V*s/m", lo=0.0, source="ehservo tuning", doc="derivative gain")
     Tf: float = param(1e-3, unit="s", lo=0.0, lo_open=True, source="ehservo", doc="derivative filter time constant")
-    velocity_ff: bool = param(True, source="ehservo", doc="add the no-load velocity feed-forward A/(k_v·C_d·w·√(P_s/ρ))·ẋ_d")
+    velocity_ff: bool = param(
+        True, source="ehservo", doc="add the no-load velocity feed-forward A/(k_v·C_d·w·√(P_s/ρ))·ẋ_d"
+    )
 
     def __post_init__(self) -> None:
         validate(self, "controller")
