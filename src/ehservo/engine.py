@@ -229,23 +229,27 @@ def _run_kernel(  # type: ignore[no-untyped-def]
     co = np.zeros(log.shape[1] - 14)
     u_max = p.u_max
     n_log = 0
+    to_log = 0  # integration steps until the next logged row (a countdown: no modulo per step)
     for k in range(n_samples + 1):
         i0 = k * n_sub
         a, F_f = plant_outputs(y, f_ext[i0], p)
         u_cmd = controller_step(k, cv, cs, y, a, ref[k], noise[k], u_open[k], fz, pd, dmat, co)
         u = min(max(u_cmd, -u_max), u_max)
         if k == n_samples:
-            if i0 % log_every == 0 and n_log < log.shape[0]:
+            if to_log == 0 and n_log < log.shape[0]:
                 _log_row(log[n_log], i0 * h, ref[k], y, a, F_f, f_ext[i0], u, co)
                 n_log += 1
             break
         for j in range(n_sub):
             i = i0 + j
-            if i % log_every == 0 and n_log < log.shape[0]:
-                if j > 0:
-                    a, F_f = plant_outputs(y, f_ext[i], p)
-                _log_row(log[n_log], i * h, ref[k], y, a, F_f, f_ext[i], u, co)
-                n_log += 1
+            if to_log == 0:
+                if n_log < log.shape[0]:
+                    if j > 0:
+                        a, F_f = plant_outputs(y, f_ext[i], p)
+                    _log_row(log[n_log], i * h, ref[k], y, a, F_f, f_ext[i], u, co)
+                    n_log += 1
+                to_log = log_every
+            to_log -= 1
             _rk_step(y, u, f_ext[i], h, p, method, k1, k2, k3, k4, tmp)
             bad = _bad_state(y, limits)
             if bad >= 0:

@@ -25,7 +25,8 @@ def stribeck_curve(v, F_c, F_s, v_s):  # type: ignore[no-untyped-def]
 
     Works on floats and on numpy arrays.
     """
-    return F_c + (F_s - F_c) * np.exp(-((v / v_s) ** 2))
+    r = v / v_s
+    return F_c + (F_s - F_c) * np.exp(-(r * r))
 
 
 @jit
