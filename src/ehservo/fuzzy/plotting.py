@@ -114,7 +114,8 @@ def plot_surface(system: MamdaniSystem, n: int = 41, *, kind: str = "surface") -
         ax = fig.add_subplot(projection="3d")
         surf = ax.plot_surface(a, b, z, cmap="viridis", edgecolor="k", linewidth=0.15, antialiased=True)
         ax.set_zlabel(system.output.name)
-        ax.view_init(elev=28, azim=-135)
+        # look from the (+E, +CE) corner: the raised (−1, −1) corner then stands at the back
+        ax.view_init(elev=22, azim=35)
         fig.colorbar(surf, ax=ax, shrink=0.6, label=system.output.name)
     else:
         ax = fig.add_subplot()
