@@ -14,7 +14,7 @@ Timing (all times from integer ticks, never accumulated ``t += h``):
   sample, at the sample instant, before the step is taken).
 
 The hot loop (``_run_kernel``) is compiled with numba and calls the very same equation
-functions (``plant.servo.rhs_into``, ``controllers.composite.controller_step``) that
+functions (``plant.servo.derivatives``, ``controllers.composite.controller_step``) that
 Python code calls; ``simulate_reference`` runs the same controller with scipy's stiff
 solvers between samples, for verification and as the baseline a Python user would write.
 
@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from ehservo import __version__
-from ehservo._jit import jit
+from ehservo._jit import jit, jit_inline
 from ehservo.config import param, to_mapping, validate
 from ehservo.controllers.base import CTRL_SIGNALS, N_CTRL_SIGNALS, Controller, initial_controller_state
 from ehservo.controllers.composite import ControllerSpec, controller_step
@@ -41,7 +41,15 @@ from ehservo.disturbance import NoForce
 from ehservo.errors import ConfigError
 from ehservo.fuzzy import paper_fuzzy_pi
 from ehservo.params import PlantParams, PlantVector
-from ehservo.plant.servo import N_STATES, STATE_NAMES, STATE_UNITS, initial_state, plant_outputs, rhs_into
+from ehservo.plant.servo import (
+    N_STATES,
+    STATE_NAMES,
+    STATE_UNITS,
+    as_tuple,
+    derivatives,
+    initial_state,
+    plant_outputs,
+)
 from ehservo.result import Result, Status
 from ehservo.trajectory import Constant
 
@@ -152,39 +160,39 @@ def check_step(p: PlantVector, h: float, method: str) -> None:
             )
 
 
-@jit
-def _rk_step(y, u, F, h, p, method, k1, k2, k3, k4, tmp):  # type: ignore[no-untyped-def]
-    """Advance y by one step h in place (0 = RK4, 1 = Heun, 2 = explicit Euler)."""
-    n = y.shape[0]
-    rhs_into(y, u, F, p, k1)
+@jit_inline
+def _axpy(y, c, k):  # type: ignore[no-untyped-def]
+    """y + c·k for 6-tuples (the state layout of plant.servo)."""
+    return (y[0] + c * k[0], y[1] + c * k[1], y[2] + c * k[2], y[3] + c * k[3], y[4] + c * k[4], y[5] + c * k[5])
+
+
+@jit_inline
+def _rk_step(y, u, F, h, p, method):  # type: ignore[no-untyped-def]
+    """One step h from the state tuple y (0 = RK4, 1 = Heun, 2 = explicit Euler); returns the new tuple."""
+    k1 = derivatives(y, u, F, p)
     if method == 2:
-        for j in range(n):
-            y[j] += h * k1[j]
-        return
+        return _axpy(y, h, k1)
     if method == 1:
-        for j in range(n):
-            tmp[j] = y[j] + h * k1[j]
-        rhs_into(tmp, u, F, p, k2)
-        for j in range(n):
-            y[j] += 0.5 * h * (k1[j] + k2[j])
-        return
-    for j in range(n):
-        tmp[j] = y[j] + 0.5 * h * k1[j]
-    rhs_into(tmp, u, F, p, k2)
-    for j in range(n):
-        tmp[j] = y[j] + 0.5 * h * k2[j]
-    rhs_into(tmp, u, F, p, k3)
-    for j in range(n):
-        tmp[j] = y[j] + h * k3[j]
-    rhs_into(tmp, u, F, p, k4)
-    for j in range(n):
-        y[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        k2 = derivatives(_axpy(y, h, k1), u, F, p)
+        return _axpy(_axpy(y, 0.5 * h, k1), 0.5 * h, k2)
+    k2 = derivatives(_axpy(y, 0.5 * h, k1), u, F, p)
+    k3 = derivatives(_axpy(y, 0.5 * h, k2), u, F, p)
+    k4 = derivatives(_axpy(y, h, k3), u, F, p)
+    s = (
+        k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0],
+        k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1],
+        k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2],
+        k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3],
+        k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4],
+        k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5],
+    )
+    return _axpy(y, h / 6.0, s)
 
 
-@jit
+@jit_inline
 def _bad_state(y, limits):  # type: ignore[no-untyped-def]
-    """Index of the first non-finite or out-of-range state, or −1."""
-    for j in range(y.shape[0]):
+    """Index of the first non-finite or out-of-range state (tuple or array y), or −1."""
+    for j in range(len(limits)):
         if not (abs(y[j]) <= limits[j]):  # also catches NaN
             return j
     return -1
@@ -219,25 +227,22 @@ def _run_kernel(  # type: ignore[no-untyped-def]
     ``ref`` has shape (n_samples + 1, 4); ``f_ext`` length n_samples·n_sub + 1; ``log`` is
     preallocated (rows, len(ALL_SIGNALS)).
     """
-    y = y0.copy()
-    n = y.shape[0]
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    tmp = np.empty(n)
+    ya = y0.copy()  # the state as an array, for the controller and the logs (updated per sample)
+    y = as_tuple(ya)
     co = np.zeros(log.shape[1] - 14)
     u_max = p.u_max
     n_log = 0
     to_log = 0  # integration steps until the next logged row (a countdown: no modulo per step)
     for k in range(n_samples + 1):
         i0 = k * n_sub
-        a, F_f = plant_outputs(y, f_ext[i0], p)
-        u_cmd = controller_step(k, cv, cs, y, a, ref[k], noise[k], u_open[k], fz, pd, dmat, co)
+        for j in range(N_STATES):
+            ya[j] = y[j]
+        a, F_f = plant_outputs(ya, f_ext[i0], p)
+        u_cmd = controller_step(k, cv, cs, ya, a, ref[k], noise[k], u_open[k], fz, pd, dmat, co)
         u = min(max(u_cmd, -u_max), u_max)
         if k == n_samples:
             if to_log == 0 and n_log < log.shape[0]:
-                _log_row(log[n_log], i0 * h, ref[k], y, a, F_f, f_ext[i0], u, co)
+                _log_row(log[n_log], i0 * h, ref[k], ya, a, F_f, f_ext[i0], u, co)
                 n_log += 1
             break
         for j in range(n_sub):
@@ -245,16 +250,22 @@ def _run_kernel(  # type: ignore[no-untyped-def]
             if to_log == 0:
                 if n_log < log.shape[0]:
                     if j > 0:
-                        a, F_f = plant_outputs(y, f_ext[i], p)
-                    _log_row(log[n_log], i * h, ref[k], y, a, F_f, f_ext[i], u, co)
+                        for q in range(N_STATES):
+                            ya[q] = y[q]
+                        a, F_f = plant_outputs(ya, f_ext[i], p)
+                    _log_row(log[n_log], i * h, ref[k], ya, a, F_f, f_ext[i], u, co)
                     n_log += 1
                 to_log = log_every
             to_log -= 1
-            _rk_step(y, u, f_ext[i], h, p, method, k1, k2, k3, k4, tmp)
+            y = _rk_step(y, u, f_ext[i], h, p, method)
             bad = _bad_state(y, limits)
             if bad >= 0:
-                return n_log, i + 1, bad, y
-    return n_log, -1, -1, y
+                for q in range(N_STATES):
+                    ya[q] = y[q]
+                return n_log, i + 1, bad, ya
+    for q in range(N_STATES):
+        ya[q] = y[q]
+    return n_log, -1, -1, ya
 
 
 def state_limits(p: PlantVector) -> np.ndarray:
@@ -507,7 +518,6 @@ def simulate_reference(
     co = np.zeros(N_CTRL_SIGNALS)
     names = [n for n, _ in CTRL_SIGNALS]
     atol = atol_scale * np.asarray(STATE_SCALES)
-    work = [np.empty(N_STATES) for _ in range(5)]
     status, message = Status.COMPLETED, "completed"
     p = run.p
     for k in range(run.n_samples + 1):
@@ -522,8 +532,10 @@ def simulate_reference(
         if k == run.n_samples:
             break
         if solver == "fixed":
+            yt = tuple(y)
             for j in range(run.n_sub):
-                _rk_step(y, u, run.f_ext[i0 + j], run.h, p, run.method, *work)
+                yt = _rk_step(yt, u, run.f_ext[i0 + j], run.h, p, run.method)
+            y = np.array(yt)
             ok = _bad_state(y, run.limits) < 0
             why = "" if ok else divergence_message((k + 1) * Ts, y, max(_bad_state(y, run.limits), 0), run.limits)
         else:

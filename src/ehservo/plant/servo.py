@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ehservo._jit import jit
+from ehservo._jit import jit, jit_inline
 from ehservo.params import PlantVector
 from ehservo.plant.cylinder import acceleration, pressure_rate
 from ehservo.plant.friction import friction
@@ -43,23 +43,39 @@ def initial_state(x0: float = 0.0) -> np.ndarray:
     return y
 
 
-@jit
-def rhs_into(y: np.ndarray, u: float, F_ext: float, p: PlantVector, dy: np.ndarray) -> None:
-    """Write dy/dt of the full plant into ``dy`` (no allocation; the engine's hot path).
+@jit_inline
+def derivatives(y: tuple, u: float, F_ext: float, p: PlantVector) -> tuple:
+    """dy/dt of the full plant for the state as a 6-tuple (the engine's hot path).
 
-    ``u`` [V] is the valve voltage (saturated inside), ``F_ext`` [N] the external load force.
+    ``u`` [V] is the valve voltage (saturated inside), ``F_ext`` [N] the external load
+    force. Tuples stay in registers in compiled code; arrays would cost loads, stores and
+    reference counting at every stage of the integrator.
     """
-    x = y[IX]
-    v = y[IV]
-    P_L = y[IP]
-    F_f, dz = friction(v, y[IZ], p)
-    dxv, dvv = spool_derivatives(y[IXV], y[IVV], u, p)
-    dy[IX] = v
-    dy[IV] = acceleration(x, v, P_L, F_f, F_ext, p)
-    dy[IP] = pressure_rate(load_flow(y[IXV], P_L, p), v, P_L, p)
-    dy[IZ] = dz
-    dy[IXV] = dxv
-    dy[IVV] = dvv
+    x, v, P_L, z, x_v, v_v = y
+    F_f, dz = friction(v, z, p)
+    dxv, dvv = spool_derivatives(x_v, v_v, u, p)
+    return (
+        v,
+        acceleration(x, v, P_L, F_f, F_ext, p),
+        pressure_rate(load_flow(x_v, P_L, p), v, P_L, p),
+        dz,
+        dxv,
+        dvv,
+    )
+
+
+@jit_inline
+def as_tuple(y: np.ndarray) -> tuple:
+    """The state array as the 6-tuple :func:`derivatives` takes."""
+    return (y[0], y[1], y[2], y[3], y[4], y[5])
+
+
+@jit_inline
+def rhs_into(y: np.ndarray, u: float, F_ext: float, p: PlantVector, dy: np.ndarray) -> None:
+    """Write dy/dt of the full plant into ``dy`` (array form of :func:`derivatives`)."""
+    d = derivatives(as_tuple(y), u, F_ext, p)
+    for j in range(N_STATES):
+        dy[j] = d[j]
 
 
 @jit
