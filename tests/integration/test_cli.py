@@ -173,3 +173,19 @@ def test_diverged_run_exits_1_and_says_when(tmp_path: Path, capsys, monkeypatch)
     assert code == 1 and "diverged at t = " in err
     run = json.loads((tmp_path / "run.json").read_text())
     assert run["status"] == "diverged"
+
+
+def test_scenario_file_with_relative_data_files(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    d = tmp_path / "rig"
+    d.mkdir()
+    (d / "u.csv").write_text("t,u\n0.0,0.0\n0.01,0.5\n")
+    (d / "load.csv").write_text("t,F\n0.0,0.0\n0.02,100.0\n")
+    (d / "exp.toml").write_text(
+        '[sim]\nt_end = 0.03\nh = 1e-4\n'
+        '[controller]\ntype = "open-loop"\nsignal = "csv"\nfile = "u.csv"\n'
+        '[disturbance]\ntype = "csv"\npath = "load.csv"\n'
+    )
+    code, _, err = _run(capsys, "run", str(d / "exp.toml"), "--out", str(tmp_path / "o"))
+    assert code == 0, err
+    data = np.genfromtxt(tmp_path / "o" / "signals.csv", delimiter=",", names=True)
+    assert data["u_V"][11] == 0.5 and data["F_ext_N"][-1] == pytest.approx(100.0)

@@ -142,17 +142,27 @@ def scenario_from_table(table: Mapping[str, Any], source: str = "<table>") -> Sc
         if key not in ("name", "description"):
             raise unknown_key_error("scenario", key, ("name", "description"))
     sim = from_mapping(SimConfig, table.get("sim", {}), "sim")
+    # data files named in a scenario file are relative to that file
+    base_dir = Path(source).parent if not source.startswith(("builtin:", "<")) else None
 
     plant_table = dict(table.get("plant", {}))
     base = PlantParams.default()
     if "file" in plant_table:
-        base = PlantParams.from_toml(str(plant_table.pop("file")))
+        pfile = Path(str(plant_table.pop("file")))
+        if base_dir is not None and not pfile.is_absolute():
+            pfile = base_dir / pfile
+        base = PlantParams.from_toml(pfile)
     plant = base.with_overrides(plant_table)
     design = plant.with_overrides(dict(table.get("design", {})))
 
-    controller = ControllerSpec.from_config(table.get("controller", {"type": "smc+fuzzy"}))
-    reference = reference_from_config(table.get("reference", {"type": "constant", "x0": sim.x0}))
-    disturbance = disturbance_from_config(table.get("disturbance", {"type": "none"}))
+    ctrl_table = dict(table.get("controller", {"type": "smc+fuzzy"}))
+    if base_dir is not None and isinstance(ctrl_table.get("file"), str) and ctrl_table["file"]:
+        ctrl_table["file"] = str(base_dir / ctrl_table["file"])
+    controller = ControllerSpec.from_config(ctrl_table)
+    reference = reference_from_config(
+        table.get("reference", {"type": "constant", "x0": sim.x0}), base_dir=base_dir
+    )
+    disturbance = disturbance_from_config(table.get("disturbance", {"type": "none"}), base_dir=base_dir)
     return Scenario(
         name=str(meta.get("name", Path(source).stem)),
         description=str(meta.get("description", "")),
