@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 _DISABLED = os.environ.get("EHSERVO_DISABLE_JIT", "") not in ("", "0")
-_INLINE = os.environ.get("EHSERVO_INLINE", "always")
+_INLINE = "never" if os.environ.get("EHSERVO_INLINE") == "never" else "always"
 
 if not _DISABLED:
     import numba
@@ -28,7 +28,7 @@ if not _DISABLED:
         fast-math is off on purpose: the reference-solver tests compare to 1e-8 m and
         NaN checks in the divergence detector must not be optimised away.
         """
-        return numba.njit(cache=True, nogil=True)(func)  # type: ignore[no-any-return]
+        return cast(F, numba.njit(cache=True, nogil=True)(func))
 
     def jit_inline(func: F) -> F:
         """:func:`jit` for small leaf equations, inlined into their callers at compile time.
@@ -36,7 +36,7 @@ if not _DISABLED:
         The equations take the whole parameter NamedTuple by value; inlining removes a
         copy of it per call in the hot loop.
         """
-        return numba.njit(cache=True, nogil=True, inline=_INLINE)(func)  # type: ignore[no-any-return]
+        return cast(F, numba.njit(cache=True, nogil=True, inline=_INLINE)(func))  # type: ignore[call-overload]
 
 else:  # pragma: no cover - debugging aid
 

@@ -140,23 +140,43 @@ def fastest_modes(p: PlantVector) -> dict[str, np.ndarray]:
     return modes
 
 
+def _stable(lam: np.ndarray, h: float, method: str) -> bool:
+    return bool(np.all(np.abs(_stability_function(h * lam.astype(complex), method)) <= 1.0 + 1e-12))
+
+
+def max_stable_step(p: PlantVector, method: str) -> tuple[float, str]:
+    """The largest stable step [s] of ``method`` on the plant's estimated modes, and the limiting mode.
+
+    Found by bisection on the method's stability function |R(h·λ)| <= 1 for every mode of
+    :func:`fastest_modes` (each mode's stable set of h is an interval from 0 for these
+    explicit methods on decaying or lightly damped modes).
+    """
+    best, limiting = math.inf, ""
+    for name, lam in fastest_modes(p).items():
+        hi = 1.0
+        if _stable(lam, hi, method):
+            continue
+        lo = 0.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if _stable(lam, mid, method):
+                lo = mid
+            else:
+                hi = mid
+        if lo < best:
+            best, limiting = lo, name
+    return best, limiting
+
+
 def check_step(p: PlantVector, h: float, method: str) -> None:
     """Raise :class:`ConfigError` if the integrator is unstable at step h on a plant mode."""
     for name, lam in fastest_modes(p).items():
-        amp = np.abs(_stability_function(h * lam.astype(complex), method))
-        if np.any(amp > 1.0 + 1e-12):
-            # largest stable step for this mode, by bisection on the amplification
-            lo, hi = 0.0, h
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                if np.all(np.abs(_stability_function(mid * lam.astype(complex), method)) <= 1.0):
-                    lo = mid
-                else:
-                    hi = mid
+        if not _stable(lam, h, method):
+            h_max, _ = max_stable_step(p, method)
             raise ConfigError(
                 "sim.h",
                 f"step {h:g} s is too large for {method}: the {name} mode (|λ| = {np.max(np.abs(lam)):.4g} 1/s) "
-                f"is unstable; use sim.h <= {lo:.3g} s",
+                f"is unstable; use sim.h <= {h_max:.3g} s",
             )
 
 
@@ -561,6 +581,7 @@ __all__ = [
     "N_STATES",
     "SimConfig",
     "check_step",
+    "max_stable_step",
     "prepare",
     "run_prepared",
     "simulate",

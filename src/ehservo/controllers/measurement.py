@@ -56,6 +56,8 @@ class MeasurementConfig:
         gain) gives position, velocity and acceleration estimates. Returned flat as
         [Ad (3×3, row-major), Bd (3)] for the compiled loop.
         """
+        if self.acceleration != "differentiator":
+            return np.zeros(12)  # unused; skips an expm per run (batch runs prepare thousands)
         w = self.omega_f
         Ac = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-(w**3), -3 * w**2, -3 * w]])
         Bc = np.array([[0.0], [0.0], [w**3]])

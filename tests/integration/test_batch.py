@@ -1,0 +1,449 @@
+"""Batch runs, Monte Carlo and sweeps: numbers, determinism, replay, error rows, resume."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ehservo.batch import (
+    OUTPUT_COLUMNS,
+    BaseSpec,
+    BatchTable,
+    RunOptions,
+    check_keys,
+    replay_variant,
+    run_batch,
+    run_variant,
+    variant_metrics,
+    variant_scenario,
+)
+from ehservo.cli import main
+from ehservo.errors import ConfigError
+from ehservo.montecarlo import (
+    COEFFICIENTS,
+    Choice,
+    CoefficientFactors,
+    LogNormal,
+    MonteCarloConfig,
+    Normal,
+    Uniform,
+    parse_distribution,
+    parse_vary,
+    realise_coefficients,
+    replay,
+    run_montecarlo,
+    summarise,
+    wilson_interval,
+)
+from ehservo.params import PlantParams
+from ehservo.plant.reduced import control_gain, design_coefficients
+from ehservo.scenarios import scenario_from_table
+from ehservo.sweep import GridAxis, parse_grid, run_sweep
+
+# A short version of the paper's disturbance scenario keeps every run ~5 ms: the step
+# load at 0.7 s and a rest window after it are still inside 1.2 s.
+SHORT = ("sim.t_end=1.2",)
+METRICS = [c.name for c in OUTPUT_COLUMNS if c.name not in ("status", "message")]
+
+
+@pytest.fixture(scope="module")
+def base() -> BaseSpec:
+    return BaseSpec.load("paper-disturbance", SHORT)
+
+
+@pytest.fixture(scope="module")
+def mc_config() -> MonteCarloConfig:
+    return MonteCarloConfig("paper-disturbance", n=12, seed=20240607, sets=SHORT)
+
+
+@pytest.fixture(scope="module")
+def mc_table(mc_config: MonteCarloConfig) -> BatchTable:
+    return run_montecarlo(mc_config, workers=1, chunk_size=5)
+
+
+# ----------------------------------------------------------------------------- coefficients
+@pytest.mark.parametrize("seed", range(5))
+def test_realised_plant_has_drawn_coefficients(seed: int) -> None:
+    nominal = PlantParams.default()
+    rng = np.random.default_rng(seed)
+    f = CoefficientFactors(*rng.uniform(0.5, 1.5, 4))
+    plant = nominal.with_overrides(realise_coefficients(nominal, f))
+    a_nom = design_coefficients(nominal.vector())
+    a_new = design_coefficients(plant.vector())
+    for name, got, ref, factor in zip(COEFFICIENTS, a_new, a_nom, (f.f_a1, f.f_a2, f.f_a3)):
+        assert got == pytest.approx(factor * ref, rel=1e-12, abs=0.0), name
+    # b keeps its P_L dependence: the factor holds at every load pressure and valve direction
+    for P_L in (-6e6, -1e6, 0.0, 2e6, 8e6):
+        for sgn in (-1.0, 1.0):
+            b_nom = control_gain(P_L, sgn, nominal.vector())
+            assert control_gain(P_L, sgn, plant.vector()) == pytest.approx(f.f_b * b_nom, rel=1e-12, abs=0.0)
+    assert plant["m"] == nominal["m"]  # f_m = 1: the mass is known
+
+
+def test_unrealisable_factors_are_refused() -> None:
+    nominal = PlantParams.default()
+    with pytest.raises(ConfigError, match="beta_e"):
+        realise_coefficients(nominal, CoefficientFactors(300.0, 0.001, 1.0, 1.0))
+    with pytest.raises(ConfigError, match="uncertainty"):
+        MonteCarloConfig("paper-disturbance", n=2, seed=1, uncertainty=1.0).base()
+
+
+def test_monte_carlo_rows_realise_their_factors_and_keep_the_design_nominal(
+    mc_config: MonteCarloConfig, mc_table: BatchTable
+) -> None:
+    base = mc_config.base()
+    nominal = base.scenario()
+    a_nom = design_coefficients(nominal.plant.vector())
+    for i in range(len(mc_table)):
+        row = mc_table.row(i)
+        ov = {k: row[k] for k in ("plant.k", "plant.beta_e", "plant.C_tp", "plant.k_v")}
+        sc = variant_scenario(base, ov)
+        a = design_coefficients(sc.plant.vector())
+        for j, c in enumerate(("a1", "a2", "a3")):
+            assert a[j] == pytest.approx(row[f"f_{c}"] * a_nom[j], rel=1e-12, abs=0.0)
+        assert control_gain(0.0, 1.0, sc.plant.vector()) == pytest.approx(
+            row["f_b"] * control_gain(0.0, 1.0, nominal.plant.vector()), rel=1e-12, abs=0.0
+        )
+        assert sc.design == nominal.design  # the controller keeps the nominal model
+        assert 0.5 <= row["f_a1"] < 1.5 and 0.5 <= row["f_b"] < 1.5
+
+
+# ----------------------------------------------------------------------------- determinism
+def test_same_seed_same_table_for_any_workers_and_chunking(mc_config: MonteCarloConfig, mc_table: BatchTable) -> None:
+    two = run_montecarlo(mc_config, workers=2, chunk_size=3)
+    assert two.equals(mc_table)
+    other_chunks = run_montecarlo(mc_config, workers=1, chunk_size=12)
+    assert other_chunks.equals(mc_table)
+    assert list(mc_table["index"]) == list(range(mc_config.n))
+
+
+def test_spawned_workers_give_the_same_table(base: BaseSpec) -> None:
+    variants = [{"controller.K": 3000.0 + 250.0 * i} for i in range(4)]
+    forked = run_batch(base, variants, workers=1)
+    spawned = run_batch(base, variants, workers=2, chunk_size=2, start_method="spawn")
+    assert spawned.equals(forked)
+
+
+def test_row_draws_do_not_depend_on_n(mc_config: MonteCarloConfig) -> None:
+    nominal = mc_config.base().scenario().plant
+    small = [mc_config.draw(i, nominal) for i in range(5)]
+    bigger = MonteCarloConfig("paper-disturbance", n=1000, seed=mc_config.seed, sets=SHORT)
+    assert [bigger.draw(i, nominal) for i in range(5)] == small
+    # the row's generator is SeedSequence(seed).spawn(N)[i]
+    child = np.random.SeedSequence(mc_config.seed).spawn(5)[3]
+    assert np.random.default_rng(child).uniform(0.5, 1.5) == small[3][0]["f_a1"]
+
+
+def test_different_seeds_differ(mc_config: MonteCarloConfig, mc_table: BatchTable) -> None:
+    nominal = mc_config.base().scenario().plant
+    other = MonteCarloConfig("paper-disturbance", n=12, seed=mc_config.seed + 1, sets=SHORT)
+    assert other.draw(0, nominal) != mc_config.draw(0, nominal)
+
+
+# ----------------------------------------------------------------------------- replay
+def test_replay_reproduces_the_row_exactly(mc_table: BatchTable, mc_config: MonteCarloConfig) -> None:
+    completed = np.nonzero(mc_table["status"] == "completed")[0]
+    assert completed.size >= 3
+    base = mc_config.base()
+    for i in completed[:3]:
+        row = mc_table.row(int(i))
+        result = replay(mc_table, int(i))
+        assert result.ok
+        ov = {k: row[k] for k in ("plant.k", "plant.beta_e", "plant.C_tp", "plant.k_v")}
+        metrics = variant_metrics(result, base, ov, mc_config.options)
+        for k, v in metrics.items():
+            assert v == row[k] or (math.isnan(v) and math.isnan(row[k])), k
+        # the full signals are there, on the step the batch used
+        assert result.t[-1] == pytest.approx(1.2)
+        assert result.meta["config"]["sim"]["h"] == row["h"]
+
+
+def test_replay_detects_a_foreign_table(mc_table: BatchTable) -> None:
+    meta = dict(mc_table.meta)
+    meta["montecarlo"] = {**meta["montecarlo"], "seed": 1}
+    forged = BatchTable(mc_table.columns, mc_table.units, meta)
+    with pytest.raises(ConfigError, match="differs"):
+        replay(forged, 0)
+
+
+# ----------------------------------------------------------------------------- rows
+def test_bad_variants_are_error_rows_not_crashes(base: BaseSpec) -> None:
+    variants = [
+        {"plant.k_v": -1.0},  # out of range
+        {"controller.Ts": 1.5e-4},  # not a multiple of h = 1e-4
+        {"plant.kv": 4e-5},  # misspelt
+        {"controller.K": 3000.0},  # fine
+        {  # runs away without spring and stops: the engine stops it
+            "controller.type": "open-loop", "controller.signal": "step", "controller.amp": 10.0,
+            "plant.k": 0.0, "plant.k_stop": 0.0, "plant.c_stop": 0.0,
+        },
+        {"sim.h": 5e-4},  # integrator unstable on the orifice mode
+    ]
+    table = run_batch(base, variants, workers=1)
+    status = list(table["status"])
+    assert status == ["error", "error", "error", "completed", "diverged", "error"]
+    msg = list(table["message"])
+    assert msg[0].startswith("plant.k_v:")
+    assert msg[1].startswith("controller.Ts:") and "nearest valid" in msg[1]
+    assert "did you mean 'plant.k_v'" in msg[2]
+    assert msg[4].startswith("diverged at t =")
+    assert msg[5].startswith("sim.h:")
+    assert np.isnan(table["rms_e1"][0]) and table["pass"][4] == 0.0 and np.isnan(table["pass"][0])
+    assert table["controller.K"][3] == 3000.0 and np.isnan(table["controller.K"][0])
+    assert table["controller.type"][4] == "open-loop" and table["controller.type"][0] == ""
+    # the good row equals a single run of the same variant
+    single = run_variant(base, {"controller.K": 3000.0})
+    assert all(single[k] == table[k][3] or (np.isnan(single[k]) and np.isnan(table[k][3])) for k in METRICS)
+
+
+def test_auto_step_reduces_h_only_where_needed(base: BaseSpec) -> None:
+    stiff = {"plant.beta_e": 1.4e9}  # orifice mode ×1.4: RK4 at 1e-4 s is unstable
+    fixed = run_variant(base, stiff, RunOptions())
+    auto = run_variant(base, stiff, RunOptions(auto_step=True))
+    assert fixed["status"] == "error" and fixed["message"].startswith("sim.h:")
+    assert auto["status"] == "completed" and "sim.h reduced" in auto["message"]
+    assert auto["h"] == pytest.approx(1e-3 / 13) and auto["Ts"] == 1e-3
+    nominal = run_variant(base, {}, RunOptions(auto_step=True))
+    assert nominal["h"] == 1e-4 and nominal["message"] == "completed"
+
+
+def test_snap_ts(base: BaseSpec) -> None:
+    row = run_variant(base, {"controller.Ts": 1.04e-3}, RunOptions(snap_ts=True))
+    assert row["status"] == "completed" and row["Ts"] == pytest.approx(1e-3)
+    assert "snapped from 0.00104 to 0.001" in row["message"]
+
+
+def test_metrics_match_the_paper_claims_on_the_nominal_run(base: BaseSpec) -> None:
+    row = run_variant(base, {})
+    assert row["status"] == "completed"
+    assert row["pass_in_layer"] == 1.0 and row["max_abs_S_pre"] <= 3.5  # claim 3 before the load step
+    assert 0.1 < row["recovery_time"] < 0.3 and row["pass_recovery"] == 1.0  # claim 4
+    assert row["ss_abs_e1"] < 1e-5 and row["pass"] == 1.0  # claim 1: far below SMC alone's 0.13 mm
+    smc = run_variant(base, {"controller.type": "smc"})
+    assert smc["ss_abs_e1"] > 4 * row["ss_abs_e1"] and smc["pass_steady_state"] == 0.0
+    assert smc["peak_abs_e1_dist"] > 1e-2  # SMC alone cannot hold against 1 kN (tens of mm)
+    # a run already far off before the step does not "recover" in 0 s: half the valve gain the
+    # controller assumes (design pinned) leaves mm errors at rest, and metrics reports 0 s
+    weak = run_variant(base.with_values({"design.k_v": 5e-5}), {"plant.k_v": 2.5e-5})
+    assert weak["status"] == "completed" and weak["recovery_time"] == 0.0 and weak["ss_abs_e1"] > 1e-3
+    assert weak["pass_recovery"] == 0.0 and weak["pass"] == 0.0
+
+
+def test_fast_variant_path_equals_rebuilding_the_scenario(base: BaseSpec) -> None:
+    variants = [
+        {"plant.k_v": 4e-5, "controller.K": 3000.0},
+        {"design.k_v": 6e-5},
+        {"plant.beta_e": 8e8, "design.beta_e": 1e9, "sim.t_end": 1.0},
+        {"controller.type": "smc", "controller.lambda": 80.0},
+        {"sim.h": 5e-5, "plant.F_s": 300.0},
+    ]
+    for ov in variants:
+        fast = variant_scenario(base, ov)
+        slow = scenario_from_table(base.with_values(ov).table, base.source)
+        assert fast.resolved_config() == slow.resolved_config(), ov
+        assert fast.plant == slow.plant and fast.design == slow.design
+
+
+def test_plant_override_has_set_semantics_and_pins_hold(base: BaseSpec) -> None:
+    sc = variant_scenario(base, {"plant.k_v": 4e-5})
+    assert sc.design["k_v"] == 4e-5  # like --set plant.k_v: design follows the plant
+    pinned = base.with_values({"design.k_v": 5e-5})
+    assert variant_scenario(pinned, {"plant.k_v": 4e-5}).design["k_v"] == 5e-5
+
+
+def test_check_keys(base: BaseSpec) -> None:
+    check_keys(base, ["plant.k_v", "controller.Ts", "controller.N_e1", "sim.h", "disturbance.F"])
+    with pytest.raises(ConfigError, match=r"did you mean 'plant\.omega_v'"):
+        check_keys(base, ["plant.omegav"])
+    with pytest.raises(ConfigError, match="controler"):
+        check_keys(base, ["controler.K"])
+
+
+# ----------------------------------------------------------------------------- table
+def test_table_csv_round_trip_is_exact(tmp_path: Path) -> None:
+    t = BatchTable(
+        {
+            "index": np.arange(4),
+            "x": np.array([0.1, math.nan, math.inf, 1e-300]),
+            "flag": np.array([1.0, 0.0, math.nan, 1.0]),
+            "message": ["ok", "a, b", 'quote "q"', ""],
+        },
+        {"x": "m"},
+    )
+    t.to_csv(tmp_path / "t.csv")
+    back = BatchTable.from_csv(tmp_path / "t.csv", kinds={"message": "str"})
+    assert back.equals(t)
+    assert t.to_records()[1]["message"] == "a, b"
+    with pytest.raises(ValueError):
+        t["x"][0] = 2.0  # frozen
+
+
+def test_parquet(tmp_path: Path, mc_table: BatchTable) -> None:
+    pq = pytest.importorskip("pyarrow.parquet")
+    mc_table.to_parquet(tmp_path / "t.parquet")
+    back = pq.read_table(tmp_path / "t.parquet").to_pydict()
+    assert back["rms_e1"] == mc_table["rms_e1"].tolist() or np.array_equal(
+        back["rms_e1"], mc_table["rms_e1"], equal_nan=True
+    )
+    assert back["status"] == mc_table["status"].tolist()
+
+
+# ----------------------------------------------------------------------------- resume
+def test_resume_skips_finished_chunks(tmp_path: Path, base: BaseSpec) -> None:
+    variants = [{"controller.K": 3000.0 + 100.0 * i} for i in range(8)]
+    first = run_batch(base, variants, workers=1, chunk_size=2, out_dir=tmp_path)
+    assert first.meta["stats"]["computed"] == 4 and first.meta["stats"]["reused"] == 0
+    chunks = sorted((tmp_path / "chunks").glob("chunk_*.csv"))
+    assert [p.name for p in chunks] == [f"chunk_0000{i}.csv" for i in range(4)]
+    again = run_batch(base, variants, workers=1, chunk_size=2, out_dir=tmp_path)
+    assert again.meta["stats"]["computed"] == 0 and again.equals(first)
+    # an interrupted run: chunk 1 never written, chunk 3 from another configuration
+    chunks[1].unlink()
+    text = chunks[3].read_text().splitlines(keepends=True)
+    text[0] = text[0][:-5] + "beef\n"
+    chunks[3].write_text("".join(text))
+    resumed = run_batch(base, variants, workers=1, chunk_size=2, out_dir=tmp_path)
+    assert resumed.meta["stats"]["computed"] == 2 and resumed.meta["stats"]["reused"] == 2
+    assert resumed.equals(first)
+    # a changed variant invalidates only its own chunk
+    changed = [*variants[:-1], {"controller.K": 9999.0}]
+    partial = run_batch(base, changed, workers=1, chunk_size=2, out_dir=tmp_path)
+    assert partial.meta["stats"]["computed"] == 1
+    assert partial["controller.K"][-1] == 9999.0
+    assert not list((tmp_path / "chunks").glob(".*.tmp"))  # no temporary files left
+
+
+# ----------------------------------------------------------------------------- distributions
+def test_parse_distributions() -> None:
+    assert parse_distribution("plant.k_v", "uniform:2.5e-5:1e-4") == Uniform(2.5e-5, 1e-4)
+    assert parse_distribution("plant.k", "normal:16010:1000") == Normal(16010.0, 1000.0)
+    assert parse_distribution("plant.m", "lognormal:24:0.1") == LogNormal(24.0, 0.1)
+    assert parse_distribution("controller.switching", "choice:tanh,sat") == Choice(("tanh", "sat"))
+    assert parse_distribution("controller.K", "choice:3000,3500") == Choice((3000, 3500))
+    assert parse_vary("plant.k_v=uniform:1:2") == ("plant.k_v", Uniform(1.0, 2.0))
+    rng = np.random.default_rng(0)
+    assert all(1.0 <= Uniform(1.0, 2.0).draw(rng) < 2.0 for _ in range(100))
+    assert LogNormal(24.0, 0.1).draw(rng) > 0
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("uniform:2:1", "LO < HI"),
+        ("uniform:1", "takes 2 numbers"),
+        ("uniform:a:b", "not a number"),
+        ("normal:1:0", "STD > 0"),
+        ("lognormal:-1:0.1", "MEDIAN > 0"),
+        ("choice:", "one or more"),
+        ("gauss:1:2", "unknown distribution 'gauss'"),
+        ("5e-5", "not a distribution"),
+        ("uniform:1:inf", "not finite"),
+    ],
+)
+def test_bad_distributions_name_key_and_forms(text: str, fragment: str) -> None:
+    with pytest.raises(ConfigError) as err:
+        parse_distribution("plant.k_v", text)
+    assert err.value.key == "plant.k_v"
+    assert fragment in str(err.value)
+    if "unknown" in fragment or "not a" in fragment:
+        assert "uniform:LO:HI" in str(err.value)
+
+
+def test_vary_mode_pins_the_design_and_records_values() -> None:
+    cfg = MonteCarloConfig(
+        "paper-disturbance", n=4, seed=7, sets=SHORT,
+        vary=(("plant.k_v", Uniform(2.5e-5, 1e-4)), ("controller.switching", Choice(("tanh", "sat")))),
+    )
+    table = run_montecarlo(cfg, workers=1)
+    assert set(table["controller.switching"]) <= {"tanh", "sat"}
+    assert np.all((table["plant.k_v"] >= 2.5e-5) & (table["plant.k_v"] < 1e-4))
+    base = cfg.base()
+    assert base.scenario().design["k_v"] == 5e-5
+    assert variant_scenario(base, {"plant.k_v": 3e-5}).design["k_v"] == 5e-5
+    with pytest.raises(ConfigError, match=r"did you mean 'plant\.k_v'"):
+        MonteCarloConfig("paper-disturbance", n=2, seed=1, vary=(("plant.kv", Uniform(1, 2)),)).base()
+
+
+def test_summary_numbers(mc_table: BatchTable) -> None:
+    s = summarise(mc_table)
+    n = len(mc_table)
+    failed = int(np.sum(~((mc_table["status"] == "completed") & (mc_table["pass"] == 1.0))))
+    assert s["failure_rate"] == failed / n
+    lo, hi = s["failure_rate_ci95"]
+    assert lo <= failed / n <= hi
+    q = s["quantiles"]["rms_e1"]
+    done = mc_table["rms_e1"][mc_table["status"] == "completed"]
+    assert q["q0"] == done.min() and q["q1"] == done.max()
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
+
+
+# ----------------------------------------------------------------------------- sweeps
+def test_parse_grid() -> None:
+    axis = parse_grid("controller.Ts=2.5e-4:2e-3:4", ["controller.Ts"])
+    assert axis.values().tolist() == [2.5e-4, 5e-4, 1e-3, 2e-3]  # rounding noise removed
+    assert parse_grid("plant.omega_v=1:3:3").values().tolist() == [1.0, 2.0, 3.0]
+    for bad, fragment in (("plant.k_v=1:2", "START:STOP:NUM"), ("plant.k_v=1:2:x", "NUM"), ("k=1:2:0", "NUM >= 1")):
+        with pytest.raises(ConfigError, match=fragment):
+            parse_grid(bad)
+    with pytest.raises(ConfigError, match="START > 0"):
+        parse_grid("plant.k=0:1:3", ["plant.k"])
+
+
+def test_sweep_2d_with_invalid_ts_points(base: BaseSpec) -> None:
+    axes = [GridAxis("controller.K", 3000.0, 3500.0, 2), GridAxis("controller.Ts", 1e-3, 1.46e-3, 3)]
+    table = run_sweep(base, axes, workers=1)
+    assert len(table) == 6
+    assert table["controller.K"].tolist() == [3000.0] * 3 + [3500.0] * 3
+    assert table["controller.Ts"].tolist() == [1e-3, 1.23e-3, 1.46e-3] * 2
+    # 1.23 and 1.46 ms are not multiples of h = 0.1 ms: error rows naming controller.Ts
+    status = table["status"].reshape(2, 3)
+    assert (status[:, 1:] == "error").all() and (status[:, 0] == "completed").all()
+    assert table["message"][1].startswith("controller.Ts:") and "nearest valid: 0.0012 s" in table["message"][1]
+    snapped = run_sweep(base, axes, workers=1, options=RunOptions(snap_ts=True))
+    assert (snapped["status"] == "completed").all()
+    assert snapped["Ts"][:3] == pytest.approx([1e-3, 1.2e-3, 1.5e-3], rel=1e-12)
+    assert "snapped from 0.00123 to 0.0012 s" in snapped["message"][1]
+    assert snapped["message"][0] == "completed"
+
+
+# ----------------------------------------------------------------------------- CLI
+def test_cli_montecarlo_replay_and_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "mc"
+    args = ["montecarlo", "paper-disturbance", "--n", "6", "--seed", "11", "--workers", "1", "--out", str(out),
+            "--set", "sim.t_end=1.2", "--no-progress"]
+    assert main(args) == 0
+    for name in ("table.csv", "summary.json", "rms_e1.png", "recovery_time.png", "failure_rate.png"):
+        assert (out / name).is_file(), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["seed"] == 11 and summary["n"] == 6
+    assert summary["configuration"]["montecarlo"]["mode"] == "coefficients"
+    assert sum(summary["status_counts"].values()) == 6
+    table = BatchTable.from_csv(out / "table.csv")
+    assert len(table) == 6 and table["seed"].tolist() == [11] * 6
+    capsys.readouterr()
+    # replay a row with the configuration read back from summary.json
+    assert main(["montecarlo", "paper-disturbance", "--replay", "4", "--out", str(out)]) == 0
+    assert "metrics equal" in capsys.readouterr().out
+    run = json.loads((out / "replay_00004" / "run.json").read_text())
+    assert run["metrics"]["rms_e1"] == table["rms_e1"][4]
+    # bad input: one line, exit 2, naming the key
+    assert main(["montecarlo", "paper-disturbance", "--n", "2", "--out", str(tmp_path / "x"),
+                 "--vary", "plant.k_v=uniform:1"]) == 2
+    assert "plant.k_v" in capsys.readouterr().err
+    # a 1-D sweep writes its line plot
+    sw = tmp_path / "sw"
+    assert main(["sweep", "paper-disturbance", "--grid", "controller.K=3000:3500:2", "--set", "sim.t_end=1.2",
+                 "--out", str(sw), "--workers", "1", "--metric", "rms_e1", "--no-progress"]) == 0
+    assert (sw / "sweep.png").is_file() and (sw / "table.csv").is_file()
+    shutil.rmtree(sw)
+
+
+def test_replay_variant_result_has_full_signals(base: BaseSpec) -> None:
+    r = replay_variant(base, {"controller.K": 3000.0})
+    assert r.ok and r.t.size == 1201 and "u_fb" in r
+    assert r.meta["config"]["controller"]["K"] == 3000.0
