@@ -278,8 +278,12 @@ def _run_kernel(  # type: ignore[no-untyped-def]
                 to_log = log_every
             to_log -= 1
             y = _rk_step(y, u, f_ext[i], h, p, method)
-            bad = _bad_state(y, limits)
-            if bad >= 0:
+            # one fused test per step (NaN fails every comparison); locate the state only on failure
+            if not (
+                abs(y[0]) <= limits[0] and abs(y[1]) <= limits[1] and abs(y[2]) <= limits[2]
+                and abs(y[3]) <= limits[3] and abs(y[4]) <= limits[4] and abs(y[5]) <= limits[5]
+            ):
+                bad = _bad_state(y, limits)
                 for q in range(N_STATES):
                     ya[q] = y[q]
                 return n_log, i + 1, bad, ya
