@@ -70,7 +70,7 @@ class ValveParams:
     )
     u_max: float = param(10.0, unit="V", lo=0.0, lo_open=True, source="paper section 6", doc="input saturation")
     dp_lam: float = param(
-        3e5,
+        1e6,
         unit="Pa",
         lo=0.0,
         lo_open=True,

@@ -202,12 +202,17 @@ def test_bad_variants_are_error_rows_not_crashes(base: BaseSpec) -> None:
 
 
 def test_auto_step_reduces_h_only_where_needed(base: BaseSpec) -> None:
-    stiff = {"plant.beta_e": 1.4e9}  # orifice mode ×1.4: RK4 at 1e-4 s is unstable
+    stiff = {"plant.beta_e": 2.5e9}  # orifice mode ×2.5: RK4 at 1e-4 s is unstable
     fixed = run_variant(base, stiff, RunOptions())
     auto = run_variant(base, stiff, RunOptions(auto_step=True))
     assert fixed["status"] == "error" and fixed["message"].startswith("sim.h:")
     assert auto["status"] == "completed" and "sim.h reduced" in auto["message"]
-    assert auto["h"] == pytest.approx(1e-3 / 13) and auto["Ts"] == 1e-3
+    from ehservo.engine import max_stable_step
+    from ehservo.params import PlantParams
+
+    h_max, _ = max_stable_step(PlantParams.default().with_overrides({"beta_e": 2.5e9}).vector(), "rk4")
+    n = math.ceil(1e-3 / h_max)  # the largest stable Ts/n
+    assert n > 10 and auto["h"] == pytest.approx(1e-3 / n) and auto["Ts"] == 1e-3
     nominal = run_variant(base, {}, RunOptions(auto_step=True))
     assert nominal["h"] == 1e-4 and nominal["message"] == "completed"
 

@@ -21,7 +21,7 @@ def test_ts_must_be_multiple_of_h() -> None:
         ticks_per_sample(1e-3, 3e-5)
 
 
-@pytest.mark.parametrize("method,h", [("rk4", 1e-3), ("euler", 1e-4), ("heun", 5e-4)])
+@pytest.mark.parametrize("method,h", [("rk4", 1e-3), ("euler", 2e-4), ("heun", 5e-4)])
 def test_step_too_large_is_rejected_with_the_mode(plant: PlantParams, method: str, h: float) -> None:
     with pytest.raises(ConfigError, match=r"sim\.h: step .* too large .* mode .* use sim\.h <="):
         check_step(plant.vector(), h, method)
