@@ -68,7 +68,16 @@ from ehservo import __version__
 from ehservo.config import fields_of, set_dotted, unknown_key_error
 from ehservo.controllers.composite import CONTROLLER_TYPES, ControllerSpec
 from ehservo.controllers.smc import SMCConfig
-from ehservo.engine import SimConfig, build_result, max_stable_step, prepare, run_prepared, simulate, ticks_per_sample
+from ehservo.engine import (
+    SimConfig,
+    build_result,
+    max_stable_step,
+    prepare,
+    run_prepared,
+    simulate,
+    ticks_per_sample,
+    unstable_mode,
+)
 from ehservo.errors import ConfigError, EhservoError
 from ehservo.metrics import summary
 from ehservo.params import PlantParams
@@ -610,7 +619,7 @@ def _adjusted(sc: Scenario, options: RunOptions) -> tuple[Scenario, list[str]]:
             controller = ControllerSpec.from_config({**sc.controller.to_config(), "Ts": snapped})
             sc = dataclasses.replace(sc, controller=controller)
             notes.append(f"controller.Ts snapped from {Ts:.6g} to {snapped:.6g} s (a multiple of sim.h = {h:g} s)")
-    if options.auto_step:
+    if options.auto_step and unstable_mode(sc.plant.vector(), h, sc.sim.method) is not None:
         h_max, mode = max_stable_step(sc.plant.vector(), sc.sim.method)
         if h > h_max:
             Ts = sc.controller.sampling.Ts

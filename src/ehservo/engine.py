@@ -168,6 +168,14 @@ def max_stable_step(p: PlantVector, method: str) -> tuple[float, str]:
     return best, limiting
 
 
+def unstable_mode(p: PlantVector, h: float, method: str) -> str | None:
+    """Name of the first plant mode on which ``method`` is unstable at step h, or None (cheap)."""
+    for name, lam in fastest_modes(p).items():
+        if not _stable(lam, h, method):
+            return name
+    return None
+
+
 def check_step(p: PlantVector, h: float, method: str) -> None:
     """Raise :class:`ConfigError` if the integrator is unstable at step h on a plant mode."""
     for name, lam in fastest_modes(p).items():
@@ -590,4 +598,5 @@ __all__ = [
     "run_prepared",
     "simulate",
     "simulate_reference",
+    "unstable_mode",
 ]

@@ -35,19 +35,11 @@ def _e1(r: Result) -> np.ndarray:
 
 
 def _spans(mask: np.ndarray, t: np.ndarray) -> list[Window]:
-    out = []
-    n = mask.size
-    i = 0
-    while i < n:
-        if mask[i]:
-            j = i
-            while j < n and mask[j]:
-                j += 1
-            out.append(Window(i, j, float(t[i]), float(t[j - 1])))
-            i = j
-        else:
-            i += 1
-    return out
+    """Maximal runs of True in ``mask`` as windows (vectorised: batch runs call this per run)."""
+    edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    starts = np.flatnonzero(edges == 1)
+    ends = np.flatnonzero(edges == -1)
+    return [Window(int(i), int(j), float(t[i]), float(t[j - 1])) for i, j in zip(starts, ends)]
 
 
 def rest_windows(r: Result, min_duration: float = 0.05) -> list[Window]:
