@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ehservo.config import param, to_mapping, unknown_key_error, validate
 from ehservo.errors import ConfigError
-from ehservo.trajectory import choose_type, load_fields, read_csv_columns, require_table
+from ehservo.trajectory import _as_times, choose_type, load_fields, read_csv_columns, require_table
 
 FloatArray = NDArray[np.float64]
 
@@ -69,13 +69,6 @@ class Disturbance(Protocol):
     def to_config(self) -> dict[str, Any]:
         """The configuration table that :func:`disturbance_from_config` turns back into ``self``."""
         ...
-
-
-def _as_times(t: ArrayLike) -> FloatArray:
-    arr = np.atleast_1d(np.asarray(t, dtype=np.float64))
-    if arr.ndim != 1:
-        raise ValueError(f"t must be a 1-D array of times [s], got shape {arr.shape}")
-    return arr
 
 
 def _switched_on(t: FloatArray, t0: float) -> NDArray[np.bool_]:
