@@ -154,7 +154,7 @@ def check_value(info: FieldInfo, value: Any, where: str) -> Any:
         if not isinstance(value, str):
             raise ConfigError(where, f"must be {expected}, got {value!r}")
         if info.choices is not None and value not in info.choices:
-            hint = _closest(value, info.choices)
+            hint = closest(value, info.choices)
             raise ConfigError(
                 where, f"must be {expected}, got {value!r}" + (f" (did you mean {hint!r}?)" if hint else "")
             )
@@ -183,8 +183,9 @@ def validate(obj: Any, prefix: str = "") -> None:
         object.__setattr__(obj, info.name, value)
 
 
-def _closest(name: str, options: Any) -> str | None:
-    match = difflib.get_close_matches(name, list(options), n=1, cutoff=0.5)
+def closest(name: str, options: Any, cutoff: float = 0.5) -> str | None:
+    """The option most similar to ``name`` (for "did you mean ...?" messages), or None."""
+    match = difflib.get_close_matches(name, list(options), n=1, cutoff=cutoff)
     return match[0] if match else None
 
 
@@ -192,7 +193,7 @@ def unknown_key_error(where: str, key: str, valid: Any) -> ConfigError:
     """The error for a key that does not exist, suggesting the closest valid one."""
     valid = sorted(valid)
     full = f"{where}.{key}" if where else key
-    hint = _closest(key, valid)
+    hint = closest(key, valid)
     msg = "unknown key"
     if hint:
         msg += f"; did you mean '{where + '.' if where else ''}{hint}'?"

@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ehservo.config import param, to_mapping, unknown_key_error, validate
 from ehservo.errors import ConfigError
-from ehservo.trajectory import _as_times, choose_type, load_fields, read_csv_columns, require_table
+from ehservo.trajectory import _as_times, choose_type, load_csv_path, load_fields, require_table
 
 FloatArray = NDArray[np.float64]
 
@@ -230,14 +230,7 @@ class CsvForce:
     _required: ClassVar[tuple[str, ...]] = ("path",)
 
     def __post_init__(self) -> None:
-        if isinstance(self.path, os.PathLike):
-            object.__setattr__(self, "path", os.fspath(self.path))
-        validate(self)
-        where = f"{self._config_prefix}.path"
-        if not self.path:
-            raise ConfigError(where, "must name a CSV file with columns t, F")
-        object.__setattr__(self, "path", os.path.abspath(self.path))
-        cols = read_csv_columns(self.path, ("t", "F"), where, min_rows=2)
+        cols = load_csv_path(self, ("t", "F"), min_rows=2)
         object.__setattr__(self, "_t", cols["t"])
         object.__setattr__(self, "_f", cols["F"])
 

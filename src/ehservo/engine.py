@@ -41,6 +41,7 @@ from ehservo.disturbance import NoForce
 from ehservo.errors import ConfigError
 from ehservo.fuzzy import paper_fuzzy_pi
 from ehservo.params import PlantParams, PlantVector
+from ehservo.plant.reduced import design_coefficients
 from ehservo.plant.servo import (
     N_STATES,
     STATE_NAMES,
@@ -131,9 +132,8 @@ def fastest_modes(p: PlantVector) -> dict[str, np.ndarray]:
     c = 4 * p.beta_e / p.V_t
     flow_slope = p.C_d * p.w * p.xv_max / math.sqrt(p.rho) / math.sqrt(p.dp_lam)
     modes["orifice pressure"] = np.array([-c * (flow_slope + p.C_tp)])
-    a1 = c * p.C_tp * p.k / p.m
-    a2 = p.k / p.m + c * p.A**2 / p.m
-    modes["hydraulic"] = np.roots([1.0, c * p.C_tp, a2, a1])
+    a1, a2, a3 = design_coefficients(p)  # the hydraulic mode is that of the design model (5)
+    modes["hydraulic"] = np.roots([1.0, a3, a2, a1])
     modes["bristles"] = np.roots([p.m, p.sigma_1 + p.sigma_2, p.sigma_0 + p.k])
     if p.friction_model == 1.0:
         modes["static friction"] = np.array([-(p.F_s / p.v_eps + p.sigma_2) / p.m])
@@ -228,6 +228,7 @@ def _bad_state(y, limits):  # type: ignore[no-untyped-def]
 
 @jit
 def _log_row(row, t, ref, y, a, F_f, F_ext, u, co):  # type: ignore[no-untyped-def]
+    """One log row: the BASE_SIGNALS in their order, then the controller signals."""
     row[0] = t
     row[1] = ref[0]
     row[2] = ref[1]
@@ -243,7 +244,7 @@ def _log_row(row, t, ref, y, a, F_f, F_ext, u, co):  # type: ignore[no-untyped-d
     row[12] = F_f
     row[13] = F_ext
     for j in range(co.shape[0]):
-        row[14 + j] = co[j]
+        row[N_BASE + j] = co[j]
 
 
 @jit
@@ -257,7 +258,7 @@ def _run_kernel(  # type: ignore[no-untyped-def]
     """
     ya = y0.copy()  # the state as an array, for the controller and the logs (updated per sample)
     y = as_tuple(ya)
-    co = np.zeros(log.shape[1] - 14)
+    co = np.zeros(log.shape[1] - N_BASE)
     u_max = p.u_max
     n_log = 0
     to_log = 0  # integration steps until the next logged row (a countdown: no modulo per step)

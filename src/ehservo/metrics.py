@@ -181,7 +181,9 @@ def summary(r: Result, scenario: Any = None) -> dict[str, Any]:
             law = scenario.controller.law(SMCConfig)
             phi = law.phi if law is not None else None
         if phi is None:
-            phi = float(r.meta.get("config", {}).get("controller", {}).get("phi", 3.5))
+            from ehservo.controllers.smc import SMCConfig
+
+            phi = float(r.meta.get("config", {}).get("controller", {}).get("phi", SMCConfig().phi))
         out["sliding"] = sliding_surface_stats(r, phi)
     rec = recovery_time(r)
     if rec is not None:

@@ -634,6 +634,22 @@ class Constant:
 # --------------------------------------------------------------------------------------
 
 
+def load_csv_path(obj: Any, columns: SequenceABC[str], min_rows: int) -> dict[str, FloatArray]:
+    """Validate the ``path`` field of a CSV-backed frozen dataclass, make it absolute, read ``columns``.
+
+    Shared by :class:`CsvReference` and :class:`ehservo.disturbance.CsvForce` (call from
+    ``__post_init__``); errors name ``<prefix>.path``.
+    """
+    if isinstance(obj.path, os.PathLike):
+        object.__setattr__(obj, "path", os.fspath(obj.path))
+    validate(obj)
+    where = f"{obj._config_prefix}.path"
+    if not obj.path:
+        raise ConfigError(where, f"must name a CSV file with columns {', '.join(columns)}")
+    object.__setattr__(obj, "path", os.path.abspath(obj.path))
+    return read_csv_columns(obj.path, columns, where, min_rows=min_rows)
+
+
 def read_csv_columns(
     path: str | os.PathLike[str], columns: SequenceABC[str], where: str, min_rows: int = 2
 ) -> dict[str, FloatArray]:
@@ -718,7 +734,7 @@ def read_csv_columns(
         raise ConfigError(
             where,
             f"{str(p)!r} line {line}: column {columns[0]!r} must be strictly increasing "
-            f"({t[bad[0]]!r} then {t[bad[0] + 1]!r})",
+            f"({float(t[bad[0]]):g} then {float(t[bad[0] + 1]):g})",
         )
     return cols
 
@@ -774,14 +790,7 @@ class CsvReference:
     def __post_init__(self) -> None:
         from scipy.interpolate import make_interp_spline
 
-        if isinstance(self.path, os.PathLike):
-            object.__setattr__(self, "path", os.fspath(self.path))
-        validate(self)
-        where = f"{self._config_prefix}.path"
-        if not self.path:
-            raise ConfigError(where, "must name a CSV file with columns t, x")
-        object.__setattr__(self, "path", os.path.abspath(self.path))
-        cols = read_csv_columns(self.path, ("t", "x"), where, min_rows=_CSV_SPLINE_DEGREE + 1)
+        cols = load_csv_path(self, ("t", "x"), min_rows=_CSV_SPLINE_DEGREE + 1)
         t, x = cols["t"], cols["x"]
         spline = make_interp_spline(t, x, k=_CSV_SPLINE_DEGREE)
         splines = tuple(spline.derivative(n) if n else spline for n in range(N_DERIVATIVES))

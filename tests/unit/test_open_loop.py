@@ -51,9 +51,9 @@ def test_csv_replay_with_zero_order_hold(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     "content,match",
     [
-        ("a,b\n0,1\n", "needs a header with columns t and u"),
-        ("t,u\n0,1\n0,2\n", "strictly increasing"),
-        ("t,u\n0,nan\n", "non-finite"),
+        ("a,b\n0,1\n", r"controller\.file: .* has no column 't'"),
+        ("t,u\n0,1\n0,2\n", r"controller\.file: .* line 3: column 't' must be strictly increasing \(0 then 0\)"),
+        ("t,u\n0,nan\n", r"controller\.file: .* column 'u' must be finite"),
     ],
 )
 def test_bad_csv(tmp_path: Path, content: str, match: str) -> None:
@@ -62,5 +62,5 @@ def test_bad_csv(tmp_path: Path, content: str, match: str) -> None:
     c = OpenLoopConfig(signal="csv", file=str(f))
     with pytest.raises(ConfigError, match=match):
         c.voltage(np.arange(3) * 1e-3)
-    with pytest.raises(ConfigError, match="no such file"):
+    with pytest.raises(ConfigError, match=r"controller\.file: file not found"):
         OpenLoopConfig(signal="csv", file=str(tmp_path / "none.csv")).voltage(np.zeros(1))

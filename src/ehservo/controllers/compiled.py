@@ -29,7 +29,8 @@ class CompiledController:
     fuzzy_system:
         A :class:`~ehservo.fuzzy.MamdaniSystem` replacing the paper's fuzzy PI map.
     n_samples:
-        Length of the pre-drawn sensor-noise table (samples beyond it see no noise).
+        Length of the pre-drawn sensor-noise and open-loop voltage tables (beyond it: no noise,
+        the last voltage held).
     """
 
     def __init__(
@@ -48,7 +49,9 @@ class CompiledController:
         self._fz = (fuzzy_system or paper_fuzzy_pi()).compile()
         self._dmat = spec.measurement.differentiator_matrices(spec.sampling.Ts)
         self._noise = spec.measurement.noise_table(n_samples)
-        self._open = spec.law(OpenLoopConfig)
+        ol = spec.law(OpenLoopConfig)
+        # tabulated once (a CSV signal would otherwise be re-read at every sample)
+        self._u_open = ol.voltage(np.arange(n_samples) * spec.sampling.Ts) if ol is not None else np.zeros(n_samples)
         self.state = initial_controller_state()
         self._co = np.zeros(N_CTRL_SIGNALS)
 
@@ -61,7 +64,7 @@ class CompiledController:
         self._co = np.zeros(N_CTRL_SIGNALS)
 
     def step(self, k: int, y: np.ndarray, a: float, ref: np.ndarray) -> float:
-        u_open = float(self._open.voltage(np.array([k * self.Ts]))[0]) if self._open is not None else 0.0
+        u_open = float(self._u_open[k]) if k < self._u_open.size else float(self._u_open[-1])
         noise = float(self._noise[k]) if k < self._noise.size else 0.0
         return float(
             controller_step(

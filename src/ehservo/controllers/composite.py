@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ehservo._jit import jit
-from ehservo.config import fields_of, from_mapping, param, to_mapping, unknown_key_error, validate
+from ehservo.config import closest, fields_of, from_mapping, param, to_mapping, unknown_key_error, validate
 from ehservo.controllers.base import (
     CO_B_HAT,
     CO_E1,
@@ -122,7 +122,7 @@ class ControllerSpec:
             raise ConfigError(
                 f"{prefix}.type",
                 f"unknown controller {ctype!r}; must be one of " + ", ".join(repr(c) for c in CONTROLLER_TYPES)
-                + _suggest(str(ctype), CONTROLLER_TYPES),
+                + (f" (did you mean {hint!r}?)" if (hint := closest(str(ctype), CONTROLLER_TYPES)) else ""),
             )
         # Keys of every law are accepted (and validated) whatever the type, so one scenario
         # can hold the gains of SMC and fuzzy PI and `--set controller.type=smc` still loads;
@@ -207,13 +207,6 @@ class ControllerSpec:
             quantisation=self.measurement.quantisation,
             acceleration=float(acceleration_code(self.measurement.acceleration)),
         )
-
-
-def _suggest(name: str, options: tuple[str, ...]) -> str:
-    import difflib
-
-    m = difflib.get_close_matches(name, options, n=1, cutoff=0.4)
-    return f" (did you mean {m[0]!r}?)" if m else ""
 
 
 @jit

@@ -58,20 +58,10 @@ class OpenLoopConfig:
 
 def _csv_voltage(path: Path, t: np.ndarray) -> np.ndarray:
     """Replay a (t, u) table with zero-order hold: the last row at or before each t."""
-    if not path.is_file():
-        raise ConfigError("controller.file", f"no such file: {path}")
-    try:
-        data = np.genfromtxt(path, delimiter=",", names=True)
-    except ValueError as exc:
-        raise ConfigError("controller.file", f"{path}: not a CSV table: {exc}") from None
-    names = data.dtype.names or ()
-    if "t" not in names or "u" not in names:
-        raise ConfigError("controller.file", f"{path}: needs a header with columns t and u, found {list(names)}")
-    tt = np.atleast_1d(data["t"]).astype(float)
-    uu = np.atleast_1d(data["u"]).astype(float)
-    if tt.size == 0 or not (np.all(np.isfinite(tt)) and np.all(np.isfinite(uu))):
-        raise ConfigError("controller.file", f"{path}: empty table or non-finite values")
-    if np.any(np.diff(tt) <= 0):
-        raise ConfigError("controller.file", f"{path}: column t must be strictly increasing")
+    from ehservo.trajectory import read_csv_columns  # the project's one strict CSV reader
+
+    cols = read_csv_columns(path, ("t", "u"), "controller.file", min_rows=1)
+    tt, uu = cols["t"], cols["u"]
+    # the 1e-12 s tolerance lets a sample time k·Ts that rounds just below a table time hold that row
     idx = np.searchsorted(tt, t + 1e-12, side="right") - 1
     return np.where(idx < 0, uu[0], uu[np.clip(idx, 0, tt.size - 1)])

@@ -13,11 +13,13 @@ A/(k_v·C_d·w·√(P_s/ρ)) of the design model, which is what a rig engineer s
 from __future__ import annotations
 
 import dataclasses
-import math
 
 from ehservo._jit import jit
 from ehservo.config import param, validate
 from ehservo.params import PlantVector
+from ehservo.plant.valve import load_flow
+
+UNIT_VOLTAGE = 1.0  # V: the feed-forward gain is the flow per volt of a steady, unloaded valve
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,8 +44,8 @@ class PIDConfig:
 
 
 def velocity_feedforward_gain(pd: PlantVector) -> float:
-    """Inverse no-load velocity gain of valve and cylinder [V/(m/s)]."""
-    return pd.A / (pd.k_v * pd.C_d * pd.w * math.sqrt(pd.P_s / pd.rho))
+    """Inverse no-load velocity gain of valve and cylinder [V/(m/s)]: A / Q_L(1 V, P_L = 0), eq. (2)."""
+    return pd.A * UNIT_VOLTAGE / load_flow(pd.k_v * UNIT_VOLTAGE, 0.0, pd)
 
 
 @jit

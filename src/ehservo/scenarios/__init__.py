@@ -26,7 +26,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from ehservo.config import from_mapping, parse_override, set_dotted, to_mapping, unknown_key_error
+from ehservo.config import closest, from_mapping, parse_override, set_dotted, to_mapping, unknown_key_error
 from ehservo.controllers.composite import ControllerSpec
 from ehservo.disturbance import disturbance_from_config
 from ehservo.engine import SimConfig, simulate
@@ -110,13 +110,11 @@ def read_scenario_table(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
             return tomllib.loads(text), str(path)
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(str(path), f"malformed TOML: {exc}") from None
-    import difflib
-
-    hint = difflib.get_close_matches(text_name, builtin_names(), n=1, cutoff=0.4)
+    hint = closest(text_name, builtin_names(), cutoff=0.4)
     raise ConfigError(
         "scenario",
         f"unknown scenario {text_name!r} (not a built-in name and no such file)"
-        + (f"; did you mean {hint[0]!r}?" if hint else "")
+        + (f"; did you mean {hint!r}?" if hint else "")
         + " Built-in: " + ", ".join(builtin_names()),
     )
 
