@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import os
 import tomllib
 from collections.abc import Mapping
 from typing import Any, TypeVar
@@ -36,6 +37,7 @@ def param(
     source: str = "",
     doc: str = "",
     key: str | None = None,
+    path: bool = False,
 ) -> Any:
     """Declare a validated dataclass field.
 
@@ -50,12 +52,16 @@ def param(
     choices:
         For string fields, the allowed values.
     source:
-        Where the default comes from (paper table, paper-notes section, ...).
+        Where the default comes from (paper table, docs/design-notes.md section, ...).
     doc:
         One-line description.
     key:
         Name used in configuration files when it differs from the attribute name
         (e.g. ``lambda`` is a Python keyword, so the attribute is ``lam``).
+    path:
+        For string fields naming a file: :func:`from_mapping` resolves a relative path
+        against the directory of the file the table came from (``base_dir``), so a
+        scenario refers to its data files the same way in every command.
     """
     meta = {
         "unit": unit,
@@ -67,6 +73,7 @@ def param(
         "source": source,
         "doc": doc,
         "key": key,
+        "path": path,
     }
     return dataclasses.field(default=default, metadata={_META: meta})
 
@@ -87,6 +94,7 @@ class FieldInfo:
     choices: tuple[str, ...] | None
     source: str
     doc: str
+    path: bool = False
 
     def range_text(self) -> str:
         """Human-readable allowed range, e.g. ``(0, inf)`` or ``one of 'a', 'b'``."""
@@ -126,6 +134,7 @@ def fields_of(cls_or_obj: Any) -> list[FieldInfo]:
                 choices=meta["choices"],
                 source=meta["source"],
                 doc=meta["doc"],
+                path=meta.get("path", False),
             )
         )
     return out
@@ -201,10 +210,11 @@ def unknown_key_error(where: str, key: str, valid: Any) -> ConfigError:
     return ConfigError(full, msg)
 
 
-def from_mapping(cls: type[T], mapping: Mapping[str, Any], prefix: str) -> T:
+def from_mapping(cls: type[T], mapping: Mapping[str, Any], prefix: str, base_dir: Any = None) -> T:
     """Build dataclass ``cls`` from a configuration table, strictly.
 
     Unknown keys and wrong types raise :class:`ConfigError` naming ``prefix.key``.
+    Relative paths in ``path`` fields are resolved against ``base_dir`` when given.
     """
     if not isinstance(mapping, Mapping):
         raise ConfigError(prefix, f"must be a table, got {mapping!r}")
@@ -214,7 +224,10 @@ def from_mapping(cls: type[T], mapping: Mapping[str, Any], prefix: str) -> T:
         if key not in infos:
             raise unknown_key_error(prefix, key, infos)
         info = infos[key]
-        kwargs[info.name] = check_value(info, value, f"{prefix}.{key}")
+        value = check_value(info, value, f"{prefix}.{key}")
+        if info.path and base_dir is not None and value and not os.path.isabs(value):
+            value = os.path.join(os.fspath(base_dir), value)
+        kwargs[info.name] = value
     try:
         return cls(**kwargs)
     except ConfigError:

@@ -6,8 +6,42 @@ States: piston position ``x`` [m] (0 = mid-stroke), velocity ``v`` [m/s], load p
 
 from __future__ import annotations
 
+import dataclasses
+
 from ehservo._jit import jit_inline as jit
-from ehservo.params import PlantVector
+from ehservo.config.fields import param, validate
+from ehservo.plant.base import PlantVector
+
+TABLE1 = "paper Table 1"
+NOTES = "docs/design-notes.md §1"
+
+
+@dataclasses.dataclass(frozen=True)
+class CylinderParams:
+    """Double-ended cylinder and load: continuity (3), force balance (4), end stops."""
+
+    A: float = param(3.2673e-4, unit="m^2", lo=0.0, lo_open=True, source=TABLE1, doc="actuator ram area")
+    V_t: float = param(6.535e-5, unit="m^3", lo=0.0, lo_open=True, source=TABLE1, doc="total actuator volume")
+    beta_e: float = param(1e9, unit="Pa", lo=0.0, lo_open=True, source=TABLE1, doc="effective bulk modulus")
+    C_tp: float = param(
+        2e-12, unit="m^3/(s*Pa)", lo=0.0, source=TABLE1 + " (printed C_lp)", doc="total leakage coefficient"
+    )
+    m: float = param(24.0, unit="kg", lo=0.0, lo_open=True, source=TABLE1, doc="mass of actuator and load")
+    k: float = param(16010.0, unit="N/m", lo=0.0, source=TABLE1, doc="load spring constant")
+    x_stop: float = param(
+        0.1, unit="m", lo=0.0, lo_open=True, source=NOTES + " (stroke V_t/A = 0.2 m, x=0 mid-stroke)",
+        doc="end stops at x = +-x_stop",
+    )
+    k_stop: float = param(
+        1e8, unit="N/m", lo=0.0, source=NOTES + " (stiff contact)", doc="end-stop contact stiffness"
+    )
+    c_stop: float = param(
+        7e4, unit="N*s/m", lo=0.0, source="ehservo (about 0.7 of critical damping of m on k_stop)",
+        doc="end-stop contact damping",
+    )
+
+    def __post_init__(self) -> None:
+        validate(self, "plant")
 
 
 @jit

@@ -10,10 +10,51 @@ in the engine's compiled loop and when called from Python.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ehservo._jit import jit_inline as jit
-from ehservo.params import FRICTION_MODELS, FrictionParams, PlantVector
+from ehservo.config.fields import param, validate
+from ehservo.errors import ConfigError
+from ehservo.plant.base import PlantVector
+
+TABLE1 = "paper Table 1"
+NOTES = "docs/design-notes.md §1"
+
+FRICTION_MODELS = ("lugre", "static")
+
+
+@dataclasses.dataclass(frozen=True)
+class FrictionParams:
+    """Cylinder friction: LuGre (6)-(7), or a static Stribeck model."""
+
+    friction_model: str = param(
+        "lugre", choices=FRICTION_MODELS, source="paper section 3", doc="friction model"
+    )
+    F_s: float = param(260.0, unit="N", lo=0.0, source=TABLE1, doc="static (break-away) friction")
+    F_c: float = param(200.0, unit="N", lo=0.0, source=TABLE1, doc="Coulomb friction")
+    sigma_0: float = param(
+        1.2e6, unit="N/m", lo=0.0, lo_open=True, source=TABLE1 + " (unit printed m/s)", doc="bristle stiffness"
+    )
+    sigma_1: float = param(
+        300.0, unit="N*s/m", lo=0.0, source=TABLE1 + " (printed sigma_1e)", doc="bristle damping"
+    )
+    sigma_2: float = param(
+        60.0, unit="N*s/m", lo=0.0, source=TABLE1 + " (printed F_visc; k_v in eq. 6)", doc="viscous friction"
+    )
+    v_s: float = param(0.1, unit="m/s", lo=0.0, lo_open=True, source=TABLE1, doc="Stribeck velocity")
+    v_eps: float = param(
+        1e-4, unit="m/s", lo=0.0, lo_open=True, source="ehservo",
+        doc="static model only: width of the tanh that replaces sgn(v) (an ODE cannot integrate a jump)",
+    )
+
+    def __post_init__(self) -> None:
+        validate(self, "plant")
+        if self.F_s < self.F_c:
+            raise ConfigError(
+                "plant.F_s", f"static friction must be >= Coulomb friction F_c = {self.F_c:g} N, got {self.F_s:g}"
+            )
 
 LUGRE = FRICTION_MODELS.index("lugre")
 STATIC = FRICTION_MODELS.index("static")

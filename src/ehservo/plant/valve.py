@@ -6,10 +6,66 @@ States: spool position ``x_v`` [m] and spool velocity ``v_v`` [m/s]. Input: volt
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from ehservo._jit import jit_inline as jit
-from ehservo.params import PlantVector
+from ehservo.config.fields import param, validate
+from ehservo.plant.base import PlantVector
+
+TABLE1 = "paper Table 1"
+NOTES = "docs/design-notes.md §1"
+
+
+@dataclasses.dataclass(frozen=True)
+class SupplyParams:
+    """Hydraulic supply and fluid."""
+
+    P_s: float = param(1.034e7, unit="Pa", lo=0.0, lo_open=True, source=TABLE1, doc="supply pressure")
+    rho: float = param(840.0, unit="kg/m^3", lo=0.0, lo_open=True, source=TABLE1, doc="fluid mass density")
+
+    def __post_init__(self) -> None:
+        validate(self, "plant")
+
+
+@dataclasses.dataclass(frozen=True)
+class ValveParams:
+    """Servo-proportional valve: 2nd-order spool dynamics (1) and orifice flow (2)."""
+
+    k_v: float = param(
+        5e-5, unit="m/V", lo=0.0, lo_open=True, source=NOTES + " (D633-class valve)", doc="valve gain x_v/u"
+    )
+    omega_v: float = param(
+        2.0 * math.pi * 250.0, unit="rad/s", lo=0.0, lo_open=True, source=NOTES + " (2*pi*250)",
+        doc="valve natural frequency",
+    )
+    xi_v: float = param(0.7, unit="-", lo=0.0, lo_open=True, source=NOTES, doc="valve damping ratio")
+    C_d: float = param(0.6, unit="-", lo=0.0, hi=1.0, lo_open=True, source=TABLE1, doc="discharge coefficient")
+    w: float = param(0.022, unit="m", lo=0.0, lo_open=True, source=TABLE1, doc="spool area gradient")
+    xv_rate_max: float = param(
+        0.5e-3 / 12e-3,
+        unit="m/s",
+        lo=0.0,
+        lo_open=True,
+        source=NOTES + " (full travel in 12 ms)",
+        doc="spool rate limit",
+    )
+    xv_max: float = param(
+        5e-4, unit="m", lo=0.0, lo_open=True, source=NOTES + " (k_v * u_max)", doc="spool travel limit"
+    )
+    u_max: float = param(10.0, unit="V", lo=0.0, lo_open=True, source="paper section 6", doc="input saturation")
+    dp_lam: float = param(
+        1e6,
+        unit="Pa",
+        lo=0.0,
+        lo_open=True,
+        source="ehservo (numerical regularisation)",
+        doc="orifice laminar-transition pressure drop: below it flow is linear in the pressure drop, "
+        "which bounds the stiffness of the sqrt in (2) near P_L = +-P_s",
+    )
+
+    def __post_init__(self) -> None:
+        validate(self, "plant")
 
 
 @jit

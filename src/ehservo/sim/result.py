@@ -1,15 +1,17 @@
 """The result of one simulation: named signals with units, and where they came from.
 
-A :class:`Result` is frozen. Its ``meta`` holds the resolved configuration (scenario,
-parameters, controller, numerics), the package version and the run's status, so any
-figure made from it can be regenerated. Saved results are written atomically: each
-file appears complete or not at all.
+A :class:`Result` is frozen. It carries the typed :class:`~ehservo.scenario.Scenario` it
+came from (``result.scenario``); its ``meta`` holds the resolved configuration of that
+scenario, the package version and the run's status, so any figure made from it can be
+regenerated. Saved results are written atomically: each file appears complete or not at
+all.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import datetime
 import enum
 import io
 import json
@@ -48,6 +50,30 @@ class Result:
     signals: Mapping[str, np.ndarray]
     units: Mapping[str, str]
     meta: Mapping[str, Any]
+    scenario: Any = None
+
+    @classmethod
+    def create(
+        cls,
+        signals: Mapping[str, np.ndarray],
+        units: Mapping[str, str],
+        scenario: Any,
+        status: Status,
+        message: str,
+        extra_meta: Mapping[str, Any] | None = None,
+    ) -> Result:
+        """A result of ``scenario`` with its provenance (version, time, resolved configuration)."""
+        from ehservo import __version__
+
+        meta = {
+            "ehservo_version": __version__,
+            "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            "status": status.value,
+            "message": message,
+            "config": scenario.resolved_config() if scenario is not None else {},
+            **dict(extra_meta or {}),
+        }
+        return cls(signals=dict(signals), units=dict(units), meta=meta, scenario=scenario)
 
     @property
     def t(self) -> np.ndarray:

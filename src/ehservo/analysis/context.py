@@ -1,0 +1,57 @@
+"""What an analysis needs to know about a run besides its signals.
+
+Metrics and diagnostics are pure functions of a :class:`~ehservo.result.Result` and a
+:class:`RunContext`. The context is built from the run's scenario (plant model limits,
+the controller's own answer to "what is my boundary layer"), so generic analysis code
+never imports a specific plant or controller.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class OperatingLimits:
+    """Hard limits of a plant, in SI units, as the plant model declares them.
+
+    Attributes
+    ----------
+    x_min, x_max:
+        End stops [m] (piston position range).
+    u_max:
+        Input saturation [V] (|u| is clipped to it).
+    xv_max:
+        Spool travel limit [m].
+    xv_rate_max:
+        Spool rate limit [m/s].
+    """
+
+    x_min: float
+    x_max: float
+    u_max: float
+    xv_max: float
+    xv_rate_max: float
+
+
+@dataclasses.dataclass(frozen=True)
+class RunContext:
+    """Scenario facts an analysis of one run may use.
+
+    Attributes
+    ----------
+    limits:
+        The simulated plant's :class:`OperatingLimits`.
+    boundary_layer:
+        Thickness φ [m/s²] of the controller's boundary layer on the sliding variable ``S``,
+        or None when no law of the controller has one.
+    x0:
+        Initial piston position [m] (the plant starts at rest there).
+    Ts:
+        Controller sample time [s].
+    """
+
+    limits: OperatingLimits
+    boundary_layer: float | None
+    x0: float
+    Ts: float

@@ -1,0 +1,590 @@
+"""Performance metrics of one run: pure functions of a :class:`~ehservo.result.Result` and a :class:`RunContext`.
+
+All errors are e1 = x − x_ref [m] (the paper's sign). Rest windows are the spans where
+the reference is at rest (ẋ_d = ẍ_d = 0), moves the spans between them; the metrics of
+paper-notes §5 are defined on those windows.
+
+Scalar metrics live in one registry, :data:`METRICS`. Adding one is one decorated
+function in this file::
+
+    @metric("u_peak", "V", "max |u|", applies=_has("u"))
+    def _u_peak(r: Result, ctx: RunContext) -> float:
+        return float(np.max(np.abs(r["u"])))
+
+:func:`scalar_metrics` evaluates every registered metric (NaN where it does not apply),
+so batch tables, reports and claims get the new column without further edits.
+
+Time windows are selected by sample index, never by comparing float times: a grid
+``t = k·h`` does not hit ``0.7 − 0.1`` exactly, and a ``t >= t_d − 0.1`` test then drops
+or adds a sample depending on rounding. Durations are converted to sample counts with
+the grid's step (:func:`sample_step`); the one place that compares durations uses
+:data:`TIME_TOL_FRACTION`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ehservo.analysis.context import RunContext
+
+if TYPE_CHECKING:  # annotations only: analysis reads signals by name and never builds a Result
+    from ehservo.sim.result import Result
+
+__all__ = [
+    "METRICS",
+    "PRE_STEP_WINDOW",
+    "RECOVERY_FLOOR",
+    "REST_TOL",
+    "SETTLE_FRACTION",
+    "SS_LIMIT",
+    "TIME_TOL_FRACTION",
+    "Metric",
+    "Window",
+    "control_stats",
+    "disturbance_onset",
+    "disturbance_onset_index",
+    "iae",
+    "itae",
+    "max_abs_error",
+    "metric",
+    "metric_columns",
+    "moves",
+    "overshoots",
+    "recovery_time",
+    "rest_windows",
+    "rms_error",
+    "sample_step",
+    "scalar_metrics",
+    "sliding_surface_stats",
+    "steady_state_errors",
+    "summary",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+REST_TOL = 1e-12  # |ẋ_d|, |ẍ_d| below this count as "reference at rest" (exact zeros of the polynomials)
+SETTLE_FRACTION = 0.5  # steady state = the last half of each rest window
+RECOVERY_FLOOR = 1e-6  # m: recovery threshold never below 1 µm (a fine encoder count)
+PRE_STEP_WINDOW = 0.1  # s: the pre-step error level is the max |e1| over this long before the step
+#: Claim 1 threshold [m]: SMC alone leaves ≈ 0.13 mm of steady-state error (paper-notes §5,
+#: φ·atanh(5.10·F_f/K)/λ²) and the paper claims the fuzzy PI divides it by more than 4. A run
+#: whose |e1| before a disturbance exceeds this is "not settled": its recovery cannot be judged.
+#: The claims module imports this value, so the threshold exists once.
+SS_LIMIT = 0.13e-3 / 4.0
+#: Two times closer than this fraction of the sample step are the same instant. Grids
+#: ``t = k·h`` and saved CSVs (10 significant digits) are off by far less; distinct
+#: samples are a whole step apart.
+TIME_TOL_FRACTION = 1e-3
+#: Minimum length [s] of a rest window for the steady-state metrics: shorter rests (a
+#: sample of zero velocity between two moves) have no "last half" worth averaging.
+MIN_REST_DURATION = 0.05
+
+NAN = math.nan
+_ERR = ("x", "x_ref")  # signals e1 needs
+_REF = ("x", "x_ref", "v_ref", "a_ref")  # signals the rest windows and moves need
+
+MetricFunc = Callable[["Result", RunContext], float]
+Applies = Callable[["Result", RunContext], bool]
+
+
+# --------------------------------------------------------------------------------------
+# registry
+# --------------------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Metric:
+    """A registered scalar metric.
+
+    Attributes
+    ----------
+    name:
+        Column name (``rms_e1``).
+    unit:
+        SI unit of the value (``m``, ``m/s^2``, ``-``).
+    doc:
+        One line saying what is measured.
+    func:
+        ``func(r, ctx) -> float``; only called when the metric applies.
+    applies:
+        ``applies(r, ctx) -> bool``, or None (applies to every run with samples).
+    """
+
+    name: str
+    unit: str
+    doc: str
+    func: MetricFunc
+    applies: Applies | None = None
+
+    def __call__(self, r: Result, ctx: RunContext) -> float:
+        """The value, or NaN where the metric does not apply (or the run has no samples)."""
+        if r.t.size == 0 or (self.applies is not None and not self.applies(r, ctx)):
+            return NAN
+        return float(self.func(r, ctx))
+
+
+#: Every registered metric by name, in registration order (the order of batch columns).
+METRICS: dict[str, Metric] = {}
+
+
+def metric(name: str, unit: str, doc: str, applies: Applies | None = None) -> Callable[[MetricFunc], MetricFunc]:
+    """Register ``func(r, ctx) -> float`` as the scalar metric ``name`` in :data:`METRICS`.
+
+    Parameters
+    ----------
+    name:
+        Unique column name; registering it twice is an error (two definitions of one
+        column would silently shadow each other).
+    unit:
+        SI unit of the value.
+    doc:
+        One line saying what is measured (becomes the column's documentation).
+    applies:
+        Predicate ``(r, ctx) -> bool``; where it is False the metric is NaN.
+
+    Returns
+    -------
+    The decorator; it returns the function unchanged.
+    """
+
+    def register(func: MetricFunc) -> MetricFunc:
+        if name in METRICS:
+            raise ValueError(f"metric {name!r} is already registered")
+        METRICS[name] = Metric(name, unit, doc, func, applies)
+        return func
+
+    return register
+
+
+def scalar_metrics(r: Result, ctx: RunContext) -> dict[str, float]:
+    """Every registered metric of a run, by name (NaN where it does not apply)."""
+    return {name: m(r, ctx) for name, m in METRICS.items()}
+
+
+def metric_columns() -> tuple[tuple[str, str, str], ...]:
+    """(name, unit, doc) of every registered metric, for tables that document their columns."""
+    return tuple((m.name, m.unit, m.doc) for m in METRICS.values())
+
+
+def _has(*names: str) -> Applies:
+    """An ``applies`` predicate: the run logged every one of ``names``."""
+
+    def applies(r: Result, ctx: RunContext) -> bool:
+        return all(n in r for n in names)
+
+    return applies
+
+
+# --------------------------------------------------------------------------------------
+# windows
+# --------------------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Window:
+    """A time span [t0, t1] [s] given by sample indices [i0, i1)."""
+
+    i0: int
+    i1: int
+    t0: float
+    t1: float
+
+
+def sample_step(t: FloatArray) -> float:
+    """Mean sample step [s] of a time grid, (t[-1] − t[0])/(n − 1); 0 for fewer than two samples.
+
+    The mean over the whole grid is robust to the rounding of single steps (``k·h`` grids,
+    CSV round trips) where ``t[1] − t[0]`` is not.
+    """
+    return float((t[-1] - t[0]) / (t.size - 1)) if t.size > 1 else 0.0
+
+
+def _samples(duration: float, t: FloatArray) -> int:
+    """Number of samples [-] spanning ``duration`` [s] on the grid ``t`` (at least 1)."""
+    dt = sample_step(t)
+    return max(1, round(duration / dt)) if dt > 0 else 1
+
+
+def _e1(r: Result) -> FloatArray:
+    return np.asarray(r["x"] - r["x_ref"], dtype=float)
+
+
+def _spans(mask: npt.NDArray[np.bool_], t: FloatArray) -> list[Window]:
+    """Maximal runs of True in ``mask`` as windows (vectorised: batch runs call this per run)."""
+    edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    starts = np.flatnonzero(edges == 1)
+    ends = np.flatnonzero(edges == -1)
+    return [Window(int(i), int(j), float(t[i]), float(t[j - 1])) for i, j in zip(starts, ends)]
+
+
+def _at_rest(r: Result) -> npt.NDArray[np.bool_]:
+    return np.asarray((np.abs(r["v_ref"]) <= REST_TOL) & (np.abs(r["a_ref"]) <= REST_TOL))
+
+
+def rest_windows(r: Result, min_duration: float = MIN_REST_DURATION) -> list[Window]:
+    """Spans at least ``min_duration`` [s] long where the reference is at rest.
+
+    The duration t1 − t0 of a window is compared within :data:`TIME_TOL_FRACTION` of a
+    sample step, so a window of exactly ``min_duration`` on a ``k·h`` grid is kept.
+    """
+    tol = TIME_TOL_FRACTION * sample_step(r.t)
+    return [w for w in _spans(_at_rest(r), r.t) if w.t1 - w.t0 >= min_duration - tol]
+
+
+def moves(r: Result) -> list[Window]:
+    """Spans where the reference moves."""
+    return _spans(~_at_rest(r), r.t)
+
+
+def settled_span(w: Window) -> tuple[int, int]:
+    """Sample indices [i0, i1) of the last :data:`SETTLE_FRACTION` of a rest window (after settling)."""
+    return w.i0 + int((w.i1 - w.i0) * (1 - SETTLE_FRACTION)), w.i1
+
+
+# --------------------------------------------------------------------------------------
+# the metrics as functions (lists and dicts), then as registered scalars
+# --------------------------------------------------------------------------------------
+def rms_error(r: Result) -> float:
+    """RMS of e1 over the whole run [m]."""
+    return float(np.sqrt(np.mean(_e1(r) ** 2)))
+
+
+def max_abs_error(r: Result) -> float:
+    """max |e1| [m]."""
+    return float(np.max(np.abs(_e1(r))))
+
+
+def steady_state_errors(r: Result) -> list[dict[str, float]]:
+    """Per rest window: mean and max |e1| [m] over its last half (after settling)."""
+    e = np.abs(_e1(r))
+    out = []
+    for w in rest_windows(r):
+        i0, i1 = settled_span(w)
+        seg = e[i0:i1]
+        out.append({"t0": w.t0, "t1": w.t1, "mean_abs_e1": float(seg.mean()), "max_abs_e1": float(seg.max())})
+    return out
+
+
+def overshoots(r: Result) -> list[dict[str, float]]:
+    """Per move: overshoot [m] beyond the move's target in the direction of motion, during the move and the next rest.
+
+    The target is the reference in the rest window after the move (x_ref at its first
+    sample), not x_ref at the last moving sample: a quintic is still ~4 nm short of its
+    target one millisecond before the end, which would count as overshoot of a run that
+    tracks perfectly. ``overshoot_pct`` is relative to the move's size |target − start| [%].
+    """
+    x, xr = r["x"], r["x_ref"]
+    rests = rest_windows(r, min_duration=0.0)
+    out = []
+    for mv in moves(r):
+        start = float(xr[max(mv.i0 - 1, 0)])
+        target = float(xr[mv.i1] if mv.i1 < xr.size else xr[-1])
+        direction = np.sign(target - start)
+        if direction == 0:
+            continue
+        after = next((w for w in rests if w.i0 >= mv.i1), None)
+        i1 = after.i1 if after is not None else x.size
+        seg = x[mv.i0 : i1]
+        over = max(0.0, float(np.max(direction * (seg - target))))
+        out.append(
+            {
+                "t0": mv.t0,
+                "t1": mv.t1,
+                "start": start,
+                "target": target,
+                "overshoot": over,
+                "overshoot_pct": 100.0 * over / abs(target - start),
+            }
+        )
+    return out
+
+
+def disturbance_onset_index(r: Result) -> int | None:
+    """First sample index at which the external force F_ext departs from its initial value, or None."""
+    if "F_ext" not in r or r.t.size == 0:
+        return None
+    F = r["F_ext"]
+    idx = np.flatnonzero(np.abs(F - F[0]) > 0)
+    return int(idx[0]) if idx.size else None
+
+
+def disturbance_onset(r: Result) -> float | None:
+    """First time [s] the external force departs from its initial value, or None (also without F_ext)."""
+    i_d = disturbance_onset_index(r)
+    return float(r.t[i_d]) if i_d is not None else None
+
+
+def sliding_surface_stats(r: Result, phi: float) -> dict[str, float]:
+    """max |S| [m/s²] and the time [s] spent outside the boundary layer |S| <= φ [m/s²]."""
+    S = np.abs(r["S"])
+    return {"max_abs_S": float(np.max(S)), "time_outside_layer": float(np.count_nonzero(S > phi) * sample_step(r.t))}
+
+
+def _max_abs_S_pre(r: Result) -> float:
+    """max |S| [m/s²] before the disturbance onset (whole run without one); NaN if the onset is the first sample."""
+    S = np.abs(r["S"])
+    i_d = disturbance_onset_index(r)
+    pre = S[:i_d] if i_d is not None else S
+    return float(pre.max()) if pre.size else NAN
+
+
+REASON_SETTLED_NO_EXCURSION = "|e1| never exceeded its pre-step level after the onset"
+REASON_RECOVERED = "|e1| back below its pre-step level for good"
+REASON_NOT_SETTLED = "not settled before the onset"
+REASON_NEVER = "never recovered: |e1| still above its pre-step level at the end of the onset's rest window"
+
+
+def recovery_time(
+    r: Result, floor: float = RECOVERY_FLOOR, settle_limit: float = SS_LIMIT
+) -> dict[str, Any] | None:
+    """Disturbance recovery: time after the onset until |e1| is back below its pre-step level for good.
+
+    The onset is the first sample i_d where F_ext departs from its initial value. The
+    pre-step level is max |e1| over the n = round(PRE_STEP_WINDOW/dt) samples before i_d
+    (never below ``floor``); "for good" means until the end of the rest window containing
+    the onset (or the run).
+
+    A recovery time is only meaningful for a run that was settled before the step and
+    then came back: a run whose pre-step error is large "recovers" at once by any level
+    (the old code reported 0 s for it), and one that never comes back has no recovery.
+
+    Parameters
+    ----------
+    floor:
+        Lowest pre-step level [m] (an error below an encoder count cannot be judged).
+    settle_limit:
+        A pre-step level above this [m] means "not settled before the onset"; default
+        the claim threshold :data:`SS_LIMIT`.
+
+    Returns
+    -------
+    None without a disturbance onset; otherwise a dict with ``onset`` [s], ``onset_index``,
+    ``pre_step_level`` [m], ``pre_step_samples``, ``settle_limit`` [m],
+    ``peak_abs_e1`` [m] (max |e1| from the onset to the end of its rest window),
+    ``peak_abs_e1_after_onset`` [m] (to the end of the run), ``recovery_time`` [s]
+    (0 if settled and |e1| never exceeded the level; inf if it never came back; NaN if
+    not settled), ``time_below_level`` [s] (the same without the settle check: when |e1|
+    was back below the level for good, however large the level), ``settled`` and
+    ``recovered`` (bool) and ``reason`` (str).
+    """
+    i_d = disturbance_onset_index(r)
+    if i_d is None:
+        return None
+    t = r.t
+    e = np.abs(_e1(r))
+    n_pre = _samples(PRE_STEP_WINDOW, t)
+    pre = e[max(i_d - n_pre, 0) : i_d]
+    level = max(float(pre.max()) if pre.size else 0.0, floor)
+    end = next((w.i1 for w in rest_windows(r, min_duration=0.0) if w.i0 <= i_d < w.i1), t.size)
+    seg = e[i_d:end]
+    above = np.flatnonzero(seg > level)
+    settled = level <= settle_limit
+    if above.size == 0:
+        t_below, reason = 0.0, REASON_SETTLED_NO_EXCURSION
+    elif above[-1] == seg.size - 1:
+        t_below, reason = math.inf, REASON_NEVER
+    else:
+        t_below, reason = float(t[i_d + above[-1] + 1] - t[i_d]), REASON_RECOVERED
+    t_rec = t_below if settled else NAN
+    if not settled:
+        reason = REASON_NOT_SETTLED
+    return {
+        "onset": float(t[i_d]),
+        "onset_index": i_d,
+        "pre_step_level": level,
+        "pre_step_samples": int(pre.size),
+        "settle_limit": float(settle_limit),
+        "peak_abs_e1": float(seg.max()),
+        "peak_abs_e1_after_onset": float(e[i_d:].max()),
+        "recovery_time": t_rec,
+        "time_below_level": t_below,
+        "settled": bool(settled),
+        "recovered": bool(math.isfinite(t_rec)),
+        "reason": reason,
+    }
+
+
+def control_stats(r: Result) -> dict[str, float]:
+    """Control range [V] and total variation Σ|Δu| [V] (a chattering measure)."""
+    u = r["u"]
+    return {"u_min": float(u.min()), "u_max": float(u.max()), "u_total_variation": float(np.sum(np.abs(np.diff(u))))}
+
+
+def iae(r: Result) -> float:
+    """∫|e1| dt [m·s]."""
+    return float(np.trapezoid(np.abs(_e1(r)), r.t))
+
+
+def itae(r: Result) -> float:
+    """∫t·|e1| dt [m·s²]."""
+    return float(np.trapezoid(r.t * np.abs(_e1(r)), r.t))
+
+
+def _sat_signal(r: Result) -> FloatArray:
+    """The command before saturation if logged, else the applied u (at exactly ±u_max when saturated)."""
+    return np.asarray(r["u_cmd"] if "u_cmd" in r else r["u"], dtype=float)
+
+
+def _has_rest(r: Result, ctx: RunContext) -> bool:
+    return _has(*_REF)(r, ctx) and bool(rest_windows(r))
+
+
+def _has_moves(r: Result, ctx: RunContext) -> bool:
+    return _has(*_REF)(r, ctx) and bool(overshoots(r))
+
+
+def _has_onset(r: Result, ctx: RunContext) -> bool:
+    return _has(*_REF)(r, ctx) and disturbance_onset_index(r) is not None
+
+
+def _has_layer(r: Result, ctx: RunContext) -> bool:
+    return "S" in r and ctx.boundary_layer is not None
+
+
+def _has_two_samples(r: Result, ctx: RunContext) -> bool:
+    return "u" in r and r.t.size > 1 and r.t[-1] > r.t[0]
+
+
+def _recovery(r: Result) -> dict[str, Any]:
+    rec = recovery_time(r)
+    assert rec is not None  # callers apply _has_onset
+    return rec
+
+
+@metric("rms_e1", "m", "RMS of e1 = x − x_ref over the run", applies=_has(*_ERR))
+def _rms_e1(r: Result, ctx: RunContext) -> float:
+    return rms_error(r)
+
+
+@metric("max_abs_e1", "m", "max |e1|", applies=_has(*_ERR))
+def _max_abs_e1(r: Result, ctx: RunContext) -> float:
+    return max_abs_error(r)
+
+
+@metric(
+    "ss_abs_e1", "m", "worst steady-state |e1|: max over rest windows of max |e1| in their last half", applies=_has_rest
+)
+def _ss_abs_e1(r: Result, ctx: RunContext) -> float:
+    return max(w["max_abs_e1"] for w in steady_state_errors(r))
+
+
+@metric("overshoot", "m", "largest overshoot beyond a move's target (claim 2)", applies=_has_moves)
+def _overshoot(r: Result, ctx: RunContext) -> float:
+    return max(o["overshoot"] for o in overshoots(r))
+
+
+@metric("max_abs_S", "m/s^2", "max |S| of the sliding surface", applies=_has("S"))
+def _max_abs_S(r: Result, ctx: RunContext) -> float:
+    return float(np.max(np.abs(r["S"])))
+
+
+@metric(
+    "max_abs_S_pre", "m/s^2", "max |S| before the disturbance onset (the whole run without one)", applies=_has("S")
+)
+def _max_abs_S_pre_metric(r: Result, ctx: RunContext) -> float:
+    return _max_abs_S_pre(r)
+
+
+@metric("time_outside_layer", "s", "time with |S| > phi", applies=_has_layer)
+def _time_outside_layer(r: Result, ctx: RunContext) -> float:
+    assert ctx.boundary_layer is not None
+    return sliding_surface_stats(r, ctx.boundary_layer)["time_outside_layer"]
+
+
+@metric(
+    "recovery_time", "s",
+    "time after the disturbance onset until |e1| stays below its pre-step level (inf: never; NaN: not settled)",
+    applies=_has_onset,
+)
+def _recovery_time(r: Result, ctx: RunContext) -> float:
+    return float(_recovery(r)["recovery_time"])
+
+
+@metric(
+    "peak_abs_e1_dist", "m", "max |e1| from the disturbance onset to the end of its rest window", applies=_has_onset
+)
+def _peak_abs_e1_dist(r: Result, ctx: RunContext) -> float:
+    return float(_recovery(r)["peak_abs_e1"])
+
+
+@metric("u_total_variation", "V", "sum |Δu| (chattering)", applies=_has("u"))
+def _u_total_variation(r: Result, ctx: RunContext) -> float:
+    return control_stats(r)["u_total_variation"]
+
+
+@metric(
+    "chattering", "V/s", "total variation of u per second of run, sum |Δu| / (t_end − t_0)", applies=_has_two_samples
+)
+def _chattering(r: Result, ctx: RunContext) -> float:
+    return control_stats(r)["u_total_variation"] / float(r.t[-1] - r.t[0])
+
+
+@metric("u_rms", "V", "RMS of the applied control u", applies=_has("u"))
+def _u_rms(r: Result, ctx: RunContext) -> float:
+    return float(np.sqrt(np.mean(np.asarray(r["u"], dtype=float) ** 2)))
+
+
+@metric("iae", "m*s", "integral of |e1| dt (trapezoidal)", applies=_has(*_ERR))
+def _iae(r: Result, ctx: RunContext) -> float:
+    return iae(r)
+
+
+@metric("itae", "m*s^2", "integral of t·|e1| dt (trapezoidal)", applies=_has(*_ERR))
+def _itae(r: Result, ctx: RunContext) -> float:
+    return itae(r)
+
+
+@metric(
+    "sat_fraction", "-", "fraction of samples with |u_cmd| >= u_max (|u| if u_cmd is not logged)", applies=_has("u")
+)
+def _sat_fraction(r: Result, ctx: RunContext) -> float:
+    return float(np.mean(np.abs(_sat_signal(r)) >= ctx.limits.u_max))
+
+
+# --------------------------------------------------------------------------------------
+# summary
+# --------------------------------------------------------------------------------------
+def summary(r: Result, ctx: RunContext) -> dict[str, Any]:
+    """Every metric that applies to this result, as a JSON-ready dict (SI units).
+
+    Keys: ``status``, ``rms_e1``, ``max_abs_e1``, ``iae``, ``itae``, ``steady_state``
+    (per rest window), ``overshoot`` (per move), ``u_min``, ``u_max``,
+    ``u_total_variation`` (as before); ``rest_windows`` and ``moves`` ([t0, t1] lists
+    [s]); ``metrics`` (every applicable scalar of :data:`METRICS`); ``sliding`` (with S:
+    ``max_abs_S``, ``max_abs_S_pre`` and, with a boundary layer, ``phi``,
+    ``time_outside_layer`` and ``in_layer`` = max |S| before the onset <= φ, a bool);
+    ``disturbance`` (with an onset: :func:`recovery_time`); ``diagnostics`` (list of
+    :meth:`~ehservo.analysis.diagnostics.Diagnostic.to_dict`) and ``worst_severity``.
+    Non-finite values stay floats (inf, NaN); :func:`ehservo.result.to_jsonable` maps
+    them to null when saving.
+    """
+    from ehservo.analysis.diagnostics import diagnose, worst_severity
+
+    scalars = scalar_metrics(r, ctx)
+    out: dict[str, Any] = {"status": r.meta.get("status")}
+    if r.t.size and all(n in r for n in _ERR):
+        out.update({"rms_e1": rms_error(r), "max_abs_e1": max_abs_error(r), "iae": iae(r), "itae": itae(r)})
+    if r.t.size and all(n in r for n in _REF):
+        out["steady_state"] = steady_state_errors(r)
+        out["overshoot"] = overshoots(r)
+        out["rest_windows"] = [[w.t0, w.t1] for w in rest_windows(r)]
+        out["moves"] = [[w.t0, w.t1] for w in moves(r)]
+    if r.t.size and "u" in r:
+        out.update(control_stats(r))
+    out["metrics"] = {k: v for k, v in scalars.items() if not (isinstance(v, float) and math.isnan(v))}
+    if r.t.size and "S" in r:
+        sliding: dict[str, Any] = {"max_abs_S": scalars["max_abs_S"], "max_abs_S_pre": scalars["max_abs_S_pre"]}
+        if ctx.boundary_layer is not None:
+            sliding["phi"] = float(ctx.boundary_layer)
+            sliding["time_outside_layer"] = scalars["time_outside_layer"]
+            sliding["in_layer"] = bool(scalars["max_abs_S_pre"] <= ctx.boundary_layer)
+        out["sliding"] = sliding
+    rec = recovery_time(r) if _has_onset(r, ctx) else None
+    if rec is not None:
+        out["disturbance"] = rec
+    diags = diagnose(r, ctx)
+    out["diagnostics"] = [d.to_dict() for d in diags]
+    out["worst_severity"] = worst_severity(diags)
+    return out

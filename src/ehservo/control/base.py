@@ -1,0 +1,154 @@
+"""What a control law is, and what it sees.
+
+A control law is one class (a :class:`Law` subclass) in one module, registered by name in
+:data:`LAWS`, or named by import path (``"mypkg.laws:SuperTwisting"``) from outside the
+package. It owns
+
+- its configuration: a frozen :func:`~ehservo.config.param` dataclass ``Config``, read
+  from its own table ``[controller.<name>]`` (keys of different laws never collide);
+- ``compile(config, ctx) -> params``: its own NamedTuple of numbers (and arrays) for the
+  compiled step, computed from the design model in ``ctx`` — a law never reads the
+  simulated plant;
+- its state size ``n_state`` (a float array it alone reads and writes, zero at reset
+  unless ``initial_state`` says otherwise) and its logged ``signals`` (name, unit);
+- a compiled ``step(params, state, m, sig) -> u`` [V]: ``m`` is the :class:`Meas` of this
+  sample (what the sensor stage measured and the errors against the reference), ``sig``
+  the array its signals are written into.
+
+A controller is a *composite*: a tuple of laws whose outputs add (the paper's eq. 21,
+u = u_eq + u_sw + u_fb, is ``("smc", "fuzzy-pi")``). No law knows another; anything a
+law needs from the loop (e1, e2, the previous command) comes from :class:`Meas`.
+
+Timing of one sample k (t_k = k·Ts): the sensor stage measures, each law steps in order,
+the sum is held (zero-order hold) until t_{k+1}. There is no computation delay.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+
+from ehservo.config.registry import Registry
+from ehservo.errors import ConfigError
+from ehservo.plant.base import Signal
+from ehservo.plant.design import DesignModel
+
+LAWS: Registry[type[Law]] = Registry(
+    "control law",
+    builtin_modules=(
+        "ehservo.control.smc",
+        "ehservo.control.fuzzy_pi",
+        "ehservo.control.pid",
+        "ehservo.control.open_loop",
+    ),
+)
+
+
+class Meas(NamedTuple):
+    """What every law sees at sample k (SI units; errors are measurement − reference).
+
+    ``x`` is the measured position (quantised, noisy), ``v``/``a`` the velocity and
+    acceleration the sensor stage provides, ``p_L`` the load pressure, ``x_d..j_d`` the
+    reference and its derivatives up to the third, ``u_prev`` the controller's total
+    command of the previous sample (0 at k = 0).
+    """
+
+    k: float
+    t: float
+    x: float
+    v: float
+    a: float
+    p_L: float
+    e1: float
+    e2: float
+    e3: float
+    x_d: float
+    v_d: float
+    a_d: float
+    j_d: float
+    u_prev: float
+
+
+@dataclasses.dataclass(frozen=True)
+class CompileContext:
+    """What a law may use to compile its parameters.
+
+    Attributes
+    ----------
+    design:
+        The design model (5) the controller is designed on (never the simulated plant).
+    Ts:
+        Controller sample time [s].
+    n_samples:
+        Number of sample instants of the run (k = 0 .. n_samples − 1), for laws that
+        tabulate something per sample (open-loop voltages).
+    """
+
+    design: DesignModel
+    Ts: float
+    n_samples: int
+
+    @property
+    def t_samples(self) -> np.ndarray:
+        """Sample instants k·Ts [s] (from integer ticks)."""
+        return np.arange(self.n_samples) * self.Ts
+
+
+class Law:
+    """Base class of control laws (class-level declarations only; never instantiated).
+
+    Subclass, set ``name``, ``Config``, ``signals``, ``n_state``, define ``compile`` and a
+    module-level compiled ``step`` assigned to the class, and register with
+    ``@LAWS.register(name)`` (or name the class by import path in a scenario). See
+    ``docs/architecture.md`` ("add a law").
+    """
+
+    name: ClassVar[str] = ""
+    Config: ClassVar[type]
+    signals: ClassVar[tuple[Signal, ...]] = ()
+    n_state: ClassVar[int] = 0
+    #: compiled ``step(params, state, m: Meas, sig) -> float`` (the law's output [V])
+    step: ClassVar[Any]
+    #: gains a tuner may vary by default: key -> (low, high, log scale?)
+    tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {}
+
+    @classmethod
+    def compile(cls, config: Any, ctx: CompileContext) -> tuple[Any, ...]:
+        """The law's compiled parameters (a NamedTuple) for ``config`` on ``ctx``'s design."""
+        raise NotImplementedError
+
+    @classmethod
+    def check(cls, config: Any, Ts: float, prefix: str) -> None:
+        """Cross-checks that need the sample time (raise :class:`ConfigError` naming ``prefix.key``)."""
+
+    @classmethod
+    def initial_state(cls, config: Any) -> np.ndarray:
+        """The state at reset (default: zeros)."""
+        return np.zeros(cls.n_state)
+
+    @classmethod
+    def boundary_layer(cls, config: Any) -> float | None:
+        """Thickness φ [m/s²] of a boundary layer on S that this law keeps the state in, if any."""
+        return None
+
+    @classmethod
+    def source_files(cls) -> tuple[str, ...]:
+        """Files whose source the compiled kernel depends on (for the kernel cache key)."""
+        mod = sys.modules[cls.__module__]
+        return (str(getattr(mod, "__file__", "")),)
+
+
+def law_class(name: str, key: str) -> type[Law]:
+    """The law registered as ``name``, or imported from ``"module:Class"``; ConfigError naming ``key``."""
+    law = LAWS.get(name, key)
+    if not (isinstance(law, type) and issubclass(law, Law)):
+        raise ConfigError(key, f"{name!r} is not a control law (a subclass of ehservo.control.Law)")
+    if not law.name:
+        raise ConfigError(key, f"law {name!r} has no name (set the class attribute 'name')")
+    for attr in ("Config", "step"):
+        if not hasattr(law, attr):
+            raise ConfigError(key, f"law {name!r} defines no {attr!r}")
+    return law

@@ -1,0 +1,332 @@
+"""Scenarios: a whole experiment as data (TOML), its one strict builder, and its variants.
+
+A scenario file has the tables::
+
+    [scenario]    name, description
+    [sim]         numerics (SimConfig): t_end, h, method, log_every, x0
+    [plant]       the SIMULATED plant: model = "symmetric" (a registered plant model or
+                  "pkg.mod:Class"), file = "my_rig.toml" (a parameter set to start from),
+                  and overrides by symbol (k_v = 4e-5)
+    [design]      the model the CONTROLLER WAS DESIGNED ON: model, file (default: the
+                  plant's model and file), follows_plant = false, and overrides by symbol
+    [controller]  type = "smc+fuzzy" or laws = [...], Ts, and one table per law
+    [reference]   desired trajectory (trajectory.reference_from_config)
+    [disturbance] external force (disturbance.disturbance_from_config)
+
+One meaning per key, in every command: ``plant.*`` is the real plant, ``design.*`` the
+design model. By default the design model is the scenario's *nominal* parameter set
+(the plant's file or the model's defaults) with the ``design.*`` overrides, so changing
+``plant.m`` studies a plant the controller was not designed for; with
+``design.follows_plant = true`` the design is the simulated plant (with ``design.*`` on
+top), i.e. the controller is re-designed for every plant.
+
+:meth:`Scenario.with_overrides` is the only way to make a variant (used by ``run --set``,
+batches, sweeps, Monte Carlo and replay): it rebuilds exactly the parts an override
+touches, from the same strict loader. Unknown tables or keys are errors naming the key
+and suggesting the closest valid one. Built-in scenarios are the ``*.toml`` files next
+to this module.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import functools
+from collections.abc import Iterable, Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from ehservo.analysis.context import RunContext
+from ehservo.config.fields import closest, from_mapping, parse_override, set_dotted, to_mapping, unknown_key_error
+from ehservo.control.composite import ControllerSpec
+from ehservo.disturbance import disturbance_from_config
+from ehservo.errors import ConfigError
+from ehservo.plant.base import ParameterSet, PlantModel, plant_model
+from ehservo.plant.design import DesignModel
+from ehservo.sim.engine import SimConfig
+from ehservo.sim.result import Result
+from ehservo.trajectory import reference_from_config
+
+TABLES = ("scenario", "sim", "plant", "design", "controller", "reference", "disturbance")
+SCENARIO_KEYS = ("name", "description")
+DEFAULT_PLANT_MODEL = "symmetric"
+PLANT_META = ("model", "file")
+DESIGN_META = ("model", "file", "follows_plant")
+
+
+@functools.lru_cache(maxsize=32)
+def _default_params(model: type[PlantModel]) -> ParameterSet:
+    return model.Params.default()
+
+
+@functools.lru_cache(maxsize=32)
+def _file_params(model: type[PlantModel], path: str) -> ParameterSet:
+    return model.Params.from_toml(path)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated experiment: everything :func:`ehservo.sim.engine.simulate` needs.
+
+    Build with :func:`load_scenario`, :meth:`from_table` or :meth:`with_overrides`; the
+    ``table`` it was built from is kept so variants rebuild only what they change.
+    """
+
+    name: str
+    description: str
+    source: str
+    plant_model: type[PlantModel]
+    plant: ParameterSet
+    design_model: type[PlantModel]
+    design: ParameterSet
+    design_follows_plant: bool
+    controller: ControllerSpec
+    reference: Any
+    disturbance: Any
+    sim: SimConfig
+    table: Mapping[str, Any]
+
+    # -- building -------------------------------------------------------------------
+    @classmethod
+    def from_table(cls, table: Mapping[str, Any], source: str = "<table>") -> Scenario:
+        """Validate a scenario table strictly and build the :class:`Scenario`."""
+        return _build(_checked(table), source, None, set(TABLES))
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> Scenario:
+        """A variant: dotted keys set in the table (``{"plant.k_v": 4e-5, "controller.smc.K": 3000}``).
+
+        Equal to building the modified table from scratch (tested); only the touched
+        parts are rebuilt, which is what makes it cheap enough for 10 000-run batches.
+        """
+        if not overrides:
+            return self
+        table = copy.deepcopy(dict(self.table))
+        touched: set[str] = set()
+        for key, value in overrides.items():
+            if not isinstance(key, str) or not key or any(not p for p in key.split(".")):
+                raise ConfigError(str(key), "a key must look like table.name, e.g. plant.k_v")
+            top = key.split(".")[0]
+            if top not in TABLES:
+                raise unknown_key_error("", top, TABLES)
+            if "." not in key:
+                raise ConfigError(key, f"is a table; set one of its keys, e.g. {top}.<name>")
+            set_dotted(table, key, value)
+            touched.add(top)
+        return _build(_checked(table), self.source, self, touched)
+
+    def with_sets(self, sets: Iterable[str]) -> Scenario:
+        """A variant from ``key=value`` texts (``--set``)."""
+        return self.with_overrides(dict(parse_override(s) for s in sets))
+
+    # -- description ------------------------------------------------------------------
+    def resolved_config(self) -> dict[str, Any]:
+        """The complete configuration, every default filled in (what ``run.json`` records).
+
+        It is itself a valid scenario table: ``Scenario.from_table(sc.resolved_config())``
+        rebuilds this scenario.
+        """
+        return {
+            "scenario": {"name": self.name, "description": self.description},
+            "sim": to_mapping(self.sim),
+            "plant": {"model": self.plant_model.name or _path(self.plant_model), **self.plant.to_flat()},
+            "design": {
+                "model": self.design_model.name or _path(self.design_model),
+                "follows_plant": self.design_follows_plant,
+                **self.design.to_flat(),
+            },
+            "controller": self.controller.to_config(),
+            "reference": self.reference.to_config(),
+            "disturbance": self.disturbance.to_config(),
+        }
+
+    def design_rule(self) -> str:
+        """One line saying what plant.* and design.* mean for this scenario (printed by every command)."""
+        if self.design_follows_plant:
+            return "design follows the plant: the controller is designed on the simulated plant (plus design.*)"
+        changed = [k for k, v in self.plant.items() if self.design[k] != v] if type(self.plant) is type(
+            self.design) else ["model"]
+        what = f"; plant differs from design in: {', '.join(changed)}" if changed else ""
+        return f"plant.* = simulated plant, design.* = the controller's design model (nominal){what}"
+
+    @functools.cached_property
+    def _design_numbers(self) -> DesignModel:
+        return self.design_model.design_model(self.design)
+
+    def design_model_numbers(self) -> DesignModel:
+        """The reduced model (5) of the design parameters (what every law compiles against)."""
+        return self._design_numbers
+
+    def context(self) -> RunContext:
+        """What analyses of a run of this scenario need (limits, boundary layer, x0, Ts)."""
+        return RunContext(
+            limits=self.plant_model.operating_limits(self.plant),
+            boundary_layer=self.controller.boundary_layer(),
+            x0=self.sim.x0,
+            Ts=self.controller.Ts,
+        )
+
+    def run(self) -> Result:
+        from ehservo.sim.engine import simulate
+
+        return simulate(self)
+
+
+def _path(obj: Any) -> str:
+    return f"{obj.__module__}:{obj.__qualname__}"
+
+
+def _checked(table: Any) -> dict[str, Any]:
+    if not isinstance(table, Mapping):
+        raise ConfigError("scenario", f"must be a table, got {type(table).__name__}")
+    for key in table:
+        if key not in TABLES:
+            raise unknown_key_error("", str(key), TABLES)
+        if not isinstance(table[key], Mapping):
+            raise ConfigError(str(key), f"must be a table, got {table[key]!r}")
+    meta = table.get("scenario", {})
+    for key in meta:
+        if key not in SCENARIO_KEYS:
+            raise unknown_key_error("scenario", str(key), SCENARIO_KEYS)
+    return dict(table)
+
+
+def _base_dir(source: str) -> Path | None:
+    """Data files named in a scenario file are relative to that file."""
+    return None if source.startswith(("builtin:", "<")) else Path(source).parent
+
+
+def _params_from(
+    section: Mapping[str, Any], meta: tuple[str, ...], prefix: str, base_dir: Path | None,
+    default_model: str, default_file: Any,
+) -> tuple[type[PlantModel], ParameterSet, Any]:
+    model_name = section.get("model", default_model)
+    model = plant_model(model_name, f"{prefix}.model")
+    pfile = section.get("file", default_file)
+    if pfile is not None:
+        if not isinstance(pfile, str) or not pfile:
+            raise ConfigError(f"{prefix}.file", f"must be a parameter file path, got {pfile!r}")
+        path = Path(pfile)
+        if base_dir is not None and not path.is_absolute():
+            path = base_dir / path
+        base = _file_params(model, str(path))
+    else:
+        base = _default_params(model)
+    overrides = {k: v for k, v in section.items() if k not in meta}
+    return model, base.with_overrides(overrides, prefix=prefix), pfile
+
+
+def _build(table: dict[str, Any], source: str, prev: Scenario | None, touched: set[str]) -> Scenario:
+    base_dir = _base_dir(source)
+    meta = table.get("scenario", {})
+    sim = prev.sim if prev is not None and "sim" not in touched else from_mapping(SimConfig, table.get("sim", {}), "sim")
+    if prev is not None and not touched & {"plant", "design"}:
+        plant_model_, plant, design_model_, design, follows = (
+            prev.plant_model, prev.plant, prev.design_model, prev.design, prev.design_follows_plant)
+    else:
+        plant_sec = table.get("plant", {})
+        plant_model_, plant, plant_file = _params_from(
+            plant_sec, PLANT_META, "plant", base_dir, DEFAULT_PLANT_MODEL, None)
+        design_sec = table.get("design", {})
+        follows = design_sec.get("follows_plant", False)
+        if not isinstance(follows, bool):
+            raise ConfigError("design.follows_plant", f"must be true or false, got {follows!r}")
+        if follows:
+            if "model" in design_sec or "file" in design_sec:
+                raise ConfigError("design.follows_plant", "design.model/design.file cannot be given when the design "
+                                  "follows the plant")
+            design_model_ = plant_model_
+            overrides = {k: v for k, v in design_sec.items() if k not in DESIGN_META}
+            design = plant.with_overrides(overrides, prefix="design")
+        else:
+            default_model = plant_sec.get("model", DEFAULT_PLANT_MODEL)
+            default_file = plant_file if design_sec.get("model", default_model) == default_model else None
+            design_model_, design, _ = _params_from(
+                design_sec, DESIGN_META, "design", base_dir, default_model, default_file)
+    if prev is not None and "controller" not in touched:
+        controller = prev.controller
+    else:
+        controller = ControllerSpec.from_config(table.get("controller", {}), base_dir=base_dir)
+    ref_depends_on_sim = "reference" not in table
+    if prev is not None and "reference" not in touched and not ("sim" in touched and ref_depends_on_sim):
+        reference = prev.reference
+    else:
+        reference = reference_from_config(table.get("reference", {"type": "constant", "x0": sim.x0}),
+                                          base_dir=base_dir)
+    if prev is not None and "disturbance" not in touched:
+        disturbance = prev.disturbance
+    else:
+        disturbance = disturbance_from_config(table.get("disturbance", {"type": "none"}), base_dir=base_dir)
+    return Scenario(
+        name=str(meta.get("name", Path(source).stem if not source.startswith("<") else "scenario")),
+        description=str(meta.get("description", "")),
+        source=source,
+        plant_model=plant_model_,
+        plant=plant,
+        design_model=design_model_,
+        design=design,
+        design_follows_plant=follows,
+        controller=controller,
+        reference=reference,
+        disturbance=disturbance,
+        sim=sim,
+        table=table,
+    )
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in scenarios."""
+    root = resources.files("ehservo.scenario")
+    return sorted(p.name[: -len(".toml")] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_descriptions() -> dict[str, str]:
+    return {name: str(_read_builtin(name).get("scenario", {}).get("description", "")) for name in builtin_names()}
+
+
+def _read_builtin(name: str) -> dict[str, Any]:
+    from ehservo.config.files import loads_toml
+
+    text = resources.files("ehservo.scenario").joinpath(f"{name}.toml").read_text(encoding="utf-8")
+    return loads_toml(text, f"builtin:{name}", "scenario")
+
+
+def read_scenario_table(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
+    """The raw TOML table of a built-in scenario name or a scenario file, and its origin."""
+    from ehservo.config.files import load_toml
+
+    text_name = str(name_or_path)
+    if text_name in builtin_names():
+        return _read_builtin(text_name), f"builtin:{text_name}"
+    path = Path(name_or_path)
+    if text_name and (path.suffix == ".toml" or path.exists()):
+        return load_toml(path, str(path)), str(path)
+    hint = closest(text_name, builtin_names(), cutoff=0.4)
+    raise ConfigError(
+        "scenario",
+        f"unknown scenario {text_name!r} (not a built-in name and no such file)"
+        + (f"; did you mean {hint!r}?" if hint else "")
+        + " Built-in: " + ", ".join(builtin_names()),
+    )
+
+
+def load_scenario(name_or_path: str | Path, overrides: Iterable[str] = ()) -> Scenario:
+    """Load a built-in scenario by name, or a scenario file, with ``key=value`` overrides (``--set``)."""
+    table, source = read_scenario_table(name_or_path)
+    return Scenario.from_table(table, source).with_sets(overrides)
+
+
+def scenario(**tables: Mapping[str, Any]) -> Scenario:
+    """A scenario from keyword tables, for Python users: ``scenario(controller={"type": "smc"})``."""
+    return Scenario.from_table(dict(tables), "<python>")
+
+
+__all__ = [
+    "TABLES",
+    "Scenario",
+    "builtin_descriptions",
+    "builtin_names",
+    "load_scenario",
+    "read_scenario_table",
+    "scenario",
+]

@@ -1,0 +1,398 @@
+"""The simulation engine: a continuous plant under a sampled controller.
+
+``simulate(scenario)`` runs one :class:`~ehservo.scenario.Scenario` and returns a
+:class:`~ehservo.sim.result.Result`. The engine only composes parts: the plant model
+(states, equations, modes, limits), the controller (sensor stage + laws), the integrator
+(a Butcher tableau) and the kernel generated for them (:mod:`ehservo.sim.kernel`). It
+never names a state.
+
+Timing (all times from integer ticks, never accumulated ``t += h``):
+
+- the plant is integrated with a fixed step ``h``; integration step i spans
+  [i·h, (i+1)·h); the external force is evaluated at i·h and held over the step;
+- the controller runs every ``Ts = n_sub·h`` (``Ts`` must be an integer multiple of
+  ``h``): at sample k, t_k = k·Ts, it reads the plant's outputs, computes u and the engine
+  holds u (zero-order hold) until t_{k+1};
+- rows are logged every ``log_every`` integration steps (default: one per controller
+  sample, at the sample instant, before the step is taken).
+
+After every step the state is checked: a non-finite value or a state far outside its
+physical range stops the run, and the result says when and in which state. Ctrl-C
+during a run stops the compiled loop within one controller sample (the loop runs in a
+thread and polls an abort flag) and raises :class:`KeyboardInterrupt`: an interrupted
+run never becomes a result.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import signal
+import threading
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ehservo.config.fields import param, validate
+from ehservo.errors import ConfigError, SimulationError
+from ehservo.plant.base import PlantModel
+from ehservo.sim import integrators, kernel
+from ehservo.sim.integrators import ButcherTableau
+from ehservo.sim.result import Result, Status
+
+if TYPE_CHECKING:
+    from ehservo.scenario import Scenario
+
+#: Ts must be an integer multiple of h to this relative tolerance (one tolerance for every time grid)
+GRID_RTOL = 1e-9
+#: stability test: |R(hλ)| may exceed 1 by this much (rounding of the polynomial)
+STABILITY_TOL = 1e-12
+#: bisection steps of max_stable_step (2^-60 of the initial bracket: far below any useful resolution)
+BISECTION_STEPS = 60
+#: the kernel thread is polled this often [s] for Ctrl-C
+INTERRUPT_POLL = 0.05
+#: refuse runs whose log would exceed this many values (a silent multi-GB CSV otherwise)
+MAX_LOG_VALUES = 200_000_000
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """Numerics of a run (keys ``sim.<name>``)."""
+
+    t_end: float = param(
+        2.5, unit="s", lo=0.0, lo_open=True, hi=3600.0, source="docs/design-notes.md §4", doc="duration"
+    )
+    h: float = param(
+        1e-5, unit="s", lo=1e-8, hi=1e-2, source="docs/design-notes.md §4",
+        doc="integration step (controller.Ts must be a multiple)",
+    )
+    method: str = param("rk4", choices=("rk4", "heun", "euler", "ralston3"), source="ehservo",
+                        doc="fixed-step explicit Runge-Kutta method (ehservo.sim.integrators)")
+    log_every: int = param(
+        0, lo=0, hi=10**9, source="ehservo",
+        doc="log a row every this many integration steps (0 = once per controller sample)",
+    )
+    x0: float = param(0.0, unit="m", lo=-1.0, hi=1.0, source="docs/design-notes.md §4",
+                      doc="initial piston position (at rest)")
+
+    def __post_init__(self) -> None:
+        validate(self, "sim")
+
+    @property
+    def tableau(self) -> ButcherTableau:
+        return integrators.get(self.method)
+
+
+def ticks_per_sample(Ts: float, h: float) -> int:
+    """n with Ts = n·h, or a :class:`ConfigError` if Ts is not an integer multiple of h."""
+    n = round(Ts / h)
+    if n < 1 or abs(n * h - Ts) > GRID_RTOL * Ts:
+        raise ConfigError(
+            "controller.Ts",
+            f"must be an integer multiple of sim.h = {h:g} s, got {Ts:g} s (Ts/h = {Ts / h:.6g}); "
+            f"nearest valid: {max(n, 1) * h:g} s",
+        )
+    return n
+
+
+def _stable(lam: np.ndarray, h: float, tab: ButcherTableau) -> bool:
+    return bool(np.all(np.abs(tab.stability(h * np.asarray(lam, complex))) <= 1.0 + STABILITY_TOL))
+
+
+def max_stable_step(model: type[PlantModel], p: Any, tab: ButcherTableau) -> tuple[float, str]:
+    """The largest stable step [s] of ``tab`` on the model's estimated modes, and the limiting mode.
+
+    Bisection on |R(h·λ)| <= 1 for every mode (each mode's stable set of h is an interval
+    from 0 for explicit methods on decaying or lightly damped modes).
+    """
+    best, limiting = math.inf, ""
+    for name, lam in model.modes(p).items():
+        hi = 1.0
+        if _stable(lam, hi, tab):
+            continue
+        lo = 0.0
+        for _ in range(BISECTION_STEPS):
+            mid = 0.5 * (lo + hi)
+            if _stable(lam, mid, tab):
+                lo = mid
+            else:
+                hi = mid
+        if lo < best:
+            best, limiting = lo, name
+    return best, limiting
+
+
+def unstable_mode(model: type[PlantModel], p: Any, h: float, tab: ButcherTableau) -> str | None:
+    """Name of the first mode on which ``tab`` is unstable at step h, or None (cheap)."""
+    for name, lam in model.modes(p).items():
+        if not _stable(lam, h, tab):
+            return name
+    return None
+
+
+def check_step(model: type[PlantModel], p: Any, h: float, tab: ButcherTableau) -> None:
+    """Raise :class:`ConfigError` (key ``sim.h``) if the integrator is unstable at step h on a mode."""
+    for name, lam in model.modes(p).items():
+        if not _stable(lam, h, tab):
+            h_max, _ = max_stable_step(model, p, tab)
+            raise ConfigError(
+                "sim.h",
+                f"step {h:g} s is too large for {tab.name}: the {name} mode (|λ| = {np.max(np.abs(lam)):.4g} 1/s) "
+                f"is unstable; use sim.h <= {h_max:.3g} s",
+            )
+
+
+@dataclasses.dataclass(frozen=True)
+class PreparedRun:
+    """Everything the compiled kernel needs, as arrays (built once; reusable by batch runs)."""
+
+    module: ModuleType
+    y0: np.ndarray
+    p: Any
+    u_max: float
+    sensor: Any
+    sensor_state: np.ndarray
+    law_params: tuple[Any, ...]
+    law_states: tuple[np.ndarray, ...]
+    ref: np.ndarray
+    f_ext: np.ndarray
+    n_sub: int
+    n_samples: int
+    log_every: int
+    columns: tuple[tuple[str, str], ...]
+    state_names: tuple[str, ...]
+    state_units: tuple[str, ...]
+    limits: np.ndarray
+    n_rows: int
+    n_signals: int
+    h: float
+
+    def law_args(self) -> list[Any]:
+        """(P0, S0, P1, S1, ...) with fresh copies of the states, so a prepared run can run again."""
+        out: list[Any] = []
+        for P, S in zip(self.law_params, self.law_states):
+            out += [P, S.copy()]
+        return out
+
+    def args(self) -> tuple[Any, ...]:
+        return (self.y0, self.p, self.u_max, self.sensor, self.sensor_state.copy(), *self.law_args(), self.ref,
+                self.f_ext, self.h, self.n_sub, self.n_samples, self.log_every, self.limits)
+
+
+def prepare(sc: Scenario) -> PreparedRun:
+    """Validate the combination and tabulate inputs on the time grids (no simulation yet)."""
+    sim = sc.sim
+    model = sc.plant_model
+    Ts = sc.controller.Ts
+    n_sub = ticks_per_sample(Ts, sim.h)
+    n_samples = round(sim.t_end / Ts)
+    if n_samples < 1 or abs(n_samples * Ts - sim.t_end) > GRID_RTOL * sim.t_end:
+        raise ConfigError("sim.t_end", f"must be an integer multiple of controller.Ts = {Ts:g} s, got {sim.t_end:g} s")
+    tab = sim.tableau
+    p = sc.plant.vector()
+    check_step(model, p, sim.h, tab)
+    n_steps = n_samples * n_sub
+    log_every = sim.log_every or n_sub
+    n_rows = n_steps // log_every + 1
+    signals = sc.controller.signals()
+    columns = kernel.log_columns(model, signals)
+    if n_rows * len(columns) > MAX_LOG_VALUES:
+        raise ConfigError(
+            "sim.log_every",
+            f"the log would hold {n_rows:,} rows x {len(columns)} signals (over {MAX_LOG_VALUES:,} values); "
+            f"log less often (sim.log_every) or shorten sim.t_end",
+        )
+    t_samples = np.arange(n_samples + 1) * Ts
+    ref = np.ascontiguousarray(np.asarray(sc.reference.evaluate(t_samples), float).T)
+    f_ext = np.ascontiguousarray(np.asarray(sc.disturbance.force(np.arange(n_steps + 1) * sim.h), float))
+    if not (np.all(np.isfinite(ref)) and np.all(np.isfinite(f_ext))):
+        raise ConfigError("reference", "the reference or disturbance evaluates to non-finite values")
+    cc = sc.controller.compile(sc.design_model_numbers(), n_samples + 1)
+    module = kernel.kernel_for(model, tuple(s.law for s in sc.controller.laws), tab)
+    u_max = model.operating_limits(sc.plant).u_max
+    limits = np.asarray(model.divergence_limits(p), float)
+    y0 = np.asarray(model.initial_state(sc.plant, sim.x0), float)
+    return PreparedRun(
+        module=module, y0=y0, p=p, u_max=u_max, sensor=cc.sensor, sensor_state=cc.sensor_state,
+        law_params=cc.params, law_states=cc.states, ref=ref, f_ext=f_ext, n_sub=n_sub, n_samples=n_samples,
+        log_every=log_every, columns=columns, state_names=model.state_names(),
+        state_units=tuple(s.unit for s in model.states), limits=limits, n_rows=n_rows, n_signals=len(signals),
+        h=sim.h,
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class RawRun:
+    """Output of the kernel: the logged table and how the run ended."""
+
+    log: np.ndarray
+    status: Status
+    message: str
+    y_final: np.ndarray
+    t_fail: float | None = None
+
+
+def _call(run: PreparedRun, log: np.ndarray, sig: np.ndarray, abort: np.ndarray) -> tuple[Any, ...]:
+    return tuple(run.module.run(*run.args(), log, sig, abort))
+
+
+def _interruptible() -> bool:
+    return (
+        threading.current_thread() is threading.main_thread()
+        and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    )
+
+
+def run_prepared(run: PreparedRun) -> RawRun:
+    """Execute the compiled kernel on a prepared run (Ctrl-C stops it within one sample)."""
+    log = np.full((run.n_rows, len(run.columns)), np.nan)
+    sig = np.zeros(run.n_signals)
+    abort = np.zeros(1, dtype=np.int64)
+    if _interruptible():
+        box: list[Any] = []
+
+        def target() -> None:
+            try:
+                box.append(_call(run, log, sig, abort))
+            except BaseException as exc:  # re-raised in the caller's thread
+                box.append(exc)
+
+        worker = threading.Thread(target=target, name="ehservo-kernel", daemon=True)
+        worker.start()
+        try:
+            while worker.is_alive():
+                worker.join(INTERRUPT_POLL)
+        except KeyboardInterrupt:
+            abort[0] = 1
+            worker.join()
+            raise
+        out = box[0]
+        if isinstance(out, BaseException):
+            raise out
+    else:
+        out = _call(run, log, sig, abort)
+    n_log, fail_step, status, y = out
+    log = log[:n_log]
+    if status == kernel.ABORTED:
+        raise KeyboardInterrupt
+    if status == kernel.COMPLETED:
+        return RawRun(log, Status.COMPLETED, "completed", y)
+    t = fail_step * run.h
+    return RawRun(log, Status.DIVERGED, divergence_message(run, t, y), y, t_fail=t)
+
+
+def divergence_message(run: PreparedRun, t: float, y: np.ndarray) -> str:
+    bad = next((j for j in range(y.size) if not abs(y[j]) <= run.limits[j]), 0)
+    state = ", ".join(f"{n}={v:.4g} {u}" for n, v, u in zip(run.state_names, y, run.state_units))
+    what = run.state_names[bad]
+    why = ("is not finite" if not np.isfinite(y[bad])
+           else f"left its range ±{run.limits[bad]:.3g} {run.state_units[bad]}")
+    return f"diverged at t = {t:.6g} s: state {what} {why}; state: {state}"
+
+
+def build_result(raw: RawRun, run: PreparedRun, sc: Scenario) -> Result:
+    """Wrap a kernel output as a :class:`Result` with its scenario, status and provenance."""
+    signals = {name: raw.log[:, j].copy() for j, (name, _) in enumerate(run.columns)}
+    units = dict(run.columns)
+    return Result.create(signals, units, sc, raw.status, raw.message)
+
+
+def simulate(sc: Scenario) -> Result:
+    """Simulate a scenario: its plant under its sampled controller (see the module docstring)."""
+    run = prepare(sc)
+    return build_result(run_prepared(run), run, sc)
+
+
+def simulate_reference(sc: Scenario, *, solver: str = "Radau", rtol: float = 1e-9, atol_scale: float = 1e-9,
+                       controller: Any = None) -> Result:
+    """The same closed loop, driven from Python between controller samples, for verification.
+
+    ``solver`` is a ``scipy.integrate.solve_ivp`` method ("Radau", "LSODA", "BDF", "RK45",
+    ...), restarted at every sample because u jumps there, with per-state absolute
+    tolerances ``atol_scale`` × the state's typical magnitude; or ``"fixed"`` for the
+    scenario's integrator at step ``sim.h`` (the force then held per step exactly as in
+    :func:`simulate`). With scipy solvers the force is held at its value at each sample.
+    ``controller`` may be a Python object with ``step(k, outputs, ref) -> u`` and
+    ``reset()`` replacing the scenario's compiled controller. Logs once per sample.
+    """
+    from scipy.integrate import solve_ivp
+
+    run = prepare(sc)
+    mod = run.module
+    p, u_max, sp, ss, law_args = run.p, run.u_max, run.sensor, run.sensor_state.copy(), run.law_args()
+    ref, f_ext, h, n_sub, n_samples = run.ref, run.f_ext, run.h, run.n_sub, run.n_samples
+    sig = np.zeros(run.n_signals)
+    scales = sc.plant_model.state_scales()
+    rows = np.full((n_samples + 1, len(run.columns)), np.nan)
+    y = np.asarray(run.y0, float).copy()
+    Ts = sc.controller.Ts
+    u_prev = 0.0
+    status, message = Status.COMPLETED, "completed"
+    if controller is not None:
+        controller.reset()
+    n_state = y.size
+    state_names = sc.plant_model.state_names()
+    extra = [i for i, s in enumerate(sc.plant_model.outputs) if s.name not in state_names]
+    for k in range(n_samples + 1):
+        i0 = k * n_sub
+        F_k = float(f_ext[i0])
+        o = mod.output_array(y, F_k, p)
+        if controller is None:
+            u_cmd = float(mod.ctrl_step_array(k, o, ref[k], u_prev, sp, ss, sig, *law_args))
+        else:
+            u_cmd = float(controller.step(k, o, ref[k]))
+            sig[-1] = u_cmd
+        u_prev = u_cmd
+        u = min(max(u_cmd, -u_max), u_max)
+        row = rows[k]
+        row[0] = k * Ts
+        row[1:4] = ref[k][:3]
+        row[4 : 4 + n_state] = y
+        row[4 + n_state : 4 + n_state + len(extra)] = o[extra] if extra else []
+        c = 4 + n_state + len(extra)
+        row[c] = u
+        row[c + 1] = F_k
+        row[c + 2 :] = sig
+        if k == n_samples:
+            break
+        if solver == "fixed":
+            yy = tuple(y)
+            for j in range(n_sub):
+                yy = mod.rk_step(yy, u, f_ext[i0 + j], h, p)
+            y = np.array(yy)
+            ok = bool(np.all(np.abs(y) <= run.limits))
+            why = "" if ok else divergence_message(run, (k + 1) * Ts, y)
+        else:
+            def fun(t: float, yy: np.ndarray, u: float = u, F: float = F_k) -> np.ndarray:
+                return mod.rhs(t, yy, u, F, p)
+
+            sol = solve_ivp(fun, (k * Ts, (k + 1) * Ts), y, method=solver, rtol=rtol, atol=atol_scale * scales)
+            ok = bool(sol.success) and bool(np.all(np.isfinite(sol.y[:, -1])))
+            why = f"reference solver failed at t = {k * Ts:.6g} s: {sol.message}"
+            if ok:
+                y = sol.y[:, -1].copy()
+        if not ok:
+            status, message = Status.DIVERGED, why
+            rows = rows[: k + 1]
+            break
+    signals = {name: rows[:, j].copy() for j, (name, _) in enumerate(run.columns)}
+    return Result.create(signals, dict(run.columns), sc, status, message,
+                         extra_meta={"solver": solver, "rtol": rtol, "atol_scale": atol_scale})
+
+
+__all__ = [
+    "GRID_RTOL",
+    "PreparedRun",
+    "SimConfig",
+    "SimulationError",
+    "build_result",
+    "check_step",
+    "max_stable_step",
+    "prepare",
+    "run_prepared",
+    "simulate",
+    "simulate_reference",
+    "ticks_per_sample",
+    "unstable_mode",
+]

@@ -1,0 +1,319 @@
+"""The compiled hot loop, generated for one (plant model, composite of laws, integrator).
+
+Why generated code: the loop must be generic over the plant's number of states and over
+any tuple of laws (including a user's, defined outside the package), yet keep the state
+as a tuple in registers and call each law directly; numba can do neither for an unknown
+length without type-level tricks. So :func:`kernel_for` writes a small Python module
+with the loop unrolled for the given parts — the Runge-Kutta stages from the integrator's
+Butcher tableau, the divergence test over the model's states, the log row, one call per
+law — and imports it. The module contains no physics: every equation is called from the
+plant model's and the laws' own modules (one code path).
+
+Caching: the module's file name contains a hash of its own text and of the source of
+every file it depends on (the ehservo package and each law's and plant model's module).
+numba's disk cache (``cache=True``) is keyed by that file, so a second process loads
+the compiled loop instead of compiling it, and editing a law's source gives a new file
+and a fresh compilation — numba alone would keep serving the old law, because it tracks
+only the kernel's own file. Files are created once (create-if-absent) and never
+rewritten, which would invalidate numba's index for other processes.
+
+Generated functions (all compiled with :mod:`ehservo._jit`):
+
+- ``rk_step(y, u, F, h, p)``: one step of the tableau;
+- ``ctrl_step(k, o, ref, u_prev, sp, ss, sig, P0, S0, ...)``: one controller sample
+  (sensor stage, then each law; returns the summed command);
+- ``run(...)``: the whole run (see :func:`ehservo.sim.engine.run_prepared`);
+- ``rhs(t, y, u, F, p)``, ``output_array(y, F, p)``: array forms for scipy's solvers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
+import threading
+from fractions import Fraction
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+from ehservo.control.base import Law
+from ehservo.control.sensor import SIGNALS as SENSOR_SIGNALS
+from ehservo.plant.base import MEASURED, PlantModel
+from ehservo.sim.integrators import ButcherTableau
+
+#: bump when the generated text changes shape
+KERNEL_FORMAT = 1
+#: environment variable naming the directory of generated kernels (default: the user cache)
+CACHE_ENV = "EHSERVO_CACHE_DIR"
+#: status codes returned by the generated run()
+COMPLETED, DIVERGED, ABORTED = -1, -2, -3
+
+_LOCK = threading.Lock()
+_MODULES: dict[tuple[Any, ...], ModuleType] = {}
+_PACKAGE_HASH: list[str] = []
+
+
+def _package_hash() -> str:
+    """SHA-256 over every source file of the ehservo package (once per process)."""
+    if not _PACKAGE_HASH:
+        root = Path(__file__).resolve().parent.parent
+        h = hashlib.sha256()
+        for path in sorted(root.rglob("*.py")):
+            h.update(str(path.relative_to(root)).encode())
+            h.update(path.read_bytes())
+        _PACKAGE_HASH.append(h.hexdigest())
+    return _PACKAGE_HASH[0]
+
+
+def _file_hash(files: tuple[str, ...]) -> str:
+    h = hashlib.sha256()
+    for f in files:
+        with contextlib.suppress(OSError):
+            h.update(Path(f).read_bytes())
+    return h.hexdigest()
+
+
+def cache_dir() -> Path:
+    """Directory of generated kernels: ``$EHSERVO_CACHE_DIR``, else ``$XDG_CACHE_HOME/ehservo/kernels``."""
+    env = os.environ.get(CACHE_ENV)
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "ehservo" / "kernels"
+
+
+def _import_path(obj: Any) -> tuple[str, str]:
+    return obj.__module__, obj.__qualname__
+
+
+def _frac(x: Fraction) -> str:
+    return repr(float(x))
+
+
+def _combination(ks: list[tuple[int, int]], q: int) -> str:
+    """Σ w·k_j[q] with integer weights (weight 1 written bare, as a hand-written RK4 would)."""
+    terms = []
+    for j, w in ks:
+        terms.append(f"k{j}[{q}]" if w == 1 else f"{float(w)!r} * k{j}[{q}]")
+    return " + ".join(terms)
+
+
+def _stage_lines(tab: ButcherTableau, n: int) -> list[str]:
+    lines = ["    k0 = _f(y, u, F, p)"]
+    for i in range(1, tab.stages):
+        row = tab.a[i]
+        nz = [(j, a) for j, a in enumerate(row) if a != 0]
+        if not nz:
+            lines.append(f"    k{i} = _f(y, u, F, p)")
+            continue
+        d = _lcm(a.denominator for _, a in nz)
+        ws = [(j, int(a * d)) for j, a in nz]
+        c = "h" if d == 1 else f"(h / {float(d)!r})"
+        comps = ", ".join(f"y[{q}] + {c} * ({_combination(ws, q)})" if len(ws) > 1 or ws[0][1] != 1
+                          else f"y[{q}] + {c} * k{ws[0][0]}[{q}]" for q in range(n))
+        lines.append(f"    y{i} = ({comps},)")
+        lines.append(f"    k{i} = _f(y{i}, u, F, p)")
+    d, w = tab.weights_over_denominator()
+    ws = [(j, wj) for j, wj in enumerate(w) if wj != 0]
+    c = "h" if d == 1 else f"(h / {float(d)!r})"
+    comps = ", ".join(f"y[{q}] + {c} * ({_combination(ws, q)})" if len(ws) > 1 or ws[0][1] != 1
+                      else f"y[{q}] + {c} * k{ws[0][0]}[{q}]" for q in range(n))
+    lines.append(f"    return ({comps},)")
+    return lines
+
+
+def _lcm(xs: Any) -> int:
+    import math
+
+    return math.lcm(*xs)
+
+
+def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: ButcherTableau) -> str:
+    """The text of the kernel module for these parts (deterministic: it is hashed)."""
+    n = model.n_states()
+    out_names = [s.name for s in model.outputs]
+    if tuple(out_names[: len(MEASURED)]) != MEASURED:
+        raise ValueError(f"plant model {model.__qualname__}: outputs must start with {MEASURED}, got {out_names}")
+    state_names = model.state_names()
+    extra_out = [(i, s) for i, s in enumerate(out_names) if s not in state_names]
+    pm, pq = _import_path(model)
+    L: list[str] = [
+        f"# generated by ehservo.sim.kernel (format {KERNEL_FORMAT}) for plant {pm}:{pq},",
+        f"# laws {', '.join(':'.join(_import_path(law)) for law in laws) or '(none)'}, integrator {tab.name}.",
+        "# Do not edit: the file name is a hash of this text and of every source it calls.",
+        "import numpy as np",
+        "from ehservo._jit import jit, jit_inline",
+        "from ehservo.control.sensor import measure as _measure",
+        f"from {pm} import {pq.split('.')[0]} as _Plant",
+    ]
+    for i, law in enumerate(laws):
+        lm, lq = _import_path(law)
+        L.append(f"from {lm} import {lq.split('.')[0]} as _L{i}")
+    L.append("_f = _Plant" + "".join(f".{p}" for p in pq.split(".")[1:]) + ".derivatives")
+    L.append("_out = _Plant" + "".join(f".{p}" for p in pq.split(".")[1:]) + ".output")
+    for i, law in enumerate(laws):
+        _, lq = _import_path(law)
+        L.append(f"_step{i} = _L{i}" + "".join(f".{p}" for p in lq.split(".")[1:]) + ".step")
+    n_sensor = len(SENSOR_SIGNALS)
+    offsets = []
+    off = n_sensor
+    for law in laws:
+        offsets.append((off, off + len(law.signals)))
+        off += len(law.signals)
+    n_sig = off + 1
+    L += [f"N_STATES = {n}", f"N_SIG = {n_sig}", ""]
+    # integrator step
+    L += ["", "@jit_inline", "def rk_step(y, u, F, h, p):", *_stage_lines(tab, n), ""]
+    # controller sample
+    law_args = "".join(f", P{i}, S{i}" for i in range(len(laws)))
+    L += ["", "@jit", f"def ctrl_step(k, o, ref, u_prev, sp, ss, sig{law_args}):",
+          f"    m = _measure(sp, ss, k, o, ref, u_prev, sig[0:{n_sensor}])", "    u = 0.0"]
+    for i, (a, b) in enumerate(offsets):
+        L.append(f"    u += _step{i}(P{i}, S{i}, m, sig[{a}:{b}])")
+    L += [f"    sig[{n_sig - 1}] = u", "    return u", ""]
+    # log row: t, x_ref, v_ref, a_ref, states, extra outputs, u, F_ext, controller signals
+    L += ["", "@jit_inline", "def log_row(row, t, ref, y, o, u, F, sig):", "    row[0] = t",
+          "    row[1] = ref[0]", "    row[2] = ref[1]", "    row[3] = ref[2]"]
+    col = 4
+    for q in range(n):
+        L.append(f"    row[{col}] = y[{q}]")
+        col += 1
+    for i, _ in extra_out:
+        L.append(f"    row[{col}] = o[{i}]")
+        col += 1
+    L += [f"    row[{col}] = u", f"    row[{col + 1}] = F", f"    for j in range({n_sig}):",
+          f"        row[{col + 2} + j] = sig[j]", ""]
+    L += ["", "@jit_inline", "def as_array(y):", f"    a = np.empty({n})"]
+    L += [f"    a[{q}] = y[{q}]" for q in range(n)]
+    L += ["    return a", ""]
+    ok = " and ".join(f"abs(y[{q}]) <= lim[{q}]" for q in range(n))
+    y0 = ", ".join(f"y0[{q}]" for q in range(n))
+    L += [
+        "", "@jit",
+        f"def run(y0, p, u_max, sp, ss{law_args}, ref, f_ext, h, n_sub, n_samples, log_every, lim, log, sig, abort):",
+        "    # returns (rows logged, failed step or -1, status, final state); status -1 completed,",
+        "    # -2 diverged, -3 aborted (abort[0] set from another thread, checked once per sample)",
+        f"    y = ({y0},)",
+        "    n_log = 0",
+        "    to_log = 0  # integration steps until the next logged row (a countdown: no modulo per step)",
+        "    u_prev = 0.0",
+        "    for k in range(n_samples + 1):",
+        "        if abort[0] != 0:",
+        f"            return n_log, k * n_sub, {ABORTED}, as_array(y)",
+        "        i0 = k * n_sub",
+        "        o = _out(y, f_ext[i0], p)",
+        f"        u_cmd = ctrl_step(k, o, ref[k], u_prev, sp, ss, sig{law_args})",
+        "        u_prev = u_cmd",
+        "        u = min(max(u_cmd, -u_max), u_max)",
+        "        if k == n_samples:",
+        "            if to_log == 0 and n_log < log.shape[0]:",
+        "                log_row(log[n_log], i0 * h, ref[k], y, o, u, f_ext[i0], sig)",
+        "                n_log += 1",
+        "            break",
+        "        for j in range(n_sub):",
+        "            i = i0 + j",
+        "            if to_log == 0:",
+        "                if n_log < log.shape[0]:",
+        "                    if j > 0:",
+        "                        o = _out(y, f_ext[i], p)",
+        "                    log_row(log[n_log], i * h, ref[k], y, o, u, f_ext[i], sig)",
+        "                    n_log += 1",
+        "                to_log = log_every",
+        "            to_log -= 1",
+        "            y = rk_step(y, u, f_ext[i], h, p)",
+        "            # one fused test per step (NaN fails every comparison)",
+        f"            if not ({ok}):",
+        f"                return n_log, i + 1, {DIVERGED}, as_array(y)",
+        f"    return n_log, -1, {COMPLETED}, as_array(y)",
+        "",
+        "",
+        "@jit",
+        "def rhs(t, ya, u, F, p):",
+        f"    y = ({', '.join(f'ya[{q}]' for q in range(n))},)",
+        "    return as_array(_f(y, u, F, p))",
+        "",
+        "",
+        "@jit",
+        "def output_array(ya, F, p):",
+        f"    y = ({', '.join(f'ya[{q}]' for q in range(n))},)",
+        "    o = _out(y, F, p)",
+        f"    a = np.empty({len(out_names)})",
+        *[f"    a[{i}] = o[{i}]" for i in range(len(out_names))],
+        "    return a",
+        "",
+        "",
+        "@jit",
+        f"def ctrl_step_array(k, oa, ref, u_prev, sp, ss, sig{law_args}):",
+        f"    o = ({', '.join(f'oa[{i}]' for i in range(len(out_names)))},)",
+        f"    return ctrl_step(k, o, ref, u_prev, sp, ss, sig{law_args})",
+        "",
+    ]
+    return "\n".join(L)
+
+
+def log_columns(model: type[PlantModel], signals: tuple[Any, ...]) -> tuple[tuple[str, str], ...]:
+    """(name, unit) of the columns of the generated log row, in order."""
+    state_names = model.state_names()
+    cols = [("t", "s"), ("x_ref", "m"), ("v_ref", "m/s"), ("a_ref", "m/s^2")]
+    cols += [(s.name, s.unit) for s in model.states]
+    cols += [(s.name, s.unit) for s in model.outputs if s.name not in state_names]
+    cols += [("u", "V"), ("F_ext", "N")]
+    cols += [(s.name, s.unit) for s in signals]
+    return tuple(cols)
+
+
+def kernel_for(model: type[PlantModel], laws: tuple[type[Law], ...], tab: ButcherTableau) -> ModuleType:
+    """The kernel module for these parts (generated on first use, then from disk)."""
+    memo_key = (model, laws, tab)
+    with _LOCK:
+        mod = _MODULES.get(memo_key)
+        if mod is not None:
+            return mod
+        text = generate_source(model, laws, tab)
+        deps = tuple(f for part in (model, *laws) for f in part.source_files())
+        pkg_root = str(Path(__file__).resolve().parent.parent)
+        outside = tuple(f for f in deps if not f.startswith(pkg_root))
+        digest = hashlib.sha256(
+            "\n".join((text, _package_hash(), _file_hash(outside), sys.version)).encode()
+        ).hexdigest()[:20]
+        name = f"ehservo_kernel_{digest}"
+        path = _write_once(name, text)
+        spec = importlib.util.spec_from_file_location(name, path)
+        assert spec is not None and spec.loader is not None
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+        _MODULES[memo_key] = mod
+        return mod
+
+
+def _write_once(name: str, text: str) -> Path:
+    """``DIR/name.py`` with ``text``, created atomically if absent (never rewritten)."""
+    for directory in (cache_dir(), Path(tempfile.gettempdir()) / f"ehservo-kernels-{os.getuid()}"):
+        target = directory / f"{name}.py"
+        try:
+            if target.is_file() and target.read_text(encoding="utf-8") == text:
+                return target
+            directory.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=directory)
+            try:
+                with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                    fh.write(text)
+                try:
+                    os.link(tmp, target)  # fails if another process created it first: keep theirs
+                except FileExistsError:
+                    if target.read_text(encoding="utf-8") != text:  # a corrupt leftover: replace it
+                        os.replace(tmp, target)
+                        tmp = ""
+            finally:
+                if tmp:
+                    with contextlib.suppress(FileNotFoundError):
+                        os.unlink(tmp)
+            return target
+        except OSError:
+            continue  # unwritable cache: fall back to a per-user temporary directory
+    raise OSError("no writable directory for compiled kernels (set EHSERVO_CACHE_DIR)")
