@@ -37,7 +37,7 @@ from ehservo.config import param, to_mapping, validate
 from ehservo.controllers.base import CTRL_SIGNALS, N_CTRL_SIGNALS, Controller, initial_controller_state
 from ehservo.controllers.composite import ControllerSpec, controller_step
 from ehservo.controllers.open_loop import OpenLoopConfig
-from ehservo.disturbance import NoForce
+from ehservo.inputs.disturbance import NoForce
 from ehservo.errors import ConfigError
 from ehservo.fuzzy import paper_fuzzy_pi
 from ehservo.params import PlantParams, PlantVector
@@ -52,7 +52,7 @@ from ehservo.plant.servo import (
     plant_outputs,
 )
 from ehservo.result import Result, Status
-from ehservo.trajectory import Constant
+from ehservo.inputs.reference import Constant
 
 METHODS = ("rk4", "heun", "euler")
 METHOD_ORDER = {"rk4": 4, "heun": 2, "euler": 1}

@@ -20,7 +20,7 @@ from ehservo.engine import SimConfig, simulate
 from ehservo.errors import ConfigError
 from ehservo.fuzzy import paper_fuzzy_pi
 from ehservo.params import PlantParams
-from ehservo.trajectory import paper_reference
+from ehservo.inputs.reference import paper_reference
 
 
 def test_fuzzy_pi_increment_and_clamp() -> None:

@@ -1,4 +1,4 @@
-"""Tests of ehservo.disturbance: values, the switching-time rule, loaders."""
+"""Tests of ehservo.inputs.disturbance: values, the switching-time rule, loaders."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from ehservo.config import fields_of
-from ehservo.disturbance import (
+from ehservo.inputs.disturbance import (
     TIME_EPS,
     CsvForce,
     Disturbance,

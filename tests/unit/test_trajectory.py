@@ -1,4 +1,4 @@
-"""Tests of ehservo.trajectory: derivatives against mathematics, limits, loaders."""
+"""Tests of ehservo.inputs.reference: derivatives against mathematics, limits, loaders."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from ehservo.config import fields_of
 from ehservo.errors import ConfigError
-from ehservo.trajectory import (
+from ehservo.inputs.reference import (
     Constant,
     CsvReference,
     Move,
@@ -703,7 +703,7 @@ def test_feasibility_at_rest_and_for_a_sine() -> None:
 def test_friction_slope_matches_a_finite_difference_of_the_curve() -> None:
     from ehservo.params import PlantParams
     from ehservo.plant.friction import steady_state_friction
-    from ehservo.trajectory import _friction_slope
+    from ehservo.inputs.reference import _friction_slope
 
     fp = PlantParams.default().friction
     v = np.array([-0.3, -0.05, 0.02, 0.1, 0.25])

@@ -94,6 +94,9 @@ LC_MIN_SHARE = 0.5
 LC_SUSTAIN_RATIO = 0.5
 #: Limit cycle: fewest samples [-] of a segment worth a spectrum (two halves of 8).
 LC_MIN_SAMPLES = 16
+#: Relative singular-value cutoff of the sinusoid fit [-]: near the Nyquist frequency
+#: sin(2πf·t) vanishes on the samples, and its coefficient would fit rounding noise.
+LSTSQ_RCOND = 1e-6
 #: A reference starts at the initial state if |x_ref(0) − x0| <= this [m]: 1 nm is the
 #: claims' overshoot tolerance, far above float rounding of positions (~1e-17 m) and CSV
 #: round trips (10 significant digits), far below anything a controller would notice.
@@ -397,15 +400,16 @@ def _oscillation(y: FloatArray, dt: float) -> _Osc | None:
         return None
     k = LC_MIN_CYCLES + int(np.argmax(power[LC_MIN_CYCLES:]))
     shift = 0.0
-    if k + 1 < power.size and np.all(power[k - 1 : k + 2] > 0):
+    if k + 1 < power.size and power[k] >= max(power[k - 1], power[k + 1]) and np.all(power[k - 1 : k + 2] > 0):
         a, b, c = np.log(power[k - 1 : k + 2])
         den = a - 2.0 * b + c
-        shift = float(0.5 * (a - c) / den) if den < 0 else 0.0
+        shift = float(np.clip(0.5 * (a - c) / den, -0.5, 0.5)) if den < 0 else 0.0
     freq = (k + shift) / (n * dt)
 
     def amplitude(lo: int, hi: int) -> tuple[float, FloatArray]:
         basis = np.column_stack((np.sin(2 * np.pi * freq * tau[lo:hi]), np.cos(2 * np.pi * freq * tau[lo:hi])))
-        coef = np.linalg.lstsq(basis, d[lo:hi], rcond=None)[0]
+        # rcond: at the Nyquist frequency the sine column vanishes; drop it instead of fitting rounding noise
+        coef = np.linalg.lstsq(basis, d[lo:hi], rcond=LSTSQ_RCOND)[0]
         return float(np.hypot(coef[0], coef[1])), basis @ coef
 
     amp, fitted = amplitude(0, n)

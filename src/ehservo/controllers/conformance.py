@@ -110,7 +110,7 @@ def check_builtin(spec: Any, design: Any = None) -> ConformanceReport:
     from ehservo.controllers.compiled import CompiledController
     from ehservo.engine import SimConfig, simulate
     from ehservo.params import PlantParams
-    from ehservo.trajectory import paper_reference
+    from ehservo.inputs.reference import paper_reference
 
     design = design or PlantParams.default()
 

@@ -40,13 +40,13 @@ from typing import Any
 from ehservo.analysis.context import RunContext
 from ehservo.config.fields import closest, from_mapping, parse_override, set_dotted, to_mapping, unknown_key_error
 from ehservo.control.composite import ControllerSpec
-from ehservo.disturbance import disturbance_from_config
+from ehservo.inputs.disturbance import disturbance_from_config
 from ehservo.errors import ConfigError
 from ehservo.plant.base import ParameterSet, PlantModel, plant_model
 from ehservo.plant.design import DesignModel
 from ehservo.sim.engine import SimConfig
 from ehservo.sim.result import Result
-from ehservo.trajectory import reference_from_config
+from ehservo.inputs.reference import reference_from_config
 
 TABLES = ("scenario", "sim", "plant", "design", "controller", "reference", "disturbance")
 SCENARIO_KEYS = ("name", "description")

@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ehservo.config import param, to_mapping, unknown_key_error, validate
 from ehservo.errors import ConfigError
-from ehservo.trajectory import _as_times, choose_type, load_csv_path, load_fields, require_table
+from ehservo.inputs.reference import _as_times, choose_type, load_csv_path, load_fields, require_table
 
 FloatArray = NDArray[np.float64]
 

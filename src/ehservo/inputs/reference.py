@@ -637,7 +637,7 @@ class Constant:
 def load_csv_path(obj: Any, columns: SequenceABC[str], min_rows: int) -> dict[str, FloatArray]:
     """Validate the ``path`` field of a CSV-backed frozen dataclass, make it absolute, read ``columns``.
 
-    Shared by :class:`CsvReference` and :class:`ehservo.disturbance.CsvForce` (call from
+    Shared by :class:`CsvReference` and :class:`ehservo.inputs.disturbance.CsvForce` (call from
     ``__post_init__``); errors name ``<prefix>.path``.
     """
     if isinstance(obj.path, os.PathLike):

@@ -1,0 +1,73 @@
+"""Command-line interface: ``ehservo <command>``; one module per command in this package.
+
+A command module defines ``register(subparsers) -> None`` (adds its parser and sets
+``func=run`` on it) and ``run(args) -> int`` (an exit code from :mod:`ehservo.cli.codes`).
+:func:`main` discovers every module of the package, so adding a command is one file.
+
+Errors caused by input (bad TOML, unknown keys, out-of-range values, missing files,
+unusable output paths) print one line ``ehservo: error: <key>: <what is wrong and what is
+allowed>`` and exit with status 2; nothing is written. Ctrl-C exits 130 and writes
+nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from collections.abc import Callable, Sequence
+
+from ehservo import __version__
+from ehservo.cli import codes
+from ehservo.errors import EhservoError
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors and the usage exit status of :mod:`codes`."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        print(f"ehservo: error: {message}", file=sys.stderr)
+        raise SystemExit(codes.USAGE)
+
+
+def command_modules() -> list[str]:
+    """The command modules of this package (every module not starting with '_' except codes)."""
+    import ehservo.cli as pkg
+
+    return sorted(
+        m.name for m in pkgutil.iter_modules(pkg.__path__) if not m.name.startswith("_") and m.name != "codes"
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="ehservo",
+        description="Electro-hydraulic servo simulation and control (Mihajlov et al. 2002 and beyond).",
+    )
+    parser.add_argument("--version", action="version", version=f"ehservo {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
+    for name in command_modules():
+        importlib.import_module(f"ehservo.cli.{name}").register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    func: Handler = args.func
+    try:
+        return func(args)
+    except EhservoError as exc:
+        print(f"ehservo: error: {exc}", file=sys.stderr)
+        return codes.USAGE
+    except KeyboardInterrupt:
+        print("ehservo: interrupted; nothing was written for the unfinished part", file=sys.stderr)
+        return codes.INTERRUPTED
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
