@@ -52,6 +52,7 @@ TABLES = ("scenario", "sim", "plant", "design", "controller", "reference", "dist
 SCENARIO_KEYS = ("name", "description")
 DEFAULT_PLANT_MODEL = "symmetric"
 PLANT_META = ("model", "file")
+_SYNONYMS = {"controller.type": "laws", "controller.laws": "type"}
 DESIGN_META = ("model", "file", "follows_plant")
 
 
@@ -112,6 +113,8 @@ class Scenario:
             if "." not in key:
                 raise ConfigError(key, f"is a table; set one of its keys, e.g. {top}.<name>")
             set_dotted(table, key, value)
+            if key in _SYNONYMS and isinstance(table.get("controller"), dict):
+                table["controller"].pop(_SYNONYMS[key], None)  # type and laws name the same thing: the later wins
             touched.add(top)
         return _build(_checked(table), self.source, self, touched)
 
