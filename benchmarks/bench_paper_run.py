@@ -2,8 +2,8 @@
 
 Run by hand:  python benchmarks/bench_paper_run.py [--repeat 20]
 
-Compares, in the same process and on the same equations (the compiled ``rhs`` and
-``controller_step`` of ehservo):
+Compares, in the same process and on the same equations (the generated kernel's compiled
+``rhs`` and ``ctrl_step``, which call the plant model's and the laws' own functions):
 
 1. ``run_prepared`` (the compiled kernel alone) and ``Scenario.run()`` (preparation,
    kernel, result), warm;
@@ -22,7 +22,6 @@ against h = 1e-5 s and against LSODA.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import statistics
 import time
@@ -31,12 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from ehservo import engine
-from ehservo.controllers.base import N_CTRL_SIGNALS, initial_controller_state
-from ehservo.controllers.composite import controller_step
-from ehservo.metrics import summary
-from ehservo.plant.servo import STATE_SCALES, plant_outputs, rhs
-from ehservo.scenarios import Scenario, load_scenario
+from ehservo.analysis.metrics import summary
+from ehservo.scenario import Scenario, load_scenario
+from ehservo.sim import engine
 
 SCENARIO = "paper-disturbance"
 FINE_H = 1e-5  # s: the reference step for the accuracy check
@@ -58,7 +54,7 @@ def python_control_attempt(sc: Scenario) -> str:
     """Try to build the sampled loop in python-control; return what happened."""
     import control as ct
 
-    Ts = sc.controller.sampling.Ts
+    Ts = sc.controller.Ts
     plant = ct.nlsys(lambda t, x, u, params: np.zeros(6), lambda t, x, u, params: x,
                      inputs=["u"], outputs=[f"y{i}" for i in range(6)], states=6, name="plant")
     ctrl = ct.nlsys(None, lambda t, x, u, params: np.zeros(1), inputs=[f"y{i}" for i in range(6)],
@@ -75,25 +71,27 @@ def python_control_loop(sc: Scenario) -> tuple[np.ndarray, str]:
     """The closed loop with ``control.input_output_response`` restarted at every sample (LSODA, rtol 1e-8)."""
     import control as ct
 
-    run = engine.prepare(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.sim, design=sc.design)
-    p = run.p
+    run = engine.prepare(sc)
+    p, mod = run.p, run.module
+    n = sc.plant_model.n_states()
 
     def upd(t: float, x: np.ndarray, u: np.ndarray, params: Any) -> np.ndarray:
-        return rhs(t, x, float(u[0]), float(u[1]), p)  # type: ignore[no-any-return]
+        return mod.rhs(t, x, float(u[0]), float(u[1]), p)  # type: ignore[no-any-return]
 
-    plant = ct.nlsys(upd, None, inputs=["u", "F_ext"], states=6, outputs=6, name="servo")
-    Ts = sc.controller.sampling.Ts
+    plant = ct.nlsys(upd, None, inputs=["u", "F_ext"], states=n, outputs=n, name="servo")
+    Ts = sc.controller.Ts
     y = run.y0.copy()
-    cs = initial_controller_state()
-    co = np.zeros(N_CTRL_SIGNALS)
+    ss, law_args = run.sensor_state.copy(), run.law_args()
+    sig = np.zeros(run.n_signals)
     xs = np.empty(run.n_samples + 1)
-    atol = ATOL_SCALE * np.asarray(STATE_SCALES)
+    atol = ATOL_SCALE * sc.plant_model.state_scales()
+    u_prev = 0.0
     for k in range(run.n_samples + 1):
         F = float(run.f_ext[k * run.n_sub])
-        a, _ = plant_outputs(y, F, p)
-        u = controller_step(k, run.cv, cs, y, a, run.ref[k], run.noise[k], run.u_open[k], run.fz, run.pd,
-                            run.dmat, co)
-        u = min(max(u, -p.u_max), p.u_max)
+        o = mod.output_array(y, F, p)
+        u = mod.ctrl_step_array(k, o, run.ref[k], u_prev, run.sensor, ss, sig, *law_args)
+        u_prev = u
+        u = min(max(u, -run.u_max), run.u_max)
         xs[k] = y[0]
         if k == run.n_samples:
             break
@@ -112,28 +110,25 @@ def main() -> None:
     args = parser.parse_args()
 
     sc = load_scenario(SCENARIO)
-    print(f"{SCENARIO}: SMC+FB, h = {sc.sim.h:g} s, Ts = {sc.controller.sampling.Ts:g} s, "
+    print(f"{SCENARIO}: SMC+FB, h = {sc.sim.h:g} s, Ts = {sc.controller.Ts:g} s, "
           f"t_end = {sc.sim.t_end:g} s; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     t0 = time.perf_counter()
     sc.run()
     print(f"first run (numba compile or cache load): {time.perf_counter() - t0:.2f} s")
 
-    run = engine.prepare(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.sim, design=sc.design)
+    run = engine.prepare(sc)
     k_best, k_med, _ = timed(lambda: engine.run_prepared(run), args.repeat)
-    p_best, p_med, _ = timed(
-        lambda: engine.prepare(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.sim, design=sc.design),
-        args.repeat,
-    )
+    p_best, p_med, _ = timed(lambda: engine.prepare(sc), args.repeat)
     s_best, s_med, fast = timed(sc.run, args.repeat)
-    m_best, m_med, _ = timed(lambda: summary(fast, sc), args.repeat)
+    ctx = sc.context()
+    m_best, m_med, _ = timed(lambda: summary(fast, ctx), args.repeat)
     print(f"  kernel only (run_prepared)    best {k_best * 1e3:8.2f} ms   median {k_med * 1e3:8.2f} ms")
     print(f"  prepare                       best {p_best * 1e3:8.2f} ms   median {p_med * 1e3:8.2f} ms")
     print(f"  full Scenario.run()           best {s_best * 1e3:8.2f} ms   median {s_med * 1e3:8.2f} ms")
     print(f"  metrics.summary               best {m_best * 1e3:8.2f} ms   median {m_med * 1e3:8.2f} ms")
 
     t_ls, _, lsoda = timed(
-        lambda: engine.simulate_reference(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.sim,
-                                          design=sc.design, solver="LSODA", rtol=RTOL, atol_scale=ATOL_SCALE),
+        lambda: engine.simulate_reference(sc, solver="LSODA", rtol=RTOL, atol_scale=ATOL_SCALE),
         1,
     )
     print(f"  scipy LSODA loop (rtol 1e-8)  {t_ls:8.2f} s   -> {t_ls / k_best:7.0f}x the kernel, "
@@ -152,12 +147,11 @@ def main() -> None:
                   f"{t_pc:8.2f} s -> {t_pc / k_best:7.0f}x the kernel, {t_pc / s_best:7.0f}x the full run; "
                   f"max |x - x_ehservo| = {dx:.2e} m")
 
-    fine_sim = dataclasses.replace(sc.sim, h=FINE_H)
-    fine = dataclasses.replace(sc, sim=fine_sim).run()
+    fine = sc.with_overrides({"sim.h": FINE_H}).run()
     dx_fine = np.max(np.abs(fast["x"] - fine["x"]))
     dx_ls = np.max(np.abs(fast["x"] - lsoda["x"]))
     dx_fine_ls = np.max(np.abs(fine["x"] - lsoda["x"]))
-    m_fast, m_fine = summary(fast, sc), summary(fine, sc)
+    m_fast, m_fine = summary(fast, ctx), summary(fine, fine.scenario.context())
     print(f"accuracy of h = {sc.sim.h:g} s (at the {fast.t.size} samples):")
     print(f"  max |x(h) - x(h = {FINE_H:g})|   = {dx_fine:.2e} m")
     print(f"  max |x(h) - x(LSODA)|          = {dx_ls:.2e} m   (h = {FINE_H:g} vs LSODA: {dx_fine_ls:.2e} m)")

@@ -1,6 +1,6 @@
 """Diagnostics: a run says what happened to it.
 
-:func:`diagnose` looks at one :class:`~ehservo.result.Result` with its
+:func:`diagnose` looks at one :class:`~ehservo.sim.result.Result` with its
 :class:`~ehservo.analysis.context.RunContext` and returns a list of
 :class:`Diagnostic` — end-stop contact, input saturation, the valve at its travel or
 rate limit, the sliding state outside its boundary layer, a sustained oscillation at
@@ -265,14 +265,14 @@ def _reference_stroke(r: Result, ctx: RunContext) -> list[Diagnostic]:
         return []
     xr = r["x_ref"]
     lim = ctx.limits
-    hi, lo = float(xr.max() - lim.x_max), float(lim.x_min - xr.min())
+    hi, lo = float(np.nanmax(xr) - lim.x_max), float(lim.x_min - np.nanmin(xr))
     if hi <= 0 and lo <= 0:
         return []
     parts = []
     if hi > 0:
-        parts.append(f"max x_ref = {_length(float(xr.max()))} > end stop {_length(lim.x_max)}")
+        parts.append(f"max x_ref = {_length(float(np.nanmax(xr)))} > end stop {_length(lim.x_max)}")
     if lo > 0:
-        parts.append(f"min x_ref = {_length(float(xr.min()))} < end stop {_length(lim.x_min)}")
+        parts.append(f"min x_ref = {_length(float(np.nanmin(xr)))} < end stop {_length(lim.x_min)}")
     outside = (xr > lim.x_max) | (xr < lim.x_min)
     t0 = _first(outside, r.t)
     msg = f"reference outside the stroke from {_instant(t0)}: {'; '.join(parts)}"
@@ -287,8 +287,8 @@ def _end_stop(r: Result, ctx: RunContext) -> list[Diagnostic]:
     above, below = x > lim.x_max, x < lim.x_min
     parts = []
     for mask, side, stop, depth in (
-        (above, "upper", lim.x_max, float(x.max() - lim.x_max)),
-        (below, "lower", lim.x_min, float(lim.x_min - x.min())),
+        (above, "upper", lim.x_max, float(np.nanmax(x) - lim.x_max)),  # nan*: a diverged run may end in NaN
+        (below, "lower", lim.x_min, float(lim.x_min - np.nanmin(x))),
     ):
         if mask.any():
             parts.append(
@@ -332,7 +332,7 @@ def _valve(r: Result, signal: str, limit: float, code: str, what: str, severity:
     show = _length if what == "travel" else _speed
     t0 = _first(at, r.t)
     total = float(np.count_nonzero(at) * sample_step(r.t))
-    peak = float(np.max(np.abs(r[signal])))
+    peak = float(np.nanmax(np.abs(r[signal])))
     msg = (f"spool at its {what} limit (|{signal}| >= {100 * (1 - VALVE_RTOL):g} % of {show(limit)}) "
            f"for {_duration(total)}, first at {_instant(t0)}; peak |{signal}| = {show(peak)}")
     return [Diagnostic(code, severity, msg, t0, total, "s", (("peak", peak),))]
@@ -358,7 +358,7 @@ def _outside_layer(r: Result, ctx: RunContext) -> list[Diagnostic]:
         return []
     t0 = _first(out, r.t)
     total = float(np.count_nonzero(out) * sample_step(r.t))
-    ratio = float(S.max() / phi)
+    ratio = float(np.nanmax(S) / phi)
     i_d = disturbance_onset_index(r)
     i_first = int(np.flatnonzero(out)[0])
     if i_d is not None and i_first >= i_d:
@@ -381,14 +381,15 @@ def _oscillation(y: FloatArray, dt: float) -> _Osc | None:
     The segment is de-trended (a linear fit removes an offset and a slow drift), the
     frequency is the Hann-windowed spectrum's peak at ≥ LC_MIN_CYCLES periods per
     segment, refined by a parabola through the log power of the peak and its neighbours
-    (accurate to a small fraction of a bin); the amplitude is a least-squares sinusoid
+    (accurate to a small fraction of a bin; the last bin is taken as the Nyquist
+    frequency, where a sign change every sample lies); the amplitude is a least-squares sinusoid
     at that frequency, which is exact for a sine and ignores what is left of a slow
     transient. The share is the variance of the fitted sinusoid over that of the
     de-trended segment; the sustain ratio is the amplitude in the second half of the
     segment over that in the first.
     """
     n = y.size
-    if n < LC_MIN_SAMPLES or dt <= 0:
+    if n < LC_MIN_SAMPLES or dt <= 0 or not np.all(np.isfinite(y)):  # a diverged run's last rows may be inf/NaN
         return None
     tau = np.arange(n) * dt
     d = y - np.polyval(np.polyfit(tau, y, 1), tau)
@@ -404,7 +405,9 @@ def _oscillation(y: FloatArray, dt: float) -> _Osc | None:
         a, b, c = np.log(power[k - 1 : k + 2])
         den = a - 2.0 * b + c
         shift = float(np.clip(0.5 * (a - c) / den, -0.5, 0.5)) if den < 0 else 0.0
-    freq = (k + shift) / (n * dt)
+    # the last bin holds a period-2 oscillation (sign change every sample, discrete chattering); for an
+    # odd n it lies half a bin below the Nyquist frequency 1/(2·dt), where that oscillation really is
+    freq = 0.5 / dt if k == power.size - 1 else (k + shift) / (n * dt)
 
     def amplitude(lo: int, hi: int) -> tuple[float, FloatArray]:
         basis = np.column_stack((np.sin(2 * np.pi * freq * tau[lo:hi]), np.cos(2 * np.pi * freq * tau[lo:hi])))

@@ -1,4 +1,4 @@
-"""Performance metrics of one run: pure functions of a :class:`~ehservo.result.Result` and a :class:`RunContext`.
+"""Performance metrics of one run: pure functions of a :class:`~ehservo.sim.result.Result` and a :class:`RunContext`.
 
 All errors are e1 = x − x_ref [m] (the paper's sign). Rest windows are the spans where
 the reference is at rest (ẋ_d = ẍ_d = 0), moves the spans between them; the metrics of
@@ -38,7 +38,12 @@ if TYPE_CHECKING:  # annotations only: analysis reads signals by name and never 
 
 __all__ = [
     "METRICS",
+    "MIN_REST_DURATION",
     "PRE_STEP_WINDOW",
+    "REASON_NEVER",
+    "REASON_NOT_SETTLED",
+    "REASON_RECOVERED",
+    "REASON_SETTLED_NO_EXCURSION",
     "RECOVERY_FLOOR",
     "REST_TOL",
     "SETTLE_FRACTION",
@@ -61,6 +66,7 @@ __all__ = [
     "rms_error",
     "sample_step",
     "scalar_metrics",
+    "settled_span",
     "sliding_surface_stats",
     "steady_state_errors",
     "summary",
@@ -75,7 +81,8 @@ PRE_STEP_WINDOW = 0.1  # s: the pre-step error level is the max |e1| over this l
 #: Claim 1 threshold [m]: SMC alone leaves ≈ 0.13 mm of steady-state error (paper-notes §5,
 #: φ·atanh(5.10·F_f/K)/λ²) and the paper claims the fuzzy PI divides it by more than 4. A run
 #: whose |e1| before a disturbance exceeds this is "not settled": its recovery cannot be judged.
-#: The claims module imports this value, so the threshold exists once.
+#: It is defined here (the recovery metric needs it) for the claims module to import, so the
+#: threshold exists once; until then a test checks that analysis.claims.SS_LIMIT agrees.
 SS_LIMIT = 0.13e-3 / 4.0
 #: Two times closer than this fraction of the sample step are the same instant. Grids
 #: ``t = k·h`` and saved CSVs (10 significant digits) are off by far less; distinct
@@ -330,6 +337,7 @@ def _max_abs_S_pre(r: Result) -> float:
     return float(pre.max()) if pre.size else NAN
 
 
+# the ``reason`` of a recovery_time record (one per outcome)
 REASON_SETTLED_NO_EXCURSION = "|e1| never exceeded its pre-step level after the onset"
 REASON_RECOVERED = "|e1| back below its pre-step level for good"
 REASON_NOT_SETTLED = "not settled before the onset"
@@ -557,7 +565,7 @@ def summary(r: Result, ctx: RunContext) -> dict[str, Any]:
     ``time_outside_layer`` and ``in_layer`` = max |S| before the onset <= φ, a bool);
     ``disturbance`` (with an onset: :func:`recovery_time`); ``diagnostics`` (list of
     :meth:`~ehservo.analysis.diagnostics.Diagnostic.to_dict`) and ``worst_severity``.
-    Non-finite values stay floats (inf, NaN); :func:`ehservo.result.to_jsonable` maps
+    Non-finite values stay floats (inf, NaN); :func:`ehservo.sim.result.to_jsonable` maps
     them to null when saving.
     """
     from ehservo.analysis.diagnostics import diagnose, worst_severity

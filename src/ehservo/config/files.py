@@ -40,6 +40,7 @@ __all__ = [
     "file_kind",
     "load_toml",
     "loads_toml",
+    "os_reason",
     "read_csv_text",
     "read_text",
     "show_path",
@@ -162,8 +163,22 @@ def file_kind(mode: int) -> str:
     return "file of unknown type"
 
 
-def _os_reason(exc: OSError) -> str:
-    """The operating system's one-line reason for ``exc`` (e.g. "Permission denied")."""
+def os_reason(exc: OSError) -> str:
+    """The operating system's one-line reason for ``exc`` (e.g. "Permission denied").
+
+    ``exc.strerror`` rather than ``str(exc)``: the latter repeats the path, which the
+    caller's message already names (shortened and made printable by :func:`show_path`).
+
+    Parameters
+    ----------
+    exc:
+        The error.
+
+    Returns
+    -------
+    str
+        The reason, without the file name.
+    """
     if exc.strerror:
         return exc.strerror
     if exc.errno is not None:
@@ -251,7 +266,7 @@ def read_text(path: StrPath, key: str, *, what: str = "file", max_bytes: int = M
         finally:
             os.close(fd)
     except OSError as exc:
-        raise ConfigError(key, f"cannot read {what} {shown}: {_os_reason(exc)}") from None
+        raise ConfigError(key, f"cannot read {what} {shown}: {os_reason(exc)}") from None
     if len(data) > max_bytes:
         raise _too_large(key, what, shown, "larger than its size when opened (it is growing)", max_bytes)
     return _decode_utf8(data, key, what, shown)

@@ -9,21 +9,26 @@ all.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import datetime
 import enum
 import io
 import json
-import os
-import tempfile
+import re
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ehservo.errors import ConfigError
+from ehservo.errors import ConfigError, EhservoError
+
+#: 17 significant digits round-trip every double exactly (IEEE 754), so a reloaded run has the same metrics
+CSV_FORMAT = "%.17g"
+#: signal names are CSV columns and DataFrame columns: identifiers only
+SIGNAL_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+#: a saved signal table larger than this is refused on load (a 2.5 s run at 1 ms is ~1 MB)
+MAX_SIGNALS_BYTES = 2 * 1024**3
 
 
 class Status(enum.StrEnum):
@@ -51,6 +56,23 @@ class Result:
     units: Mapping[str, str]
     meta: Mapping[str, Any]
     scenario: Any = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.signals, Mapping) or not isinstance(self.units, Mapping):
+            raise ConfigError("result", "signals and units must be mappings of name -> array / unit")
+        n = None
+        for name, values in self.signals.items():
+            if not isinstance(name, str) or not SIGNAL_NAME.fullmatch(name):
+                raise ConfigError(f"result.signals[{name!r}]", "a signal name must be an identifier "
+                                  "(letters, digits, underscores; it becomes a CSV column)")
+            arr = np.asarray(values)
+            if arr.ndim != 1:
+                raise ConfigError(f"result.signals[{name!r}]", f"must be 1-D, got shape {arr.shape}")
+            if n is not None and arr.size != n:
+                raise ConfigError(f"result.signals[{name!r}]", f"has {arr.size} samples, the others {n}")
+            n = arr.size
+            if name not in self.units:
+                raise ConfigError(f"result.units[{name!r}]", "every signal needs a unit")
 
     @classmethod
     def create(
@@ -109,21 +131,41 @@ class Result:
         return iter(self.signals)
 
     def to_dataframe(self) -> Any:
-        """The signals as a pandas DataFrame (columns named ``"x [m]"``; pandas must be installed)."""
-        import pandas as pd
+        """The signals as a pandas DataFrame indexed by time ``t`` [s]; units in ``df.attrs["units"]``.
 
-        return pd.DataFrame({f"{k} [{self.units[k]}]": v for k, v in self.signals.items()})
+        Needs pandas (``pip install 'ehservo[pandas]'``).
+        """
+        try:
+            import pandas as pd
+        except ImportError:
+            raise EhservoError("to_dataframe needs pandas: pip install 'ehservo[pandas]'") from None
+        df = pd.DataFrame({k: v for k, v in self.signals.items() if k != "t"}, index=pd.Index(self.t, name="t"))
+        df.attrs["units"] = dict(self.units)
+        df.attrs["status"] = self.meta.get("status")
+        return df
+
+    def plot(self, *signals: str, **kwargs: Any) -> Any:
+        """A scope-like figure of the named signals over time (all of e1, x, u if none named)."""
+        from ehservo.figures.common import plot_signals
+
+        return plot_signals([self], list(signals) or ["x", "x_ref", "u"], **kwargs)
 
     # -- files ------------------------------------------------------------------
     def csv_text(self) -> str:
+        """The signals as CSV, ``name [unit]`` headers, 17 significant digits (exact round trip)."""
         header = ",".join(f"{k} [{self.units[k]}]" for k in self.signals)
         data = np.column_stack([np.asarray(v, float) for v in self.signals.values()])
         buf = io.StringIO()
-        np.savetxt(buf, data, delimiter=",", header=header, comments="", fmt="%.10g")
+        np.savetxt(buf, data, delimiter=",", header=header, comments="", fmt=CSV_FORMAT)
         return buf.getvalue()
 
     def save(self, out_dir: str | Path, metrics: Mapping[str, Any] | None = None) -> Path:
-        """Write ``signals.csv`` and ``run.json`` (configuration, version, status, metrics) into ``out_dir``."""
+        """Write ``signals.csv`` and ``run.json`` (configuration, version, status, metrics) into ``out_dir``.
+
+        Both files appear together or not at all (:func:`ehservo.outputs.write_files_atomically`).
+        """
+        from ehservo.outputs import write_files_atomically
+
         out = Path(out_dir)
         record = dict(self.meta)
         if metrics is not None:
@@ -140,20 +182,33 @@ class Result:
 
     @classmethod
     def load(cls, out_dir: str | Path) -> Result:
-        """Read a result written by :meth:`save`."""
+        """Read a result written by :meth:`save` (signals bit-exact; the scenario rebuilt from run.json)."""
+        from ehservo.config.files import read_text
+
         out = Path(out_dir)
+        key = str(out)
         try:
-            meta = json.loads((out / "run.json").read_text(encoding="utf-8"))
-            with (out / "signals.csv").open(encoding="utf-8") as fh:
-                header = fh.readline().strip().split(",")
-            data = np.loadtxt(out / "signals.csv", delimiter=",", skiprows=1, ndmin=2)
-        except (OSError, ValueError) as exc:
-            raise ConfigError(str(out), f"not a saved ehservo result: {exc}") from None
+            meta = json.loads(read_text(out / "run.json", key, what="run record"))
+            text = read_text(out / "signals.csv", key, what="signal table", max_bytes=MAX_SIGNALS_BYTES)
+            lines = text.splitlines()
+            header = lines[0].strip().split(",") if lines else []
+            data = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2)
+        except (ValueError, IndexError) as exc:
+            raise ConfigError(key, f"not a saved ehservo result: {type(exc).__name__}") from None
+        if not isinstance(meta, dict) or "status" not in meta or data.shape[1] != len(header):
+            raise ConfigError(key, "not a saved ehservo result: run.json or signals.csv is incomplete")
         names = [h.split(" [")[0] for h in header]
         units = {n: h.split(" [", 1)[1].rstrip("]") if " [" in h else "-" for n, h in zip(names, header)}
         signals = {n: data[:, i].copy() for i, n in enumerate(names)}
         meta.pop("units", None)
-        return cls(signals=signals, units=units, meta=meta)
+        scenario = None
+        try:
+            from ehservo.scenario import Scenario
+
+            scenario = Scenario.from_table(meta.get("config", {}), source=str(out / "run.json"))
+        except EhservoError:
+            scenario = None  # e.g. a user law that is not importable here: signals still load
+        return cls(signals=signals, units=units, meta=meta, scenario=scenario)
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -176,28 +231,3 @@ def to_jsonable(obj: Any) -> Any:
     if isinstance(obj, np.bool_):
         return bool(obj)
     return obj
-
-
-def write_files_atomically(out_dir: Path, files: Mapping[str, str | bytes]) -> None:
-    """Write several files into ``out_dir`` so that each is complete or absent.
-
-    Every file is first written to a temporary file in the same directory and then
-    renamed over its target (``os.replace`` is atomic on one file system). If any
-    write fails, the temporary files are removed and no target is touched.
-    """
-    out_dir.mkdir(parents=True, exist_ok=True)
-    temps: list[tuple[str, Path]] = []
-    try:
-        for name, content in files.items():
-            fd, tmp_name = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out_dir)
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(content.encode("utf-8") if isinstance(content, str) else content)
-                fh.flush()
-                os.fsync(fh.fileno())
-            temps.append((name, Path(tmp_name)))
-        for name, tmp in temps:
-            os.replace(tmp, out_dir / name)
-    finally:
-        for _, tmp in temps:
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
