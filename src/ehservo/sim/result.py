@@ -71,8 +71,9 @@ class Result:
             if n is not None and arr.size != n:
                 raise ConfigError(f"result.signals[{name!r}]", f"has {arr.size} samples, the others {n}")
             n = arr.size
-            if name not in self.units:
-                raise ConfigError(f"result.units[{name!r}]", "every signal needs a unit")
+        missing = [k for k in self.signals if k not in self.units]
+        if missing:  # a unit nobody gave is recorded as unknown, not guessed
+            object.__setattr__(self, "units", {**self.units, **{k: "-" for k in missing}})
 
     @classmethod
     def create(
