@@ -279,6 +279,9 @@ class PlantModel:
     derivatives: ClassVar[Any]
     #: compiled ``output(y: tuple, F_ext: float, p) -> tuple`` in the order of :attr:`outputs`
     output: ClassVar[Any]
+    #: optional compiled ``project(y: tuple, p) -> tuple`` applied after every integration step, for
+    #: states with hard bounds an ODE cannot express (e.g. a velocity at its rate limit); None = none
+    project: ClassVar[Any] = None
 
     @classmethod
     def n_states(cls) -> int:

@@ -85,6 +85,19 @@ def output(y: tuple, F_ext: float, p: PlantVector) -> tuple:
     return (x, v, acceleration(x, v, P_L, F_f, F_ext, p), P_L, F_f)
 
 
+@jit_inline
+def project(y: tuple, p: PlantVector) -> tuple:
+    """Hold the spool velocity state at the rate limit after each step.
+
+    The ODE stops accelerating the spool at the limit (``spool_derivatives``), but one
+    integration step can still carry the velocity state past it; without this the state
+    would stay above the limit until the spool force reverses, and the spool would keep
+    moving at the full rate for that long after the command asks it to slow down.
+    """
+    x, v, P_L, z, x_v, v_v = y
+    return (x, v, P_L, z, x_v, min(max(v_v, -p.xv_rate_max), p.xv_rate_max))
+
+
 @PLANTS.register("symmetric")
 class Symmetric(PlantModel):
     """Double-ended cylinder, servo-proportional valve, LuGre friction, end stops (the paper's plant)."""
@@ -108,6 +121,7 @@ class Symmetric(PlantModel):
     )
     derivatives = derivatives
     output = output
+    project = project
 
     @classmethod
     def modes(cls, p: Any) -> dict[str, np.ndarray]:

@@ -80,7 +80,9 @@ def spool_derivatives(x_v: float, v_v: float, u: float, p: PlantVector) -> tuple
 
     ẍ_v = ω_v²·(k_v·sat(u) − x_v) − 2ξ_v·ω_v·ẋ_v, with two limits the paper lists:
     - rate limit: the spool moves no faster than ``xv_rate_max``; the velocity state
-      stops growing at the limit (no wind-up), so the limit releases at once;
+      stops growing at the limit, and the plant model projects it back onto the limit
+      after every integration step (``symmetric.project``), so there is no wind-up and
+      the limit releases as soon as the spool force reverses;
     - travel limit: see :func:`spool_opening` (the port cannot open further).
     """
     x_cmd = p.k_v * saturate(u, p.u_max)

@@ -46,7 +46,7 @@ from ehservo.plant.base import MEASURED, PlantModel
 from ehservo.sim.integrators import ButcherTableau
 
 #: bump when the generated text changes shape
-KERNEL_FORMAT = 1
+KERNEL_FORMAT = 2
 #: environment variable naming the directory of generated kernels (default: the user cache)
 CACHE_ENV = "EHSERVO_CACHE_DIR"
 #: status codes returned by the generated run()
@@ -155,6 +155,8 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
         L.append(f"from {lm} import {lq.split('.')[0]} as _L{i}")
     L.append("_f = _Plant" + "".join(f".{p}" for p in pq.split(".")[1:]) + ".derivatives")
     L.append("_out = _Plant" + "".join(f".{p}" for p in pq.split(".")[1:]) + ".output")
+    if model.project is not None:
+        L.append("_project = _Plant" + "".join(f".{p}" for p in pq.split(".")[1:]) + ".project")
     for i, law in enumerate(laws):
         _, lq = _import_path(law)
         L.append(f"_step{i} = _L{i}" + "".join(f".{p}" for p in lq.split(".")[1:]) + ".step")
@@ -225,6 +227,7 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
         "                to_log = log_every",
         "            to_log -= 1",
         "            y = rk_step(y, u, f_ext[i], h, p)",
+        *(["            y = _project(y, p)"] if model.project is not None else []),
         "            # one fused test per step (NaN fails every comparison)",
         f"            if not ({ok}):",
         f"                return n_log, i + 1, {DIVERGED}, as_array(y)",
