@@ -52,6 +52,9 @@ STABILITY_TOL = 1e-12
 BISECTION_STEPS = 60
 #: the kernel thread is polled this often [s] for Ctrl-C
 INTERRUPT_POLL = 0.05
+#: runs shorter than this many right-hand-side evaluations (~0.2 s) run in the calling thread: they end
+#: well within the promised second after Ctrl-C, and a thread costs ~0.3 ms (5 % of a paper run)
+THREAD_MIN_EVALUATIONS = 4_000_000
 #: refuse runs whose log would exceed this many values (a silent multi-GB CSV otherwise)
 MAX_LOG_VALUES = 200_000_000
 
@@ -167,6 +170,7 @@ class PreparedRun:
     n_rows: int
     n_signals: int
     h: float
+    stages: int
 
     def law_args(self) -> list[Any]:
         """(P0, S0, P1, S1, ...) with fresh copies of the states, so a prepared run can run again."""
@@ -218,7 +222,7 @@ def prepare(sc: Scenario) -> PreparedRun:
         law_params=cc.params, law_states=cc.states, ref=ref, f_ext=f_ext, n_sub=n_sub, n_samples=n_samples,
         log_every=log_every, columns=columns, state_names=model.state_names(),
         state_units=tuple(s.unit for s in model.states), limits=limits, n_rows=n_rows, n_signals=len(signals),
-        h=sim.h,
+        h=sim.h, stages=tab.stages,
     )
 
 
@@ -237,9 +241,11 @@ def _call(run: PreparedRun, log: np.ndarray, sig: np.ndarray, abort: np.ndarray)
     return tuple(run.module.run(*run.args(), log, sig, abort))
 
 
-def _interruptible() -> bool:
+def _interruptible(run: PreparedRun) -> bool:
+    """Run in a helper thread (so Ctrl-C is seen within a sample) when long and in the main thread."""
     return (
-        threading.current_thread() is threading.main_thread()
+        run.n_samples * run.n_sub * run.stages >= THREAD_MIN_EVALUATIONS
+        and threading.current_thread() is threading.main_thread()
         and signal.getsignal(signal.SIGINT) is signal.default_int_handler
     )
 
@@ -249,7 +255,7 @@ def run_prepared(run: PreparedRun) -> RawRun:
     log = np.full((run.n_rows, len(run.columns)), np.nan)
     sig = np.zeros(run.n_signals)
     abort = np.zeros(1, dtype=np.int64)
-    if _interruptible():
+    if _interruptible(run):
         box: list[Any] = []
 
         def target() -> None:

@@ -172,11 +172,19 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
     L += ["", "@jit_inline", "def rk_step(y, u, F, h, p):", *_stage_lines(tab, n), ""]
     # controller sample
     law_args = "".join(f", P{i}, S{i}" for i in range(len(laws)))
-    L += ["", "@jit", f"def ctrl_step(k, o, ref, u_prev, sp, ss, sig{law_args}):",
-          f"    m = _measure(sp, ss, k, o, ref, u_prev, sig[0:{n_sensor}])", "    u = 0.0"]
-    for i, (a, b) in enumerate(offsets):
-        L.append(f"    u += _step{i}(P{i}, S{i}, m, sig[{a}:{b}])")
+    views = "".join(f", V{i}" for i in range(len(laws)))
+    # the signal views are made once per run (a view per sample and law costs ~5 % of the loop)
+    L += ["", "@jit_inline", "def sig_views(sig):", "    return (sig[0:%d]," % n_sensor
+          + "".join(f" sig[{a}:{b}]," for a, b in offsets) + ")", ""]
+    L += ["", "@jit_inline", f"def ctrl_step_views(k, o, ref, u_prev, sp, ss, sig, VS{views}{law_args}):",
+          "    m = _measure(sp, ss, k, o, ref, u_prev, VS)", "    u = 0.0"]
+    for i in range(len(laws)):
+        L.append(f"    u += _step{i}(P{i}, S{i}, m, V{i})")
     L += [f"    sig[{n_sig - 1}] = u", "    return u", ""]
+    L += ["", "@jit", f"def ctrl_step(k, o, ref, u_prev, sp, ss, sig{law_args}):",
+          "    vs = sig_views(sig)",
+          f"    return ctrl_step_views(k, o, ref, u_prev, sp, ss, sig, vs[0]"
+          + "".join(f", vs[{i + 1}]" for i in range(len(laws))) + f"{law_args})", ""]
     # log row: t, x_ref, v_ref, a_ref, states, extra outputs, u, F_ext, controller signals
     L += ["", "@jit_inline", "def log_row(row, t, ref, y, o, u, F, sig):", "    row[0] = t",
           "    row[1] = ref[0]", "    row[2] = ref[1]", "    row[3] = ref[2]"]
@@ -200,6 +208,7 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
         "    # returns (rows logged, failed step or -1, status, final state); status -1 completed,",
         "    # -2 diverged, -3 aborted (abort[0] set from another thread, checked once per sample)",
         f"    y = ({y0},)",
+        "    vs = sig_views(sig)",
         "    n_log = 0",
         "    to_log = 0  # integration steps until the next logged row (a countdown: no modulo per step)",
         "    u_prev = 0.0",
@@ -208,7 +217,8 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
         f"            return n_log, k * n_sub, {ABORTED}, as_array(y)",
         "        i0 = k * n_sub",
         "        o = _out(y, f_ext[i0], p)",
-        f"        u_cmd = ctrl_step(k, o, ref[k], u_prev, sp, ss, sig{law_args})",
+        "        u_cmd = ctrl_step_views(k, o, ref[k], u_prev, sp, ss, sig, vs[0]"
+        + "".join(f", vs[{i + 1}]" for i in range(len(laws))) + f"{law_args})",
         "        u_prev = u_cmd",
         "        u = min(max(u_cmd, -u_max), u_max)",
         "        if k == n_samples:",
