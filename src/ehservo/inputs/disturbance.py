@@ -1,13 +1,13 @@
 """External force profiles F_ext(t) [N] acting on the piston.
 
-The external force enters the force balance like the spring load (paper-notes §4):
+The external force enters the force balance like the spring load (docs/design-notes.md §4):
 
     P_L·A = m·ẍ + k·x + F_f + F_ext,
 
 so a positive F_ext opposes positive x motion (a load pushing towards −x). Every profile
 is a frozen dataclass with a vectorised :meth:`Disturbance.force` and ``to_config()``
 (the inverse of :func:`disturbance_from_config`). The engine evaluates the force at the
-integration grid and holds it piecewise constant over each step (paper-notes §4:
+integration grid and holds it piecewise constant over each step (docs/design-notes.md §4:
 evaluating a step inside an RK stage would cost an order of accuracy).
 
 Switching times and the grid

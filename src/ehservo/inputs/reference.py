@@ -1,6 +1,6 @@
 """Reference trajectories: desired position and its first three derivatives.
 
-The sliding-mode controller of the paper (eq. 12, corrected in paper-notes §2) needs the
+The sliding-mode controller of the paper (eq. 12, corrected in docs/design-notes.md §2) needs the
 *third* derivative of the desired position, so every reference returns four rows
 
 ====  =========  ========
@@ -27,7 +27,7 @@ Conventions
 * Outside a move, the reference is held constant (zero derivatives).
 * :func:`reference_from_config` is the strict TOML loader and ``to_config()`` its inverse.
 
-The paper's reference (paper-notes §4) is :func:`paper_reference`; :func:`check_feasibility`
+The paper's reference (docs/design-notes.md §4) is :func:`paper_reference`; :func:`check_feasibility`
 estimates the control voltage a reference needs from the reduced design model (paper
 eq. 5), which is how the paper chose its velocity and acceleration limits ("taking into
 account u_max = 10 V", paper §6).
@@ -43,7 +43,7 @@ import os
 from collections.abc import Mapping
 from collections.abc import Sequence as SequenceABC
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeVar, runtime_checkable
+from typing import Any, ClassVar, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 import numpy.polynomial.polynomial as npoly
@@ -51,9 +51,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from ehservo.config import check_value, fields_of, param, to_mapping, unknown_key_error, validate
 from ehservo.errors import ConfigError
-
-if TYPE_CHECKING:  # pragma: no cover - typing only
-    from ehservo.params import PlantParams
 
 FloatArray = NDArray[np.float64]
 
@@ -166,10 +163,10 @@ class Quintic:
         Duration T of the move [s], > 0.
     """
 
-    x0: float = param(0.0, unit="m", doc="start position", source="paper-notes §4")
-    x1: float = param(0.05, unit="m", doc="target position", source="paper-notes §4")
-    t0: float = param(0.0, unit="s", lo=0.0, doc="start time", source="paper-notes §4")
-    duration: float = param(0.5, unit="s", lo=0.0, lo_open=True, doc="duration", source="paper-notes §4")
+    x0: float = param(0.0, unit="m", doc="start position", source="docs/design-notes.md §4")
+    x1: float = param(0.05, unit="m", doc="target position", source="docs/design-notes.md §4")
+    t0: float = param(0.0, unit="s", lo=0.0, doc="start time", source="docs/design-notes.md §4")
+    duration: float = param(0.5, unit="s", lo=0.0, lo_open=True, doc="duration", source="docs/design-notes.md §4")
 
     _config_prefix: ClassVar[str] = "reference"
     _type: ClassVar[str] = "quintic"
@@ -993,7 +990,7 @@ def reference_from_config(
 
 
 def paper_reference() -> Sequence:
-    """The paper's reference (paper-notes §4).
+    """The paper's reference (docs/design-notes.md §4).
 
     Rest-to-rest quintic 0 → 0.05 m over 0.5 s from t = 0, hold, back to 0 over 0.5 s
     starting at 1.5 s (the paper's runs last 2.5 s).
@@ -1039,6 +1036,9 @@ class Feasibility:
         ``u_max / u_peak`` (> 1 means headroom; ``inf`` for a reference at rest at 0).
     v_peak, a_peak, j_peak:
         Peak |ẋ_d| [m/s], |ẍ_d| [m/s²], |x⃛_d| [m/s³].
+    reasons:
+        Why the reference is infeasible besides the voltage (it leaves the stroke, or it
+        does not start where the plant is at rest); empty when it fits.
     t, u:
         The evaluation grid [s] and the voltage along it [V] (for plotting).
     """
@@ -1051,8 +1051,15 @@ class Feasibility:
     v_peak: float
     a_peak: float
     j_peak: float
-    t: FloatArray = dataclasses.field(repr=False, compare=False)
-    u: FloatArray = dataclasses.field(repr=False, compare=False)
+    reasons: tuple[str, ...] = ()
+    t: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(0), repr=False, compare=False)
+    u: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(0), repr=False, compare=False)
+
+
+#: a reference "starts at the plant's rest state" within these tolerances (position [m],
+#: velocity [m/s], acceleration [m/s²]): far below a fine encoder count and anything a
+#: trajectory generator produces on purpose
+START_TOL = (1e-9, 1e-9, 1e-9)
 
 
 def _friction_slope(v: FloatArray, friction: Any) -> FloatArray:
@@ -1072,38 +1079,52 @@ def _friction_slope(v: FloatArray, friction: Any) -> FloatArray:
 
 def check_feasibility(
     reference: Reference,
-    params: PlantParams | None = None,
+    params: Any = None,
     t_end: float | None = None,
     n: int = 2001,
+    *,
+    disturbance: Any = None,
+    x0: float | None = None,
+    model: Any = None,
 ) -> Feasibility:
-    """Estimate the control voltage ``reference`` needs and compare it with u_max.
+    """Estimate the control voltage ``reference`` needs and whether the plant can follow it.
 
-    With the reduced design model (paper eq. 5, corrected in paper-notes §2),
+    With the reduced design model (paper eq. 5, corrected: docs/design-notes.md §2),
     x⃛ = −a1·x − a2·ẋ − a3·ẍ + b·u + d, the voltage that makes the plant follow the
     reference exactly is
 
         u = (x⃛_d + a1·x_d + a2·ẋ_d + a3·ẍ_d − d) / b(P_L, sgn x_v),
 
-    with the load pressure from the force balance P_L = (m·ẍ_d + k·x_d + F_f(ẋ_d))/A,
-    the steady-state (Stribeck + viscous) friction F_f, and
-    d = −(a3/m)·F_f − (dF_f/dt)/m. Since x_v = k_v·u and b > 0, sgn x_v = sgn(numerator).
-    dF_f/dt = (dF_f/dv)·ẍ_d is computed by the chain rule with a central difference in
-    velocity; the Dirac impulse of the sign jump of friction at a velocity reversal is
-    ignored (the plant absorbs it as a finite velocity change), so at rest F_f = 0 and
-    at a reversal u jumps between the two one-sided values. No external force is
-    included.
+    with the load pressure from the force balance P_L = (m·ẍ_d + k·x_d + F_f(ẋ_d) + F_ext)/A,
+    the steady-state (Stribeck + viscous) friction F_f, the external force F_ext of
+    ``disturbance`` (if given) and d = −(a3/m)·(F_f + F_ext) − (dF_f/dt + dF_ext/dt)/m.
+    Since x_v = k_v·u and b > 0, sgn x_v = sgn(numerator). dF_f/dt = (dF_f/dv)·ẍ_d by the
+    chain rule; the impulses of jumps (friction at a velocity reversal, a step force) are
+    ignored — the plant absorbs them as finite transients — so such a jump shows as a jump
+    of u between its one-sided values.
+
+    Besides the voltage, a reference is infeasible if it leaves the stroke (the end stops
+    of the plant model's operating limits) or if it does not start at the plant's initial
+    state: the plant starts at rest at ``x0``, so x_d(0) = x0, ẋ_d(0) = ẍ_d(0) = 0 are
+    required (a sine with phase 0 demands 0.126 m/s at t = 0 from a piston at rest).
 
     Parameters
     ----------
     reference:
         The reference to check.
     params:
-        Plant parameters; default ``PlantParams.default()`` (the paper's set).
+        Plant parameters (a ParameterSet of ``model``); default the paper's set.
     t_end:
         End of the window [0, t_end] [s]; default the reference's ``end_time`` (one
         period for a :class:`Sine`; 1 s for a reference that never moves).
     n:
         Number of evaluation points (≥ 2).
+    disturbance:
+        External force profile (``force(t) -> N``) to include; default none.
+    x0:
+        Initial piston position [m]; default x_d(0) (no start check on position).
+    model:
+        Plant model class (default the symmetric plant of the paper).
 
     Returns
     -------
@@ -1111,11 +1132,11 @@ def check_feasibility(
     """
     # Imported here, not at module level: the plant modules are heavier (numba) and the
     # references must stay usable (and importable by them) without the plant stack.
-    from ehservo.params import PlantParams
     from ehservo.plant.friction import steady_state_friction
-    from ehservo.plant.reduced import DesignModel
+    from ehservo.plant.symmetric import Symmetric
 
-    p = PlantParams.default() if params is None else params
+    model = model or Symmetric
+    p = model.Params.default() if params is None else params
     if t_end is None:
         end = float(getattr(reference, "end_time", math.nan))
         if math.isinf(end) and isinstance(reference, Sine):
@@ -1128,31 +1149,56 @@ def check_feasibility(
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         raise ConfigError("n", f"must be an integer in [2, inf), got {n!r}")
 
-    dm = DesignModel.from_params(p)
+    dm = model.design_model(p)
+    limits = model.operating_limits(p)
     t = np.linspace(0.0, float(t_end), n)
     x, v, a, j = reference.evaluate(t)
     friction = np.asarray(steady_state_friction(v, p.friction), dtype=np.float64)
     dfriction_dt = _friction_slope(v, p.friction) * a
-    p_load = (dm.m * a + dm.k * x + friction) / dm.A
-    d = np.asarray(dm.disturbance(friction, dfriction_dt), dtype=np.float64)
+    if disturbance is not None:
+        f_ext = np.asarray(disturbance.force(t), dtype=np.float64)
+        df_ext = np.gradient(f_ext, t)
+        df_ext[np.abs(np.diff(f_ext, prepend=f_ext[0])) > 0] = 0.0  # a jump's impulse is ignored (see above)
+        df_ext[np.abs(np.diff(f_ext, append=f_ext[-1])) > 0] = 0.0
+    else:
+        f_ext = np.zeros_like(t)
+        df_ext = np.zeros_like(t)
+    load = friction + f_ext
+    p_load = (dm.m * a + dm.k * x + load) / dm.A
+    d = np.asarray(dm.disturbance(load, dfriction_dt + df_ext), dtype=np.float64)
     numerator = j + dm.a1 * x + dm.a2 * v + dm.a3 * a - d
     with np.errstate(invalid="ignore", divide="ignore"):
         b = np.asarray(dm.b(p_load, np.sign(numerator)), dtype=np.float64)
-        valid = np.isfinite(b) & (b > 0.0)
+        valid = np.isfinite(b) & (b > 0.0) & (np.abs(p_load) < dm.P_s)
         # |P_L| >= P_s: no valve opening can produce the flow, the reference is infeasible.
         u = np.where(valid, numerator / np.where(valid, b, 1.0), np.inf)
     k_peak = int(np.argmax(np.abs(u)))
     u_peak = float(abs(u[k_peak]))
-    u_max = float(p.valve.u_max)
+    u_max = float(limits.u_max)
+    reasons = []
+    if float(np.max(x)) > limits.x_max or float(np.min(x)) < limits.x_min:
+        reasons.append(
+            f"the reference leaves the stroke [{limits.x_min * 1e3:g}, {limits.x_max * 1e3:g}] mm "
+            f"(it spans [{float(np.min(x)) * 1e3:.4g}, {float(np.max(x)) * 1e3:.4g}] mm)"
+        )
+    start = float(x[0]) if x0 is None else float(x0)
+    for name, value, target, tol, unit in (
+        ("x_d(0)", float(x[0]), start, START_TOL[0], "m"),
+        ("v_d(0)", float(v[0]), 0.0, START_TOL[1], "m/s"),
+        ("a_d(0)", float(a[0]), 0.0, START_TOL[2], "m/s^2"),
+    ):
+        if abs(value - target) > tol:
+            reasons.append(f"the plant starts at rest at x0 = {start:g} m but {name} = {value:.4g} {unit}")
     return Feasibility(
         u_peak=u_peak,
         t_peak=float(t[k_peak]),
         u_max=u_max,
-        fits=bool(u_peak <= u_max),
+        fits=bool(u_peak <= u_max) and not reasons,
         margin=u_max / u_peak if u_peak > 0.0 else math.inf,
         v_peak=float(np.max(np.abs(v))),
         a_peak=float(np.max(np.abs(a))),
         j_peak=float(np.max(np.abs(j))),
+        reasons=tuple(reasons),
         t=t,
         u=u,
     )

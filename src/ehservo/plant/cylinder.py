@@ -70,6 +70,6 @@ def acceleration(x: float, v: float, P_L: float, F_f: float, F_ext: float, p: Pl
     """Piston acceleration [m/s²] from the force balance, eq. (4).
 
     P_L·A = m·ẍ + k·x + F_f + F_ext (+ end-stop force). F_ext is an external load force
-    entering like the spring (paper-notes §4).
+    entering like the spring (docs/design-notes.md §4).
     """
     return (P_L * p.A - p.k * x - F_f - F_ext - end_stop_force(x, v, p)) / p.m
