@@ -1,8 +1,8 @@
 """Shared fixtures and tolerances.
 
 Tolerances are per quantity (states span ten orders of magnitude): an absolute
-tolerance is always ``alpha * scale`` with the state's typical magnitude from
-``ehservo.plant.servo.STATE_SCALES``.
+tolerance is always ``alpha * scale`` with the state's typical magnitude from the plant
+model's declaration (``Symmetric.state_scales()``, in the order of ``Symmetric.states``).
 """
 
 from __future__ import annotations
@@ -10,16 +10,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ehservo.params import PlantParams
+from ehservo.plant.symmetric import SymmetricParams
 
 
 @pytest.fixture(scope="session")
-def plant() -> PlantParams:
-    return PlantParams.default()
+def plant() -> SymmetricParams:
+    return SymmetricParams.default()  # type: ignore[return-value]
 
 
 @pytest.fixture(scope="session")
-def pv(plant: PlantParams):  # type: ignore[no-untyped-def]
+def pv(plant: SymmetricParams):  # type: ignore[no-untyped-def]
     return plant.vector()
 
 

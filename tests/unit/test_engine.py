@@ -1,17 +1,33 @@
-"""Engine timing, zero-order hold, input checks and divergence detection."""
+"""Engine timing, zero-order hold, input checks, divergence detection and the integrators' stability."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 
-from ehservo import engine
-from ehservo.controllers.composite import ControllerSpec
-from ehservo.engine import SimConfig, check_step, simulate, ticks_per_sample
 from ehservo.errors import ConfigError
-from ehservo.params import PlantParams
+from ehservo.plant.symmetric import Symmetric, SymmetricParams
+from ehservo.scenario import scenario
+from ehservo.sim import integrators
+from ehservo.sim.engine import (
+    check_step,
+    divergence_message,
+    max_stable_step,
+    prepare,
+    run_prepared,
+    simulate,
+    ticks_per_sample,
+)
+from ehservo.sim.integrators import INTEGRATORS
+from ehservo.sim.result import Status
 
-STEP = {"type": "open-loop", "Ts": 1e-3, "signal": "step", "bias": 0.0, "amp": 1.0, "t0": 0.0}
+STEP = {"type": "open-loop", "Ts": 1e-3, "open-loop": {"signal": "step", "bias": 0.0, "amp": 1.0, "t0": 0.0}}
+
+
+def _open_loop(**signal: object) -> dict:  # type: ignore[type-arg]
+    return {"type": "open-loop", "Ts": 1e-3, "open-loop": {**STEP["open-loop"], **signal}}
 
 
 def test_ts_must_be_multiple_of_h() -> None:
@@ -22,26 +38,83 @@ def test_ts_must_be_multiple_of_h() -> None:
 
 
 @pytest.mark.parametrize("method,h", [("rk4", 1e-3), ("euler", 2e-4), ("heun", 5e-4)])
-def test_step_too_large_is_rejected_with_the_mode(plant: PlantParams, method: str, h: float) -> None:
+def test_step_too_large_is_rejected_with_the_mode(plant: SymmetricParams, method: str, h: float) -> None:
     with pytest.raises(ConfigError, match=r"sim\.h: step .* too large .* mode .* use sim\.h <="):
-        check_step(plant.vector(), h, method)
+        check_step(Symmetric, plant.vector(), h, integrators.get(method))
 
 
-def test_default_steps_are_stable(plant: PlantParams) -> None:
+def test_default_steps_are_stable(plant: SymmetricParams) -> None:
     for h in (1e-5, 5e-5, 1e-4):
-        check_step(plant.vector(), h, "rk4")
+        check_step(Symmetric, plant.vector(), h, integrators.get("rk4"))
 
 
-def test_static_friction_model_tightens_the_step_limit(plant: PlantParams) -> None:
+def test_static_friction_model_tightens_the_step_limit(plant: SymmetricParams) -> None:
     p = plant.with_overrides({"friction_model": "static"})
     with pytest.raises(ConfigError, match="static friction"):
-        check_step(p.vector(), 1e-4, "rk4")
+        check_step(Symmetric, p.vector(), 1e-4, integrators.get("rk4"))
 
 
-def test_zero_order_hold_and_integer_ticks(plant: PlantParams) -> None:
-    ctrl = ControllerSpec.from_config({**STEP, "signal": "sine", "amp": 1.0, "freq": 37.0})
-    sim = SimConfig(t_end=0.05, h=1e-5, log_every=1)
-    r = simulate(plant, ctrl, sim=sim)
+def _real_axis_stability_limit(tab: integrators.ButcherTableau) -> float:
+    """Largest x with |R(−s)| <= 1 for every s in [0, x] (scanned finely, then bisected)."""
+    s = np.linspace(0.0, 10.0, 100001)
+    bad = np.abs(tab.stability(-s)) > 1.0 + 1e-12
+    lo, hi = float(s[np.argmax(bad) - 1]), float(s[np.argmax(bad)])
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if abs(tab.stability(np.array([-mid]))[0]) <= 1.0 + 1e-12:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@pytest.mark.parametrize(
+    "name,limit",
+    [("euler", 2.0), ("heun", 2.0), ("ralston3", 2.5127453266), ("rk4", 2.7852935634)],
+)
+def test_stability_intervals_on_the_real_axis(name: str, limit: float) -> None:
+    # the classical values: |R(z)| <= 1 on [−limit, 0] for the s-stage explicit methods of order s
+    assert _real_axis_stability_limit(integrators.get(name)) == pytest.approx(limit, rel=1e-6)
+
+
+def test_every_registered_tableau_has_a_stability_limit() -> None:
+    # R(z) = Σ z^k/k! up to the order (every registered method has as many stages as its order)
+    import math
+
+    for name, tab in INTEGRATORS.items():
+        coeffs = tab.stability_coefficients()
+        expected = [1.0 / math.factorial(k) for k in range(tab.order + 1)]
+        np.testing.assert_allclose(coeffs[: tab.order + 1], expected, rtol=1e-14, err_msg=name)
+        assert 1.9 < _real_axis_stability_limit(tab) < 3.0, name
+
+
+def test_check_step_uses_the_tableaus_stability_polynomial(plant: SymmetricParams) -> None:
+    # a fast real mode alone: the step limit is exactly the tableau's real-axis interval / |λ|
+    lam = 1e5
+
+    class OneMode(Symmetric):
+        @classmethod
+        def modes(cls, p):  # type: ignore[no-untyped-def]
+            return {"test": np.array([-lam])}
+
+    pv = plant.vector()
+    for name, tab in INTEGRATORS.items():
+        limit = _real_axis_stability_limit(tab)
+        h_max, mode = max_stable_step(OneMode, pv, tab)
+        assert mode == "test" and h_max == pytest.approx(limit / lam, rel=1e-9), name
+        check_step(OneMode, pv, 0.999 * limit / lam, tab)
+        with pytest.raises(ConfigError, match=rf"sim\.h: step .* too large for {name}: the test mode"):
+            check_step(OneMode, pv, 1.001 * limit / lam, tab)
+    # and RK4 allows 2.785/2 = 1.39 times the step of Euler and Heun on the same mode
+    rk4 = max_stable_step(OneMode, pv, integrators.get("rk4"))[0]
+    euler = max_stable_step(OneMode, pv, integrators.get("euler"))[0]
+    assert rk4 / euler == pytest.approx(2.7852935634 / 2.0, rel=1e-6)
+
+
+def test_zero_order_hold_and_integer_ticks() -> None:
+    sc = scenario(controller=_open_loop(signal="sine", amp=1.0, freq=37.0), sim={"t_end": 0.05, "h": 1e-5,
+                                                                                  "log_every": 1})
+    r = simulate(sc)
     t = r.t
     # times are exact multiples of h (computed from ticks, no accumulation drift)
     np.testing.assert_array_equal(t, np.arange(t.size) * 1e-5)
@@ -53,8 +126,8 @@ def test_zero_order_hold_and_integer_ticks(plant: PlantParams) -> None:
     np.testing.assert_allclose(u, np.sin(2 * np.pi * 37.0 * k * 1e-3), atol=1e-15)
 
 
-def test_default_logging_is_one_row_per_sample(plant: PlantParams) -> None:
-    r = simulate(plant, ControllerSpec.from_config(STEP), sim=SimConfig(t_end=0.02, h=1e-5))
+def test_default_logging_is_one_row_per_sample() -> None:
+    r = simulate(scenario(controller=STEP, sim={"t_end": 0.02, "h": 1e-5}))
     np.testing.assert_allclose(r.t, np.arange(21) * 1e-3, atol=1e-15)
     for name in ("t", "x_ref", "x", "v", "a", "p_L", "x_v", "z", "u", "F_f", "F_ext"):
         assert name in r.signals and r.signals[name].shape == r.t.shape
@@ -62,17 +135,17 @@ def test_default_logging_is_one_row_per_sample(plant: PlantParams) -> None:
     assert r.meta["config"]["plant"]["m"] == 24.0
 
 
-def test_divergence_stops_and_reports_time_and_state(plant: PlantParams, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_divergence_stops_and_reports_time_and_state(monkeypatch) -> None:  # type: ignore[no-untyped-def]
     # a position bound of 1 mm stands in for a blow-up: the open-loop step drives past it
-    original = engine.state_limits
+    original = Symmetric.divergence_limits.__func__  # type: ignore[attr-defined]
 
-    def tiny_limits(p):  # type: ignore[no-untyped-def]
-        lim = original(p).copy()
+    def tiny_limits(cls, p):  # type: ignore[no-untyped-def]
+        lim = original(cls, p).copy()
         lim[0] = 1e-3
         return lim
 
-    monkeypatch.setattr(engine, "state_limits", tiny_limits)
-    r = simulate(plant, ControllerSpec.from_config(STEP), sim=SimConfig(t_end=0.5, h=1e-5))
+    monkeypatch.setattr(Symmetric, "divergence_limits", classmethod(tiny_limits))
+    r = simulate(scenario(controller=STEP, sim={"t_end": 0.5, "h": 1e-5}))
     assert not r.ok and r.status.value == "diverged"
     assert "diverged at t = " in r.message and "state x " in r.message and "p_L=" in r.message
     t_fail = float(r.message.split("t = ")[1].split(" s")[0])
@@ -81,18 +154,24 @@ def test_divergence_stops_and_reports_time_and_state(plant: PlantParams, monkeyp
     assert r.t[-1] <= t_fail
 
 
-def test_nan_state_is_detected(plant: PlantParams) -> None:
-    pv = plant.vector()
-    limits = engine.state_limits(pv)
+def test_nan_state_is_detected() -> None:
+    run = prepare(scenario(controller=STEP, sim={"t_end": 0.01, "h": 1e-5}))
+    # the message names the first state that is not finite or out of its range
     y = np.zeros(6)
-    assert engine._bad_state(y, limits) == -1
     y[2] = np.nan
-    assert engine._bad_state(y, limits) == 2
+    assert "state p_L is not finite" in divergence_message(run, 0.0, y)
     y[2] = 0.0
     y[0] = 0.5
-    assert engine._bad_state(y, limits) == 0
+    assert "state x left its range" in divergence_message(run, 0.0, y)
+    # and the compiled loop stops at the first step that produces a NaN (NaN fails every comparison)
+    y0 = run.y0.copy()
+    y0[2] = np.nan
+    raw = run_prepared(dataclasses.replace(run, y0=y0))
+    assert raw.status is Status.DIVERGED and raw.t_fail == pytest.approx(1e-5)
+    assert "is not finite" in raw.message
+    assert run_prepared(run).status is Status.COMPLETED
 
 
-def test_t_end_multiple_of_ts(plant: PlantParams) -> None:
+def test_t_end_multiple_of_ts() -> None:
     with pytest.raises(ConfigError, match=r"sim\.t_end"):
-        simulate(plant, ControllerSpec.from_config(STEP), sim=SimConfig(t_end=0.0105, h=1e-5))
+        simulate(scenario(controller=STEP, sim={"t_end": 0.0105, "h": 1e-5}))

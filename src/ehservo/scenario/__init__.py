@@ -246,6 +246,12 @@ def _build(table: dict[str, Any], source: str, prev: Scenario | None, touched: s
             default_file = plant_file if design_sec.get("model", default_model) == default_model else None
             design_model_, design, _ = _params_from(
                 design_sec, DESIGN_META, "design", base_dir, default_model, default_file)
+    if prev is None or touched & {"sim", "plant"}:
+        lim = plant_model_.operating_limits(plant)
+        if not lim.x_min < sim.x0 < lim.x_max:
+            raise ConfigError(
+                "sim.x0", f"must be inside the stroke ({lim.x_min:g}, {lim.x_max:g}) m of the plant, got {sim.x0:g} m"
+            )
     if prev is not None and "controller" not in touched:
         controller = prev.controller
     else:
