@@ -1,4 +1,4 @@
-"""The paper reproduction: its claims, pinned scenario metrics, step halving, known failure modes.
+"""The paper reproduction: its claims, pinned scenario metrics, step halving, known failure modes, figures.
 
 The pinned values were measured with h = 1e-4 s, Ts = 1 ms (the built-in scenarios);
 each tolerance is stated next to it with the reason. Step halving (h = 5e-5 s) must move
@@ -18,24 +18,19 @@ import numpy as np
 import pytest
 
 from ehservo import cli
+from ehservo.analysis.claims import CLAIM_IDS, evaluate_claims, run_key
+from ehservo.analysis.metrics import overshoots, recovery_time, sliding_surface_stats, steady_state_errors
+from ehservo.analysis.paper import kernel_compiled, load_paper_scenarios, reproduce, run_paper
 from ehservo.errors import ConfigError
-from ehservo.metrics import overshoots, recovery_time, sliding_surface_stats, steady_state_errors
-from ehservo.paper import (
-    CLAIM_IDS,
-    FIGURES,
-    evaluate_claims,
-    reproduce,
-    run_key,
-    run_paper,
-)
-from ehservo.result import Result
+from ehservo.figures.paper import FIGURES
+from ehservo.sim.result import Result
 
 NOM_SMC = run_key("paper-nominal", "smc")
 NOM_FB = run_key("paper-nominal", "smc+fuzzy")
 DIS_SMC = run_key("paper-disturbance", "smc")
 DIS_FB = run_key("paper-disturbance", "smc+fuzzy")
 PHI = 3.5  # m/s², the paper's boundary layer
-OMEGA_V_60HZ = 2.0 * math.pi * 60.0  # rad/s: below the in-layer stability limit (paper-notes §1)
+OMEGA_V_60HZ = 2.0 * math.pi * 60.0  # rad/s: below the in-layer stability limit (docs/design-notes.md §1)
 REST_SPAN = 0.5  # s: the last half of the first rest window (1.0-1.5 s)
 
 Results = dict[str, Result]
@@ -109,7 +104,7 @@ def _recovery(key: str, field: str) -> Callable[[Results], float]:
 
 
 def _peak_after_onset(key: str) -> Callable[[Results], float]:
-    return lambda R: float(_e1(R[key])[R[key].t >= 0.7 - 1e-12].max())
+    return lambda R: recovery_time(R[key])["peak_abs_e1_after_onset"]  # type: ignore[index]
 
 
 REL_SMC = 0.02  # SMC errors are set by friction and the layer (φ·atanh(5.1·F_f/K)/λ²): 2 % = a real model change
@@ -128,7 +123,8 @@ PINNED: dict[str, tuple[Callable[[Results], float], float, float, str]] = {
     "disturbed SMC peak |e1| in the onset window [m]": (_recovery(DIS_SMC, "peak_abs_e1"), 3.12707e-2, REL_SMC, "rel"),
     "disturbed SMC peak |e1| after the onset [m]": (_peak_after_onset(DIS_SMC), 7.67722e-2, REL_SMC, "rel"),
     "disturbed SMC+FB peak |e1| [m]": (_recovery(DIS_FB, "peak_abs_e1"), 6.76542e-4, REL_SMC, "rel"),
-    # 10 ms: ten controller samples (the metric's resolution is one sample, 1 ms)
+    # 10 ms: ten controller samples (the metric's resolution is one sample, 1 ms); 0.207 s since the
+    # pre-step window is counted in samples (it now includes the sample at 0.6 s: a higher level)
     "disturbed SMC+FB recovery time [s]": (_recovery(DIS_FB, "recovery_time"), 0.210, 0.010, "abs"),
     "disturbed SMC+FB steady-state |e1| window 2 [m]": (_ss(DIS_FB, 1), 1.49231e-6, REL_FB, "rel"),
 }
@@ -158,10 +154,10 @@ def test_smc_has_exactly_no_overshoot(paper_results: Results) -> None:
     assert [o["overshoot"] for o in overshoots(paper_results[NOM_SMC])] == [0.0, 0.0]
 
 
-# -- (d) the known failure modes break the claims as paper-notes says -------------------------
+# -- (d) the known failure modes break the claims as docs/design-notes.md says -------------------------
 def test_geometric_mean_b_hat_destabilises_the_smc() -> None:
     """b̂ = √(b_min·b_max) = 0.866·b: the SMC leaves the layer (≈ 0.13 s) and swings between the stops."""
-    R = run_paper(["controller.b_hat=geometric-mean"])
+    R = run_paper(["controller.smc.b_hat=geometric-mean"])
     claims = _claims(R)
     assert not claims["3"]["pass"]
     assert not claims["2"]["pass"]
@@ -211,14 +207,48 @@ def test_fuzzy_sampled_at_0_1_ms_diverges() -> None:
 
 def test_fuzzy_at_1_ms_with_smc_at_0_1_ms_reproduces_the_claims() -> None:
     """The divergence above is the fuzzy sample time: fuzzy every 10 SMC samples (1 ms) is fine."""
-    R = run_paper(["controller.Ts=1e-4", "controller.fuzzy_every=10"])
+    R = run_paper(["controller.Ts=1e-4", "controller.fuzzy-pi.fuzzy_every=10"])
     claims = evaluate_claims(R)
     assert all(c["pass"] for c in claims), [c["summary"] for c in claims if not c["pass"]]
 
 
-def test_controller_type_override_is_rejected() -> None:
-    with pytest.raises(ConfigError, match=r"controller\.type"):
-        run_paper(["controller.type=pid"])
+@pytest.mark.parametrize("override", ["controller.type=pid", "controller.laws=['smc']"])
+def test_controller_type_override_is_rejected(override: str) -> None:
+    with pytest.raises(ConfigError, match=r"controller\.(type|laws).*set by the paper reproduction"):
+        run_paper([override])
+
+
+def test_the_four_runs_are_the_two_scenarios_with_smc_and_smc_fb() -> None:
+    scenarios = load_paper_scenarios(["plant.omega_v=400"])
+    assert list(scenarios) == [NOM_SMC, NOM_FB, DIS_SMC, DIS_FB]
+    for key, sc in scenarios.items():
+        assert run_key(sc.name, sc.controller.type) == key
+        assert sc.plant["omega_v"] == 400.0  # the override reaches every run
+        assert sc.controller.boundary_layer() == PHI
+    fb, smc = scenarios[NOM_FB], scenarios[NOM_SMC]
+    assert smc.controller.law("smc") == fb.controller.law("smc")  # the same SMC, without the fuzzy PI
+    assert smc.controller.law("fuzzy-pi") is None
+
+
+def test_claims_read_the_runs_identity_from_their_scenario(paper_results: Results) -> None:
+    claims = _claims(paper_results)
+    assert set(claims["4c"]["measured"]["runs"]) == {NOM_SMC, NOM_FB, DIS_FB}
+    assert claims["3"]["measured"]["phi_m_s2"] == PHI
+
+
+def test_claim_4b_reports_the_recovery_time(paper_results: Results) -> None:
+    """0.207 s (integer sample windows) or 0.210 s (the old float comparison): both reproduce the paper's 0.3 s."""
+    t_rec = _claims(paper_results)["4b"]["measured"]["smc_fb_recovery_time_s"]
+    assert 0.2 < t_rec < 0.22
+
+
+def test_a_run_after_the_first_has_its_kernel_compiled() -> None:
+    from ehservo.sim.engine import build_result, prepare, run_prepared
+
+    sc = load_paper_scenarios()[NOM_SMC]
+    prep = prepare(sc)
+    build_result(run_prepared(prep), prep, sc)
+    assert kernel_compiled(prepare(sc))
 
 
 # -- (e) end to end --------------------------------------------------------------------------
@@ -266,7 +296,7 @@ def test_reproduce_reports_failing_claims_and_still_writes(tmp_path: Path) -> No
 
 def test_a_diverged_run_fails_its_claims_and_says_so() -> None:
     """Without end stops, the geometric-mean SMC runs through the stroke limit and the engine stops it."""
-    R = run_paper(["plant.k_stop=0", "plant.c_stop=0", "controller.b_hat=geometric-mean"])
+    R = run_paper(["plant.k_stop=0", "plant.c_stop=0", "controller.smc.b_hat=geometric-mean"])
     assert not R[NOM_SMC].ok
     claims = _claims(R)
     for cid in ("1", "2", "3", "4a", "4c"):
@@ -275,28 +305,91 @@ def test_a_diverged_run_fails_its_claims_and_says_so() -> None:
     assert claims["4b"]["pass"]  # SMC+FB keeps the state in the layer even with this b̂
 
 
-# -- plots: input checks (the figures themselves are looked at, and written by the e2e test) ----
+# -- figures: input checks and the reported fixes (the figures themselves are looked at) ------
 def test_plots_reject_results_without_the_signals_they_need(paper_results: Results) -> None:
-    from ehservo import plots
+    from ehservo.figures import paper as figs
 
     r = paper_results[NOM_SMC]
     bare = Result(signals={"t": r.t, "x": r["x"]}, units={"t": "s", "x": "m"}, meta=r.meta)
     with pytest.raises(ConfigError, match="no signal"):
-        plots.plot_sliding_surface([bare])
+        figs.plot_sliding_surface([bare])
     with pytest.raises(ConfigError, match="at least one"):
-        plots.plot_control([])
+        figs.plot_control([])
+    with pytest.raises(ConfigError, match="label"):
+        figs.plot_tracking_error([r], labels=["a", "b"])
 
 
 def test_plot_styles_follow_the_paper(paper_results: Results) -> None:
-    from ehservo import plots
+    from ehservo.figures import paper as figs
 
-    fig = plots.plot_tracking_error([paper_results[NOM_SMC], paper_results[NOM_FB]])
+    fig = figs.plot_tracking_error([paper_results[NOM_SMC], paper_results[NOM_FB]])
     lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
     assert lines["SMC"].get_linestyle() == "--"
     assert lines["SMC+FB"].get_linestyle() == "-"
     assert "[mm]" in fig.axes[0].get_ylabel()
-    fig = plots.plot_sliding_surface([paper_results[DIS_SMC], paper_results[DIS_FB]])
+    assert "[mm]" in fig.axes[1].get_ylabel()  # both panels in mm (the log panel was in m)
+    fig = figs.plot_sliding_surface([paper_results[DIS_SMC], paper_results[DIS_FB]])
     assert fig.axes[0].get_yscale() == "symlog"  # |S| ≈ 630 m/s² next to a 3.5 m/s² layer
+
+
+def test_explicit_labels_tell_runs_of_one_type_apart(paper_results: Results) -> None:
+    from ehservo.figures import paper as figs
+
+    fig = figs.plot_tracking_error([paper_results[NOM_FB], paper_results[DIS_FB]], labels=["nominal", "1 kN"])
+    lines = {str(ln.get_label()): ln for ln in fig.axes[0].get_lines() if not str(ln.get_label()).startswith("_")}
+    assert set(lines) >= {"nominal", "1 kN"}
+    assert lines["nominal"].get_color() != lines["1 kN"].get_color()
+
+
+def test_control_figure_one_style_per_run_in_every_panel_and_the_limits(paper_results: Results) -> None:
+    """Figs. 7/11: the legend's colours hold in every panel; panel (a) shows ±u_max."""
+    from ehservo.figures import paper as figs
+
+    runs = [paper_results[DIS_SMC], paper_results[DIS_FB]]
+    fig = figs.plot_control(runs)
+    panels = [ax for ax in fig.axes if ax.get_ylabel()]
+    assert len(panels) == 4  # u, u_eq, u_sw, u_fb
+    legend_colors = {"SMC": "tab:orange", "SMC+FB": "tab:blue"}
+    for ax in panels:
+        data = [ln for ln in ax.get_lines() if np.size(ln.get_xdata()) > 2]
+        assert data and {ln.get_color() for ln in data} <= set(legend_colors.values())
+    limits = [ln for ln in panels[0].get_lines() if np.size(ln.get_xdata()) == 2 and ln.get_linestyle() == "-."]
+    assert sorted(float(np.asarray(ln.get_ydata())[0]) for ln in limits) == [-10.0, 10.0]  # ±u_max of the valve
+    lo, hi = panels[0].get_ylim()
+    assert lo < -10.0 and hi > 10.0
+
+
+def test_response_figure_has_a_zoom_on_the_reference(paper_results: Results) -> None:
+    from ehservo.figures import paper as figs
+
+    fig = figs.plot_response([paper_results[DIS_SMC], paper_results[DIS_FB]])
+    insets: list[Any] = [c for c in fig.axes[0].get_children() if type(c).__name__ == "Axes"]
+    assert len(insets) == 1
+    lo, hi = insets[0].get_ylim()
+    assert hi - lo < 3.0  # mm: x_d and SMC+FB (0.68 mm apart at most) fill it
+
+
+def test_fuzzy_figures_name_their_scalings() -> None:
+    from ehservo.control.fuzzy_pi import FuzzyPIConfig
+    from ehservo.figures import paper as figs
+
+    fig = figs.plot_fuzzy_sets(FuzzyPIConfig(N_e1=1000.0))
+    labels = [ax.get_xlabel() for ax in fig.axes[:3]]
+    assert "N_{e1}" in labels[0] and "1000" in labels[0]
+    assert "N_{e2}" in labels[1] and "N_{du}" in labels[2]
+    fig = figs.plot_fuzzy_map()
+    ax = fig.axes[0]
+    assert len(ax.get_xticks()) == 5 and "N_{e1}" in ax.get_xlabel() and "N_{e2}" in ax.get_ylabel()
+
+
+def test_plot_signals_is_a_scope(paper_results: Results) -> None:
+    from ehservo.figures import plot_signals
+
+    fig = plot_signals([paper_results[NOM_SMC], paper_results[NOM_FB]], ["x", ("u_sw", "u_fb")], labels=["a", "b"])
+    assert len(fig.axes) == 2
+    assert "[mm]" in fig.axes[0].get_ylabel()
+    with pytest.raises(ConfigError, match="u_fb"):
+        plot_signals(paper_results[NOM_SMC], ["u_fb"])
 
 
 def test_reproduce_rejects_an_output_path_that_is_a_file(tmp_path: Path) -> None:
