@@ -366,6 +366,7 @@ def simulate_reference(sc: Scenario, *, solver: str = "Radau", rtol: float = 1e-
             yy = tuple(y)
             for j in range(n_sub):
                 yy = mod.rk_step(yy, u, f_ext[i0 + j], h, p)
+                yy = sc.plant_model.project(yy, p) if sc.plant_model.project is not None else yy  # as the kernel
             y = np.array(yy)
             ok = bool(np.all(np.abs(y) <= run.limits))
             why = "" if ok else divergence_message(run, (k + 1) * Ts, y)
