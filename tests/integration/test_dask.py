@@ -11,7 +11,9 @@ from typing import Any
 
 import pytest
 
-from ehservo.batch import BaseSpec, Progress, run_batch
+from ehservo.scenario import Scenario, load_scenario
+from ehservo.study.execution import Progress
+from ehservo.study.runner import run_batch
 
 distributed = pytest.importorskip("distributed")
 
@@ -37,16 +39,16 @@ def client() -> Iterator[Any]:
 
 
 @pytest.fixture(scope="module")
-def base() -> BaseSpec:
-    return BaseSpec.load("paper-disturbance", SETS)
+def base() -> Scenario:
+    return load_scenario("paper-disturbance", SETS)
 
 
 def _variants() -> list[dict[str, float]]:
-    return [{"controller.K": 2500.0 + 50.0 * i, "plant.k_v": 4e-5 + 1e-6 * i} for i in range(N_RUNS)]
+    return [{"controller.smc.K": 2500.0 + 50.0 * i, "plant.k_v": 4e-5 + 1e-6 * i} for i in range(N_RUNS)]
 
 
 @pytest.fixture(scope="module")
-def local(base: BaseSpec) -> Any:
+def local(base: Scenario) -> Any:
     return run_batch(base, _variants(), workers=1, chunk_size=CHUNK)
 
 
@@ -73,7 +75,7 @@ class KillOnFirstChunk(Progress):
 
 
 def test_dask_table_equals_local_run_and_survives_a_killed_worker(
-    client: Any, base: BaseSpec, local: Any, tmp_path: Path
+    client: Any, base: Scenario, local: Any, tmp_path: Path
 ) -> None:
     bar = KillOnFirstChunk(client, N_RUNS)
     table = run_batch(base, _variants(), dask=client, chunk_size=CHUNK, out_dir=tmp_path, progress=bar)
@@ -88,7 +90,7 @@ def test_dask_table_equals_local_run_and_survives_a_killed_worker(
     assert bar.killed[0] not in client.run(os.getpid).values()
 
 
-def test_dask_resume_skips_chunks_on_disk(client: Any, base: BaseSpec, local: Any, tmp_path: Path) -> None:
+def test_dask_resume_skips_chunks_on_disk(client: Any, base: Scenario, local: Any, tmp_path: Path) -> None:
     first = run_batch(base, _variants(), dask=client, chunk_size=CHUNK, out_dir=tmp_path)
     assert first.equals(local)
     chunks = sorted((tmp_path / "chunks").glob("chunk_*.csv"))
@@ -101,7 +103,7 @@ def test_dask_resume_skips_chunks_on_disk(client: Any, base: BaseSpec, local: An
     assert resumed.equals(local)
 
 
-def test_dask_address_string(client: Any, base: BaseSpec, local: Any) -> None:
+def test_dask_address_string(client: Any, base: Scenario, local: Any) -> None:
     address = client.scheduler.address
     table = run_batch(base, _variants()[:CHUNK], dask=address, chunk_size=CHUNK)
     assert table.equals(local.select(slice(0, CHUNK)))

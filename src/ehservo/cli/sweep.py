@@ -1,0 +1,90 @@
+"""``ehservo sweep``: a 1-D/2-D parameter sweep over any override key, as a table and a map.
+
+Writes ``OUT/table.csv`` (+ ``table.parquet`` with pyarrow), ``OUT/summary.json`` and
+``OUT/sweep.png`` (a line plot or heat map of ``--metric``), and prints the map as text;
+finished chunks are kept in ``OUT/chunks`` so an interrupted sweep resumes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+from ehservo.cli import codes
+from ehservo.errors import ConfigError
+from ehservo.outputs import check_output_dir
+from ehservo.scenario import load_scenario
+from ehservo.study.execution import add_execution_arguments, check_chunk_size, check_workers
+from ehservo.study.runner import MAX_ROWS, RunOptions
+from ehservo.study.sweep import (
+    GRID_FORM,
+    MAX_AXES_PLOTTED,
+    check_axes,
+    mappable_columns,
+    parse_grid,
+    run_sweep,
+    text_map,
+    write_results,
+)
+
+NAME = "sweep"
+DEFAULT_METRIC = "pass"
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        NAME,
+        help="1-D/2-D parameter sweep over any override key: table.csv and a line plot or heat map",
+        description="Run every point of a grid over override keys (plant.*, design.*, controller.*, sim.*) and map "
+        "a metric. plant.* changes the simulated plant only (the controller keeps its design model); sweep design.* "
+        "too, or set design.follows_plant = true, to re-design the controller at every point.",
+    )
+    p.add_argument("scenario", help="built-in scenario name (see 'ehservo scenarios') or a TOML file")
+    p.add_argument("--out", required=True, help="output directory (finished chunks are kept in OUT/chunks)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override of the base scenario")
+    add_execution_arguments(p)
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=START:STOP:NUM", required=True,
+                   help=f"a grid axis, {GRID_FORM} (repeat for 2-D; at most {MAX_ROWS:,} points in all)")
+    p.add_argument("--log", action="append", default=[], metavar="KEY", help="space this axis logarithmically")
+    p.add_argument("--metric", default=DEFAULT_METRIC, choices=mappable_columns(),
+                   help=f"metric, pass flag or diagnostic column to map (default {DEFAULT_METRIC})")
+    p.add_argument("--snap-ts", action="store_true", help="snap controller.Ts to a multiple of sim.h (else error rows)")
+    p.add_argument("--auto-step", action="store_true",
+                   help="reduce sim.h where a point's plant needs it for stability (else error rows)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    check_workers(args.workers)
+    check_chunk_size(args.chunk_size, MAX_ROWS)
+    axes = [parse_grid(g, args.log) for g in args.grid]
+    unknown_log = set(args.log) - {a.key for a in axes}
+    if unknown_log:
+        raise ConfigError("--log", f"{sorted(unknown_log)[0]} is not a --grid key")
+    base = load_scenario(args.scenario, args.set)
+    check_axes(base, axes)  # before anything is written
+    out = check_output_dir(args.out)
+    print(f"{NAME}: {base.design_rule()}")
+    t0 = time.perf_counter()
+    table = run_sweep(
+        base,
+        axes,
+        options=RunOptions(auto_step=args.auto_step, snap_ts=args.snap_ts),
+        workers=args.workers,
+        out_dir=out,
+        dask=args.dask,
+        chunk_size=args.chunk_size,
+        progress=not args.no_progress,
+    )
+    wall = time.perf_counter() - t0
+    record = write_results(out, table, axes, args.metric, wall_time=wall)
+    counts = ", ".join(f"{k} {v}" for k, v in record["status_counts"].items() if v)
+    plotted = " and sweep.png" if len(axes) <= MAX_AXES_PLOTTED else ""
+    print(f"{NAME} {args.scenario}: {len(table)} points in {wall:.1f} s; {counts}; "
+          f"wrote {out / 'table.csv'}, summary.json{plotted}")
+    print(text_map(table, axes, args.metric))
+    return codes.FAILED if record["status_counts"].get("exception") else codes.OK
+
+
+__all__ = ["register", "run"]

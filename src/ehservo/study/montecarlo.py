@@ -1,0 +1,576 @@
+"""Monte Carlo robustness studies: N perturbed plants under the nominally designed controller.
+
+Default mode: the paper's uncertainty (section 4: "coefficients of state equations (5)
+may fluctuate by 50 % around their nominal values"). Each run draws factors f_a1, f_a2,
+f_a3, f_b independently and uniformly in [1 − δ, 1 + δ] (δ = ``uncertainty`` = 0.5) and
+realises them through physical parameters of the *simulated* plant, so that its design
+coefficients (5) — as the plant model computes them
+(:meth:`~ehservo.plant.base.PlantModel.design_model`) — are exactly the factors times
+the nominal ones:
+
+=====================  ==========================================================
+mass                   f_m = 1 (the moving mass is known)
+a3 = 4β_e·C_tp/V_t     f_a3 = f_β·f_C
+a1 = a3·k/m            k scaled by f_k = f_a1/f_a3
+a2 = k/m + ω_h²        β_e scaled by f_β = (a2·f_a2 − (k/m)·f_k)/ω_h², ω_h² = 4β_eA²/(V_t·m)
+b ∝ β_e·k_v            C_tp scaled by f_C = f_a3/f_β, k_v by f_b/f_β
+=====================  ==========================================================
+
+(b keeps its dependence on P_L: the factor holds at every load pressure.) f_β must be
+positive; with δ < 1 that holds whenever (1 − δ)·a2 > (k/m)·(1 + δ)/(1 − δ), which is
+checked up front (δ = 0.5 leaves a wide margin: ω_h² ≈ 408·k/m).
+
+The realised values are ``plant.*`` overrides, and a ``plant.*`` key changes the
+simulated plant only: the controller keeps the design model of the scenario (its nominal
+parameter set plus ``design.*``), by the scenario's one rule (``scenario.design_rule()``),
+not by anything this module does. A scenario with ``design.follows_plant = true``
+re-designs the controller for every drawn plant instead.
+
+Alternatively ``vary`` names parameters and distributions (``plant.k_v=uniform:2.5e-5:1e-4``);
+vary ``design.*`` to perturb the model instead of the plant.
+
+Randomness: row i draws from ``numpy.random.default_rng(SeedSequence(seed, spawn_key=(i,)))``,
+which is ``SeedSequence(seed).spawn(N)[i]``; the table records ``seed`` and ``spawn_key``
+for every row, so :func:`replay` reproduces any row alone, and the table does not depend
+on N, the chunking or the number of workers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from ehservo import __version__
+from ehservo.config.fields import parse_override
+from ehservo.errors import ConfigError
+from ehservo.outputs import write_files_atomically
+from ehservo.plant.base import PLANTS, ParameterSet, PlantModel
+from ehservo.scenario import Scenario, load_scenario
+from ehservo.sim.result import Result
+from ehservo.study.execution import Progress
+from ehservo.study.runner import (
+    RunOptions,
+    check_keys,
+    check_rows,
+    replay_variant,
+    run_batch,
+    summary_json,
+)
+from ehservo.study.summary import summarise
+from ehservo.study.table import BatchTable, parquet_available
+
+__all__ = [
+    "COEFFICIENTS",
+    "DISTRIBUTION_FORMS",
+    "MAX_SEED",
+    "PAPER_UNCERTAINTY",
+    "REALISED",
+    "STALE_PATTERNS",
+    "Choice",
+    "CoefficientFactors",
+    "Distribution",
+    "LogNormal",
+    "MonteCarloConfig",
+    "Normal",
+    "Uniform",
+    "input_units",
+    "load_config",
+    "parse_distribution",
+    "parse_vary",
+    "realise_coefficients",
+    "replay",
+    "replay_index",
+    "run_montecarlo",
+    "write_results",
+]
+
+#: The paper's relative fluctuation of the coefficients of (5), section 4.
+PAPER_UNCERTAINTY = 0.5
+COEFFICIENTS = ("a1", "a2", "a3", "b")
+#: Plant symbols through which the coefficient factors are realised.
+REALISED = ("k", "beta_e", "C_tp", "k_v")
+MAX_SEED = 2**63 - 1
+DISTRIBUTION_FORMS = "uniform:LO:HI, normal:MEAN:STD, lognormal:MEDIAN:SIGMA, choice:A,B,C"
+#: Files of an earlier study in the same --out that a new one replaces or removes.
+STALE_PATTERNS = ("*.png", "table.csv", "table.parquet", "summary.json")
+
+
+# ----------------------------------------------------------------------------- distributions
+class Distribution(Protocol):
+    """A one-dimensional distribution that draws from a numpy Generator."""
+
+    def draw(self, rng: np.random.Generator) -> Any: ...
+
+    def text(self) -> str: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class Uniform:
+    """Uniform on [lo, hi)."""
+
+    lo: float
+    hi: float
+
+    def draw(self, rng: np.random.Generator) -> float:
+        return float(rng.uniform(self.lo, self.hi))
+
+    def text(self) -> str:
+        return f"uniform:{self.lo!r}:{self.hi!r}"
+
+
+@dataclasses.dataclass(frozen=True)
+class Normal:
+    """Normal with mean and standard deviation (draws may leave a parameter's range: error rows)."""
+
+    mean: float
+    std: float
+
+    def draw(self, rng: np.random.Generator) -> float:
+        return float(rng.normal(self.mean, self.std))
+
+    def text(self) -> str:
+        return f"normal:{self.mean!r}:{self.std!r}"
+
+
+@dataclasses.dataclass(frozen=True)
+class LogNormal:
+    """Log-normal: median·exp(sigma·N(0, 1)); sigma is the standard deviation of ln(value)."""
+
+    median: float
+    sigma: float
+
+    def draw(self, rng: np.random.Generator) -> float:
+        return float(self.median * math.exp(self.sigma * rng.standard_normal()))
+
+    def text(self) -> str:
+        return f"lognormal:{self.median!r}:{self.sigma!r}"
+
+
+@dataclasses.dataclass(frozen=True)
+class Choice:
+    """One of the listed values with equal probability (numbers or words)."""
+
+    values: tuple[Any, ...]
+
+    def draw(self, rng: np.random.Generator) -> Any:
+        return self.values[int(rng.integers(len(self.values)))]
+
+    def text(self) -> str:
+        return "choice:" + ",".join(str(v) for v in self.values)
+
+
+def _numbers(key: str, form: str, parts: Sequence[str], n: int) -> list[float]:
+    if len(parts) != n:
+        raise ConfigError(key, f"{form} takes {n} numbers separated by ':'; allowed forms: {DISTRIBUTION_FORMS}")
+    out = []
+    for p in parts:
+        try:
+            v = float(p)
+        except ValueError:
+            raise ConfigError(key, f"{form}: {p!r} is not a number; allowed forms: {DISTRIBUTION_FORMS}") from None
+        if not math.isfinite(v):
+            raise ConfigError(key, f"{form}: {p!r} is not finite; allowed forms: {DISTRIBUTION_FORMS}")
+        out.append(v)
+    return out
+
+
+def parse_distribution(key: str, text: str) -> Distribution:
+    """Parse ``uniform:LO:HI``, ``normal:MEAN:STD``, ``lognormal:MEDIAN:SIGMA`` or ``choice:A,B,C`` strictly.
+
+    Errors are :class:`ConfigError` naming ``key`` and listing the allowed forms.
+    """
+    name, sep, rest = text.strip().partition(":")
+    if not sep:
+        raise ConfigError(key, f"{text!r} is not a distribution; allowed forms: {DISTRIBUTION_FORMS}")
+    name = name.lower()
+    if name == "uniform":
+        lo, hi = _numbers(key, "uniform", rest.split(":"), 2)
+        if not lo < hi:
+            raise ConfigError(key, f"uniform:LO:HI needs LO < HI, got {lo:g} and {hi:g}")
+        return Uniform(lo, hi)
+    if name == "normal":
+        mean, std = _numbers(key, "normal", rest.split(":"), 2)
+        if not std > 0:
+            raise ConfigError(key, f"normal:MEAN:STD needs STD > 0, got {std:g}")
+        return Normal(mean, std)
+    if name == "lognormal":
+        median, sigma = _numbers(key, "lognormal", rest.split(":"), 2)
+        if not (median > 0 and sigma > 0):
+            raise ConfigError(key, f"lognormal:MEDIAN:SIGMA needs MEDIAN > 0 and SIGMA > 0, got {median:g}, {sigma:g}")
+        return LogNormal(median, sigma)
+    if name == "choice":
+        items = [v.strip() for v in rest.split(",")]
+        if not rest.strip() or any(not v for v in items):
+            raise ConfigError(key, f"choice:A,B,C needs one or more non-empty values, got {rest!r}")
+        # each value is read like a --set value: numbers become numbers, words stay words
+        return Choice(tuple(parse_override(f"v={v}")[1] for v in items))
+    raise ConfigError(key, f"unknown distribution {name!r}; allowed forms: {DISTRIBUTION_FORMS}")
+
+
+def parse_vary(text: str) -> tuple[str, Distribution]:
+    """Parse one ``--vary KEY=DIST`` argument."""
+    if "=" not in text:
+        raise ConfigError(
+            text, f"--vary must look like KEY=DIST, e.g. plant.k_v=uniform:2.5e-5:1e-4 ({DISTRIBUTION_FORMS})"
+        )
+    key, dist = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ConfigError(text, "--vary needs a key before '='")
+    return key, parse_distribution(key, dist)
+
+
+# ----------------------------------------------------------------------------- coefficients
+@dataclasses.dataclass(frozen=True)
+class CoefficientFactors:
+    """Relative values of the design coefficients (5) of the simulated plant: a_i = f_ai·a_i,nominal."""
+
+    f_a1: float
+    f_a2: float
+    f_a3: float
+    f_b: float
+
+
+def _model_of(params: ParameterSet) -> type[PlantModel]:
+    for _, model in PLANTS.items():
+        if isinstance(model, type) and issubclass(model, PlantModel) and model.Params is type(params):
+            return model
+    raise ConfigError("plant.model", f"no registered plant model has parameters of type {type(params).__name__}")
+
+
+def realise_coefficients(
+    nominal: ParameterSet, factors: CoefficientFactors, model: type[PlantModel] | None = None
+) -> dict[str, float]:
+    """Plant parameters (symbol → value) whose eq.-(5) coefficients are ``factors`` × those of ``nominal``.
+
+    The coefficients are the plant model's own design model (``model.design_model``);
+    the mass is kept; k, β_e, C_tp and k_v change as in the module docstring.
+
+    Parameters
+    ----------
+    nominal:
+        The nominal (simulated) plant's parameters.
+    factors:
+        Relative coefficients f_a1, f_a2, f_a3, f_b.
+    model:
+        The plant model (default: the registered model of ``nominal``'s parameter type).
+
+    Returns
+    -------
+    dict
+        Plant symbol → value for ``k`` [N/m], ``beta_e`` [Pa], ``C_tp`` [m³/(s·Pa)], ``k_v`` [m/V].
+
+    Raises
+    ------
+    ConfigError
+        If the factors are not realisable (β_e would not be positive), or the plant model
+        has no parameters to realise them through.
+    """
+    model = model or _model_of(nominal)
+    symbols = set(nominal.symbols())
+    missing = [s for s in REALISED if s not in symbols]
+    if missing:
+        raise ConfigError(
+            "plant.model",
+            f"the coefficient mode realises its factors through {', '.join(REALISED)}; plant model "
+            f"{model.name or model.__name__!r} has no {', '.join(missing)} (use --vary instead)",
+        )
+    d = model.design_model(nominal)
+    omega_h2 = d.omega_h**2
+    if not factors.f_a3 > 0:
+        raise ConfigError("plant.C_tp", f"factor f_a3 must be > 0 to realise a1 through k, got {factors.f_a3}")
+    f_k = factors.f_a1 / factors.f_a3
+    f_beta = (d.a2 * factors.f_a2 - (d.k / d.m) * f_k) / omega_h2
+    if not f_beta > 0:
+        raise ConfigError(
+            "plant.beta_e",
+            f"factors f_a2 = {factors.f_a2:g}, f_a1/f_a3 = {f_k:g} are not realisable: the spring alone "
+            f"exceeds a2 (beta_e factor {f_beta:g} <= 0)",
+        )
+    return {
+        "k": nominal["k"] * f_k,
+        "beta_e": nominal["beta_e"] * f_beta,
+        "C_tp": nominal["C_tp"] * factors.f_a3 / f_beta,
+        "k_v": nominal["k_v"] * factors.f_b / f_beta,
+    }
+
+
+def _check_uncertainty(delta: float) -> None:
+    if isinstance(delta, bool) or not isinstance(delta, int | float) or not 0.0 < delta < 1.0:
+        raise ConfigError("--uncertainty", f"must be a number in (0, 1), got {delta!r}")
+
+
+def _check_realisable(model: type[PlantModel], nominal: ParameterSet, delta: float) -> None:
+    _check_uncertainty(delta)
+    lo, hi = 1.0 - delta, 1.0 + delta
+    try:  # worst case: a2 smallest while the spring share k/m is largest
+        realise_coefficients(nominal, CoefficientFactors(hi, lo, lo, 1.0), model)
+    except ConfigError as exc:
+        if exc.key == "plant.model":
+            raise
+        raise ConfigError("--uncertainty", f"±{delta:g} is not realisable on this plant: {exc.message}") from None
+
+
+# ----------------------------------------------------------------------------- configuration
+@dataclasses.dataclass(frozen=True)
+class MonteCarloConfig:
+    """Everything that determines a Monte Carlo table (the worker count does not).
+
+    Attributes
+    ----------
+    scenario:
+        Built-in scenario name or scenario file.
+    n:
+        Number of runs (at most :data:`~ehservo.study.runner.MAX_ROWS`).
+    seed:
+        Root entropy of the ``SeedSequence`` (an integer in [0, 2**63)).
+    sets:
+        ``key=value`` overrides of the base scenario.
+    vary:
+        ``(key, distribution)`` pairs; empty = the paper's coefficient uncertainty.
+    uncertainty:
+        δ of the coefficient mode: factors uniform in [1 − δ, 1 + δ].
+    options:
+        How each run is executed (the default reduces ``sim.h`` where a stiffer
+        perturbed plant needs it, instead of an error row).
+    """
+
+    scenario: str
+    n: int
+    seed: int
+    sets: tuple[str, ...] = ()
+    vary: tuple[tuple[str, Distribution], ...] = ()
+    uncertainty: float = PAPER_UNCERTAINTY
+    options: RunOptions = dataclasses.field(default_factory=lambda: RunOptions(auto_step=True))
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 1:
+            raise ConfigError("--n", f"must be an integer >= 1, got {self.n!r}")
+        check_rows(self.n, "--n")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed <= MAX_SEED:
+            raise ConfigError("--seed", f"must be an integer in [0, 2**63), got {self.seed!r}")
+        keys = [k for k, _ in self.vary]
+        dup = {k for k in keys if keys.count(k) > 1}
+        if dup:
+            raise ConfigError(sorted(dup)[0], "is varied twice")
+
+    @property
+    def mode(self) -> str:
+        return "vary" if self.vary else "coefficients"
+
+    def base(self) -> Scenario:
+        """The base scenario (``--set`` applied), checked against the perturbations before any run."""
+        if self.mode == "coefficients":
+            _check_uncertainty(self.uncertainty)
+        sc = load_scenario(self.scenario, list(self.sets))
+        if self.mode == "coefficients":
+            _check_realisable(sc.plant_model, sc.plant, self.uncertainty)
+        else:
+            check_keys(sc, self.draw(0, sc)[1])
+        return sc
+
+    def draw(self, index: int, base: Scenario) -> tuple[dict[str, Any], dict[str, Any]]:
+        """(input columns, overrides) of row ``index``; ``base`` is the base scenario (its plant is nominal)."""
+        ss = np.random.SeedSequence(self.seed, spawn_key=(index,))
+        rng = np.random.default_rng(ss)
+        inputs: dict[str, Any] = {"seed": self.seed, "spawn_key": index}
+        if self.mode == "vary":
+            return inputs, {key: dist.draw(rng) for key, dist in self.vary}
+        lo, hi = 1.0 - self.uncertainty, 1.0 + self.uncertainty
+        f = CoefficientFactors(*(float(rng.uniform(lo, hi)) for _ in COEFFICIENTS))
+        inputs.update(dataclasses.asdict(f))
+        realised = realise_coefficients(base.plant, f, base.plant_model)
+        return inputs, {f"plant.{k}": v for k, v in realised.items()}
+
+    def to_config(self) -> dict[str, Any]:
+        return {
+            "scenario": self.scenario,
+            "n": self.n,
+            "seed": self.seed,
+            "sets": list(self.sets),
+            "mode": self.mode,
+            "vary": {k: d.text() for k, d in self.vary},
+            "uncertainty": self.uncertainty,
+            "options": self.options.to_config(),
+        }
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any]) -> MonteCarloConfig:
+        """Inverse of :meth:`to_config` (e.g. from ``summary.json``)."""
+        return cls(
+            scenario=str(cfg["scenario"]),
+            n=int(cfg["n"]),
+            seed=int(cfg["seed"]),
+            sets=tuple(cfg.get("sets", ())),
+            vary=tuple((k, parse_distribution(k, v)) for k, v in cfg.get("vary", {}).items()),
+            uncertainty=float(cfg.get("uncertainty", PAPER_UNCERTAINTY)),
+            options=RunOptions.from_config(cfg.get("options", {}), default_auto_step=True),
+        )
+
+
+def _plan(
+    config: MonteCarloConfig, base: Scenario, indices: Sequence[int]
+) -> tuple[dict[str, list[Any]], list[dict[str, Any]]]:
+    inputs: dict[str, list[Any]] = {}
+    variants = []
+    for i in indices:
+        row_in, ov = config.draw(i, base)
+        for k, v in row_in.items():
+            inputs.setdefault(k, []).append(v)
+        variants.append(ov)
+    return inputs, variants
+
+
+def input_units() -> dict[str, str]:
+    """Units of the input columns (all dimensionless)."""
+    return {"seed": "-", "spawn_key": "-", **{f"f_{c}": "-" for c in COEFFICIENTS}}
+
+
+def run_montecarlo(
+    config: MonteCarloConfig,
+    *,
+    workers: int | None = None,
+    out_dir: str | Path | None = None,
+    dask: Any = None,
+    chunk_size: int | None = None,
+    progress: bool = False,
+    base: Scenario | None = None,
+) -> BatchTable:
+    """Run the Monte Carlo study; returns its table (``meta["montecarlo"]`` holds the configuration).
+
+    With ``out_dir`` finished chunks are kept in ``out_dir/chunks`` and a restarted run
+    resumes from them; :func:`write_results` writes the table, summary and plots.
+
+    Parameters
+    ----------
+    config:
+        The study (scenario, N, seed, perturbations).
+    workers, out_dir, dask, chunk_size:
+        Execution, as for :func:`ehservo.study.runner.run_batch`; they never change the table.
+    progress:
+        Show a progress bar on stderr.
+    base:
+        ``config.base()`` if already built (it is checked there).
+
+    Returns
+    -------
+    BatchTable
+        Columns ``index``, ``seed``, ``spawn_key``, the drawn factors (coefficient mode),
+        the realised or varied parameters, then the batch's output columns.
+    """
+    base = base if base is not None else config.base()
+    inputs, variants = _plan(config, base, range(config.n))
+    return run_batch(
+        base,
+        variants,
+        inputs=inputs,
+        input_units=input_units(),
+        options=config.options,
+        workers=workers,
+        chunk_size=chunk_size,
+        out_dir=out_dir,
+        dask=dask,
+        progress=Progress(config.n, "montecarlo", enabled=progress),
+        meta={"montecarlo": config.to_config()},
+    )
+
+
+def replay_index(
+    config: MonteCarloConfig, index: int, base: Scenario | None = None
+) -> tuple[Result, dict[str, Any], dict[str, Any]]:
+    """Re-run row ``index`` alone: (full result, its input columns, its overrides).
+
+    ``base`` is ``config.base()`` if already built.
+    """
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < config.n:
+        raise ConfigError(
+            "--replay", f"row {index!r} does not exist: the study has {config.n} rows, 0 to {config.n - 1}"
+        )
+    base = base if base is not None else config.base()
+    inputs, variants = _plan(config, base, [index])
+    overrides = variants[0]
+    result = replay_variant(base, overrides, config.options)
+    return result, {k: v[0] for k, v in inputs.items()}, overrides
+
+
+def replay(table: BatchTable, index: int) -> Result:
+    """The full signals of row ``index`` of a Monte Carlo table, recomputed from its seed material.
+
+    Raises :class:`ConfigError` if the recomputed draws differ from the row's recorded
+    values (the table was made with another configuration or version).
+    """
+    if not 0 <= index < len(table):
+        raise ConfigError("--replay", f"row {index} does not exist: the table has {len(table)} rows")
+    row = table.row(index)
+    config = MonteCarloConfig.from_config(table.meta["montecarlo"])
+    result, inputs, overrides = replay_index(config, int(row["spawn_key"]))
+    for key, value in {**inputs, **overrides}.items():
+        recorded = row.get(key)
+        if recorded != value and not (isinstance(value, str) and str(recorded) == value):
+            raise ConfigError(key, f"replayed draw {value!r} differs from the table's {recorded!r} for row {index}")
+    return result
+
+
+def load_config(out_dir: str | Path) -> MonteCarloConfig:
+    """The configuration recorded in ``out_dir/summary.json`` by a previous run."""
+    path = Path(out_dir) / "summary.json"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return MonteCarloConfig.from_config(data["configuration"]["montecarlo"])
+    except (OSError, KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(str(path), f"no Monte Carlo configuration there ({type(exc).__name__}: {exc})") from None
+
+
+# ----------------------------------------------------------------------------- outputs
+def _sampled_inputs(table: BatchTable, cfg: Mapping[str, Any]) -> list[str]:
+    sampled = [c for c in table.names if c.startswith("f_")] or list(cfg.get("vary", {}))
+    return [c for c in sampled if c in table and table[c].dtype.kind == "f"]
+
+
+def write_results(
+    out_dir: str | Path, table: BatchTable, *, workers: int | str | None = None, wall_time: float | None = None
+) -> dict[str, Any]:
+    """Write table.csv (+ table.parquet), summary.json and the plots atomically; returns the summary.
+
+    Files of an earlier study in ``out_dir`` that this one does not write (a plot it
+    does not draw, a Parquet table without pyarrow now) are removed after the new ones
+    are in place.
+    """
+    from ehservo.figures.study import plot_failure_rate, plot_failure_vs_inputs, plot_metric, png_bytes
+
+    cfg = dict(table.meta.get("montecarlo", {}))
+    summ = summarise(table)
+    record: dict[str, Any] = {
+        "ehservo_version": __version__,
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "seed": cfg.get("seed"),
+        "design_rule": table.meta.get("design_rule"),
+        **summ,
+        "configuration": {"montecarlo": cfg, "base": table.meta.get("base", {})},
+        "criteria": dict(table.meta.get("options", {}).get("criteria", {})),
+        "execution": {"workers": workers, "wall_time_s": wall_time, **dict(table.meta.get("stats", {}))},
+    }
+    files: dict[str, str | bytes] = {"table.csv": table.csv_text(), "summary.json": summary_json(record)}
+    if parquet_available():
+        files["table.parquet"] = table.parquet_bytes()
+    crit = record["criteria"]
+    if "rms_e1" in table:
+        files["rms_e1.png"] = png_bytes(plot_metric(table, "rms_e1", scale=1e3, unit="mm"))
+    if "recovery_time" in table and np.any(~np.isnan(table["recovery_time"])):
+        files["recovery_time.png"] = png_bytes(
+            plot_metric(table, "recovery_time", scale=1e3, unit="ms", limit=crit.get("recovery_limit"))
+        )
+    files["failure_rate.png"] = png_bytes(plot_failure_rate(table, summ))
+    sampled = _sampled_inputs(table, cfg)
+    if sampled:
+        files["failure_vs_inputs.png"] = png_bytes(plot_failure_vs_inputs(table, sampled))
+    write_files_atomically(out_dir, files, stale_patterns=STALE_PATTERNS)
+    return record
+
