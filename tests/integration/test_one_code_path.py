@@ -11,14 +11,16 @@ import numpy as np
 
 SCRIPT = """
 import json, numpy as np
-from ehservo.scenarios import load_scenario
+from ehservo.scenario import load_scenario
 r = load_scenario("paper-disturbance", ["sim.t_end=0.8", "controller.type={ctype}"]).run()
+assert r.ok, r.message
 print(json.dumps({{k: r[k].tolist() for k in ("x", "p_L", "u", "z")}}))
 """
 
 
 def _run(ctype: str, disable_jit: bool) -> dict[str, np.ndarray]:
     env = dict(os.environ)
+    env.pop("EHSERVO_DISABLE_JIT", None)
     if disable_jit:
         env["EHSERVO_DISABLE_JIT"] = "1"
     out = subprocess.run(
@@ -29,7 +31,8 @@ def _run(ctype: str, disable_jit: bool) -> dict[str, np.ndarray]:
 
 
 def test_interpreted_equations_reproduce_the_compiled_run() -> None:
-    # 0.8 s of the closed loop with the 1 kN step: plant, LuGre, SMC, fuzzy PI, all interpreted
+    # 0.8 s of the closed loop with the 1 kN step: plant, LuGre, SMC, fuzzy PI and the generated
+    # kernel, all interpreted in one process and compiled in the other
     fast = _run("smc+fuzzy", disable_jit=False)
     slow = _run("smc+fuzzy", disable_jit=True)
     for k, scale in (("x", 0.1), ("p_L", 1e7), ("u", 10.0), ("z", 1e-4)):

@@ -13,6 +13,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from ehservo.config import fields_of
+from ehservo.errors import ConfigError
 from ehservo.inputs.disturbance import (
     TIME_EPS,
     CsvForce,
@@ -25,7 +26,6 @@ from ehservo.inputs.disturbance import (
     disturbance_from_config,
     paper_disturbance,
 )
-from ehservo.errors import ConfigError
 
 
 def test_paper_disturbance() -> None:

@@ -175,3 +175,17 @@ def test_nan_state_is_detected() -> None:
 def test_t_end_multiple_of_ts() -> None:
     with pytest.raises(ConfigError, match=r"sim\.t_end"):
         simulate(scenario(controller=STEP, sim={"t_end": 0.0105, "h": 1e-5}))
+
+
+def test_fixed_step_reference_driver_equals_the_kernel_with_the_rate_limit_active() -> None:
+    # a 10 V step drives the spool at its rate limit, where the plant model projects the
+    # spool velocity back onto the limit after every step: the Python driver must do the same
+    from ehservo.sim.engine import simulate_reference
+
+    sc = scenario(controller=_open_loop(amp=10.0), sim={"t_end": 0.02, "h": 1e-5})
+    a = simulate(sc)
+    b = simulate_reference(sc, solver="fixed")
+    rate = sc.plant["xv_rate_max"]
+    assert np.max(np.abs(a["v_v"])) == pytest.approx(rate, rel=1e-12)  # the limit is reached and held
+    for name in ("x", "v", "p_L", "v_v", "u"):
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)

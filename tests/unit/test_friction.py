@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from ehservo.params import PlantParams
 from ehservo.plant.friction import friction, lugre_dz, lugre_force, static_force, steady_state_friction
+from ehservo.plant.symmetric import SymmetricParams
 
 
 def _settle(v: float, pv, t_end: float = 0.2) -> float:  # type: ignore[no-untyped-def]
@@ -21,14 +21,14 @@ def _settle(v: float, pv, t_end: float = 0.2) -> float:  # type: ignore[no-untyp
 
 
 @pytest.mark.parametrize("v", [-0.5, -0.1, -0.02, -1e-3, 1e-3, 0.005, 0.05, 0.1, 0.3, 1.0])
-def test_lugre_converges_to_stribeck_curve(pv, plant: PlantParams, v: float) -> None:  # type: ignore[no-untyped-def]
+def test_lugre_converges_to_stribeck_curve(pv, plant: SymmetricParams, v: float) -> None:  # type: ignore[no-untyped-def]
     # relaxation rate |v|·σ0/F: give it > 30 time constants
     t_end = max(0.2, 40 * plant["F_s"] / (abs(v) * plant["sigma_0"]))
     F = _settle(v, pv, t_end)
     assert F == pytest.approx(float(steady_state_friction(v, plant.friction)), rel=1e-7)
 
 
-def test_stribeck_curve_shape(plant: PlantParams) -> None:
+def test_stribeck_curve_shape(plant: SymmetricParams) -> None:
     fp = plant.friction
     assert float(steady_state_friction(1e-9, fp)) == pytest.approx(fp.F_s, rel=1e-6)  # break-away
     v = 1.0
@@ -41,7 +41,7 @@ def test_stribeck_curve_shape(plant: PlantParams) -> None:
     assert vp[np.argmin(steady_state_friction(vp, fp))] > fp.v_s
 
 
-def test_presliding_stiffness_is_sigma0(pv, plant: PlantParams) -> None:  # type: ignore[no-untyped-def]
+def test_presliding_stiffness_is_sigma0(pv, plant: SymmetricParams) -> None:  # type: ignore[no-untyped-def]
     # a tiny displacement from rest: z ≈ x while |z| << g(v), so F/x → σ0 (a spring, not a damper)
     x_amp = 1e-8
     T = 1.0
@@ -59,13 +59,13 @@ def test_presliding_stiffness_is_sigma0(pv, plant: PlantParams) -> None:  # type
 @given(st.floats(-2.0, 2.0, allow_nan=False), st.floats(-3e-4, 3e-4, allow_nan=False))
 def test_lugre_dissipative_bound(v: float, z: float) -> None:
     # |z| <= max g is invariant: starting inside, dz/dt points inwards at the boundary
-    pv = PlantParams.default().vector()
+    pv = SymmetricParams.default().vector()
     g_max = pv.F_s / pv.sigma_0
     if abs(z) >= g_max and v != 0.0:
         assert np.sign(lugre_dz(v, z, pv)) != np.sign(z) or lugre_dz(v, z, pv) == 0.0
 
 
-def test_static_model_matches_curve_away_from_zero(plant: PlantParams) -> None:
+def test_static_model_matches_curve_away_from_zero(plant: SymmetricParams) -> None:
     p = plant.with_overrides({"friction_model": "static"})
     pv = p.vector()
     for v in (-0.3, -0.01, 0.01, 0.2):

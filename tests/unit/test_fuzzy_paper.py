@@ -54,7 +54,7 @@ def test_origin_and_odd_symmetry(system):
 
 
 def test_slopes_near_the_origin(system):
-    """paper-notes §3: ≈ -0.25 in E and ≈ -0.03 in CE. Exactly: -1/4 and -1/36."""
+    """docs/design-notes.md §3.4: ≈ -0.25 in E and ≈ -0.03 in CE. Exactly: -1/4 and -1/36."""
     h = SLOPE_H
     d_e = (system(h, 0.0) - system(-h, 0.0)) / (2 * h)
     d_ce = (system(0.0, h) - system(0.0, -h)) / (2 * h)

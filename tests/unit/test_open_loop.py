@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ehservo.controllers import ControllerSpec, OpenLoopConfig
-from ehservo.engine import SimConfig, simulate
+from ehservo.control.open_loop import OpenLoopConfig
 from ehservo.errors import ConfigError
-from ehservo.params import PlantParams
+from ehservo.scenario import scenario
+from ehservo.sim.engine import simulate
 
 
 def test_chirp_formula_and_instantaneous_frequency() -> None:
@@ -41,8 +41,9 @@ def test_step_and_sine() -> None:
 def test_csv_replay_with_zero_order_hold(tmp_path: Path) -> None:
     f = tmp_path / "u.csv"
     f.write_text("t,u\n0.0,0.0\n0.0105,1.0\n0.02,-1.0\n")
-    spec = ControllerSpec.from_config({"type": "open-loop", "signal": "csv", "file": str(f), "Ts": 1e-3})
-    r = simulate(PlantParams.default(), spec, sim=SimConfig(t_end=0.03, h=1e-4))
+    sc = scenario(controller={"type": "open-loop", "Ts": 1e-3, "open-loop": {"signal": "csv", "file": str(f)}},
+                  sim={"t_end": 0.03, "h": 1e-4})
+    r = simulate(sc)
     u = r["u"]
     # held: the sample at 10 ms still sees 0, the one at 11 ms the new value
     assert u[10] == 0.0 and u[11] == 1.0 and u[19] == 1.0 and u[20] == -1.0 and u[30] == -1.0
@@ -51,9 +52,10 @@ def test_csv_replay_with_zero_order_hold(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     "content,match",
     [
-        ("a,b\n0,1\n", r"controller\.file: .* has no column 't'"),
-        ("t,u\n0,1\n0,2\n", r"controller\.file: .* line 3: column 't' must be strictly increasing \(0 then 0\)"),
-        ("t,u\n0,nan\n", r"controller\.file: .* column 'u' must be finite"),
+        ("a,b\n0,1\n", r"controller\.open-loop\.file: .* has no column 't'"),
+        ("t,u\n0,1\n0,2\n",
+         r"controller\.open-loop\.file: .* line 3: column 't' must be strictly increasing \(0 then 0\)"),
+        ("t,u\n0,nan\n", r"controller\.open-loop\.file: .* column 'u' must be finite"),
     ],
 )
 def test_bad_csv(tmp_path: Path, content: str, match: str) -> None:
@@ -62,5 +64,5 @@ def test_bad_csv(tmp_path: Path, content: str, match: str) -> None:
     c = OpenLoopConfig(signal="csv", file=str(f))
     with pytest.raises(ConfigError, match=match):
         c.voltage(np.arange(3) * 1e-3)
-    with pytest.raises(ConfigError, match=r"controller\.file: file not found"):
+    with pytest.raises(ConfigError, match=r"controller\.open-loop\.file: file not found"):
         OpenLoopConfig(signal="csv", file=str(tmp_path / "none.csv")).voltage(np.zeros(1))

@@ -9,8 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from ehservo.errors import ConfigError
-from ehservo.params import PlantParams
-from ehservo.plant.reduced import DesignModel
+from ehservo.plant.symmetric import Symmetric, SymmetricParams
 
 TABLE1 = {
     "P_s": 1.034e7, "V_t": 6.535e-5, "beta_e": 1e9, "A": 3.2673e-4, "C_tp": 2e-12, "C_d": 0.6, "w": 0.022,
@@ -20,7 +19,7 @@ TABLE1 = {
 REQUIRED = [*TABLE1, "k_v", "omega_v", "xi_v"]
 
 
-def test_default_is_table1(plant: PlantParams) -> None:
+def test_default_is_table1(plant: SymmetricParams) -> None:
     for sym, value in TABLE1.items():
         assert plant[sym] == value, sym
     assert plant["k_v"] == 5e-5
@@ -29,7 +28,7 @@ def test_default_is_table1(plant: PlantParams) -> None:
     assert plant["u_max"] == 10.0
 
 
-def test_every_symbol_addressable_and_documented(plant: PlantParams) -> None:
+def test_every_symbol_addressable_and_documented(plant: SymmetricParams) -> None:
     syms = plant.symbols()
     for s in REQUIRED:
         assert s in syms
@@ -37,8 +36,8 @@ def test_every_symbol_addressable_and_documented(plant: PlantParams) -> None:
         assert row["unit"] and row["range"] and row["source"], row
 
 
-def test_derived_quantities_match_paper_notes(plant: PlantParams) -> None:
-    dm = DesignModel.from_params(plant)
+def test_derived_quantities_match_design_notes(plant: SymmetricParams) -> None:
+    dm = Symmetric.design_model(plant)
     assert plant["V_t"] / plant["A"] == pytest.approx(0.2, rel=1e-3)  # stroke
     assert plant["P_s"] * plant["A"] == pytest.approx(3378, rel=1e-3)  # stall force
     assert dm.omega_h == pytest.approx(521.8, rel=1e-4)
@@ -52,14 +51,14 @@ def test_derived_quantities_match_paper_notes(plant: PlantParams) -> None:
     assert poles[2].real == pytest.approx(-0.2993, rel=1e-3)
 
 
-def test_corrected_disturbance_break_even(plant: PlantParams) -> None:
-    # paper-notes §2: a constant force F gives |d| = a3/m·F; it equals K = 3500 at ≈ 686 N
-    dm = DesignModel.from_params(plant)
+def test_corrected_disturbance_break_even(plant: SymmetricParams) -> None:
+    # docs/design-notes.md §2: a constant force F gives |d| = a3/m·F; it equals K = 3500 at ≈ 686 N
+    dm = Symmetric.design_model(plant)
     assert 3500.0 / (dm.a3 / dm.m) == pytest.approx(686, rel=2e-3)
     assert abs(float(dm.disturbance(1000.0, 0.0))) == pytest.approx(5.10e3, rel=1e-2)
 
 
-def test_overrides_and_unknown_symbol(plant: PlantParams) -> None:
+def test_overrides_and_unknown_symbol(plant: SymmetricParams) -> None:
     p2 = plant.with_overrides({"k_v": 4e-5, "m": 30})
     assert p2["k_v"] == 4e-5 and p2["m"] == 30.0 and isinstance(p2["m"], float)
     assert plant["k_v"] == 5e-5  # frozen original untouched
@@ -80,37 +79,37 @@ def test_overrides_and_unknown_symbol(plant: PlantParams) -> None:
         ("m", True, r"plant\.m"),
     ],
 )
-def test_bad_values_name_the_field(plant: PlantParams, sym: str, value: object, match: str) -> None:
+def test_bad_values_name_the_field(plant: SymmetricParams, sym: str, value: object, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         plant.with_overrides({sym: value})
 
 
 @given(st.sampled_from(sorted(TABLE1)), st.one_of(st.just(float("nan")), st.floats(max_value=-1e-9)))
 def test_negative_or_nan_physical_parameters_rejected(sym: str, value: float) -> None:
-    plant = PlantParams.default()
+    plant = SymmetricParams.default()
     with pytest.raises(ConfigError, match=rf"plant\.{sym}"):
         plant.with_overrides({sym: value})
 
 
-def test_toml_file_roundtrip_and_errors(tmp_path, plant: PlantParams) -> None:  # type: ignore[no-untyped-def]
+def test_toml_file_roundtrip_and_errors(tmp_path, plant: SymmetricParams) -> None:  # type: ignore[no-untyped-def]
     lines = []
     for group, table in plant.to_mapping().items():
         lines.append(f"[{group}]")
         lines += [f"{k} = {v!r}" if not isinstance(v, str) else f'{k} = "{v}"' for k, v in table.items()]
     f = tmp_path / "p.toml"
     f.write_text("\n".join(lines))
-    assert PlantParams.from_toml(f) == plant
+    assert SymmetricParams.from_toml(f) == plant
     f.write_text("[valve\nk_v = 1")
     with pytest.raises(ConfigError, match="malformed TOML"):
-        PlantParams.from_toml(f)
+        SymmetricParams.from_toml(f)
     f.write_text("[valve]\nkv = 1e-5")
     with pytest.raises(ConfigError, match="did you mean"):
-        PlantParams.from_toml(f)
+        SymmetricParams.from_toml(f)
     with pytest.raises(ConfigError, match="cannot read"):
-        PlantParams.from_toml(tmp_path / "missing.toml")
+        SymmetricParams.from_toml(tmp_path / "missing.toml")
 
 
-def test_vector_uses_same_symbols(plant: PlantParams) -> None:
+def test_vector_uses_same_symbols(plant: SymmetricParams) -> None:
     v = plant.vector()
     for sym in TABLE1:
         assert getattr(v, sym) == plant[sym]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from ehservo.params import PlantParams
+from ehservo.plant.symmetric import SymmetricParams
 from ehservo.plant.valve import load_flow, signed_sqrt, spool_derivatives
 
 
@@ -54,7 +54,7 @@ def test_steady_state_orifice_flow(pv) -> None:  # type: ignore[no-untyped-def]
     for xv, PL in [(2e-4, 0.0), (2e-4, 3e6), (-3e-4, 3e6), (-1e-4, -5e6)]:
         expected = pv.C_d * pv.w * xv * math.sqrt((pv.P_s - math.copysign(1, xv) * PL) / pv.rho)
         assert load_flow(xv, PL, pv) == pytest.approx(expected, rel=1e-12)
-    # 0.5 mm at a 70 bar drop ≈ 40 l/min (paper-notes §1 valve sizing)
+    # 0.5 mm at a 70 bar drop ≈ 40 l/min (docs/design-notes.md §1 valve sizing)
     q = pv.C_d * pv.w * 5e-4 * math.sqrt(70e5 / pv.rho) * 60e3
     assert q == pytest.approx(40, rel=0.1)  # 36 l/min with the sqrt(dp/rho) of eq. (2)
     # travel limit: flow stops growing beyond xv_max
@@ -72,6 +72,6 @@ def test_signed_sqrt_regularisation_is_continuous(pv) -> None:  # type: ignore[n
 
 
 def test_python_and_compiled_paths_agree() -> None:
-    pv = PlantParams.default().vector()
+    pv = SymmetricParams.default().vector()
     assert spool_derivatives(1e-4, 0.01, 3.0, pv) == spool_derivatives.py_func(1e-4, 0.01, 3.0, pv)
     assert load_flow(1e-4, 2e6, pv) == load_flow.py_func(1e-4, 2e6, pv)

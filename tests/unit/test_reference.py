@@ -625,27 +625,13 @@ def test_direct_construction_validates() -> None:
 # --------------------------------------------------------------------------------------
 
 
-def _has_design_model() -> bool:
-    try:
-        from ehservo.plant.reduced import DesignModel  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-needs_design_model = pytest.mark.skipif(
-    not _has_design_model(), reason="design model (ehservo.plant.reduced / ehservo.params) not available"
-)
-
-
-@needs_design_model
 def test_paper_reference_feasibility_numbers() -> None:
     """The paper's reference needs ≈ 0.99 V of the 10 V available, at peak velocity.
 
-    Checked against a hand evaluation of eq. (5) with paper-notes §1-§2 numbers at the
+    Checked against a hand evaluation of eq. (5) with docs/design-notes.md §1-§2 numbers at the
     midpoint of the first move (τ = 1/2: x = 0.025 m, ẋ = 0.1875 m/s, ẍ = 0, x⃛ = −12 m/s³).
     """
-    from ehservo.params import PlantParams
+    from ehservo.plant.symmetric import SymmetricParams
 
     feas = check_feasibility(paper_reference(), n=2001)
     assert feas.fits and feas.u_max == 10.0
@@ -654,12 +640,12 @@ def test_paper_reference_feasibility_numbers() -> None:
     assert feas.j_peak == pytest.approx(24.0, rel=1e-12)
     assert 0.24 < feas.t_peak < 0.28  # at (about) peak velocity: the a2·ẋ flow term dominates
 
-    p = PlantParams.default()
+    p = SymmetricParams.default()
     beta, Vt, A, Ctp, m, k = 1e9, 6.535e-5, 3.2673e-4, 2e-12, 24.0, 16010.0
     a1 = 4 * beta * Ctp * k / (Vt * m)
     a2 = k / m + 4 * beta * A**2 / (Vt * m)
     a3 = 4 * beta * Ctp / Vt
-    np.testing.assert_allclose([a1, a2, a3], [8.166e4, 2.729e5, 122.4], rtol=1e-3)  # paper-notes §2
+    np.testing.assert_allclose([a1, a2, a3], [8.166e4, 2.729e5, 122.4], rtol=1e-3)  # docs/design-notes.md §2
     x, v, j = 0.025, 0.1875, -12.0
     Ff = 200 + 60 * math.exp(-((v / 0.1) ** 2)) + 60 * v  # Stribeck + viscous, v > 0
     dFf_dt = 0.0  # ẍ = 0 at the midpoint
@@ -676,7 +662,6 @@ def test_paper_reference_feasibility_numbers() -> None:
     np.testing.assert_allclose(feas.margin, 10.0 / feas.u_peak, rtol=1e-15)
 
 
-@needs_design_model
 def test_feasibility_fails_for_a_fast_move_and_scales() -> None:
     slow = check_feasibility(Quintic(x0=0, x1=0.05, t0=0, duration=0.5))
     fast = check_feasibility(Quintic(x0=0, x1=0.05, t0=0, duration=0.05))
@@ -685,7 +670,6 @@ def test_feasibility_fails_for_a_fast_move_and_scales() -> None:
     assert 8.0 < fast.u_peak / slow.u_peak < 20.0
 
 
-@needs_design_model
 def test_feasibility_at_rest_and_for_a_sine() -> None:
     rest = check_feasibility(Constant(0.0))
     assert rest.u_peak == 0.0 and rest.margin == math.inf and rest.fits
@@ -699,13 +683,12 @@ def test_feasibility_at_rest_and_for_a_sine() -> None:
         check_feasibility(Quintic(), n=1)
 
 
-@needs_design_model
 def test_friction_slope_matches_a_finite_difference_of_the_curve() -> None:
-    from ehservo.params import PlantParams
-    from ehservo.plant.friction import steady_state_friction
     from ehservo.inputs.reference import _friction_slope
+    from ehservo.plant.friction import steady_state_friction
+    from ehservo.plant.symmetric import SymmetricParams
 
-    fp = PlantParams.default().friction
+    fp = SymmetricParams.default().friction
     v = np.array([-0.3, -0.05, 0.02, 0.1, 0.25])
     h = 1e-4
     fd = (steady_state_friction(v + h, fp) - steady_state_friction(v - h, fp)) / (2 * h)

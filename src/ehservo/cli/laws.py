@@ -1,0 +1,109 @@
+"""``ehservo laws [NAME]``: the registered control laws, or one law's configuration keys.
+
+``ehservo laws`` lists every registered law (name, logged signals, state size,
+description) and the built-in composites (``controller.type``). ``ehservo laws NAME``
+(a registered name or an import path ``pkg.mod:Class``) lists the law's keys
+``controller.<law>.<key>`` with unit, allowed range, default, source and description,
+then the sensor keys and the controller's own keys, which every controller shares.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from typing import Any
+
+from ehservo.cli import codes
+
+KEY_COLUMNS = ("key", "unit", "range", "default", "source", "description")
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "laws",
+        help="list the registered control laws, or one law's configuration keys",
+        description="Without NAME: list the registered control laws and the built-in composites. With NAME: "
+        "list the law's keys controller.<law>.<key> (unit, range, default, source, description), the sensor keys "
+        "and controller.Ts/type/laws.",
+    )
+    p.add_argument("name", nargs="?", help="a registered law name or an import path 'package.module:Class'")
+    p.set_defaults(func=run)
+
+
+def _first_line(doc: str | None) -> str:
+    return (doc or "").strip().splitlines()[0] if (doc or "").strip() else ""
+
+
+def _default_text(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+def _table(rows: Sequence[Sequence[str]], header: Sequence[str]) -> list[str]:
+    """Left-aligned columns; the last column is not padded."""
+    width = [max(len(header[j]), *(len(r[j]) for r in rows)) if rows else len(header[j])
+             for j in range(len(header))]
+
+    def line(cells: Sequence[str]) -> str:
+        return "  ".join(c.ljust(width[j]) if j < len(cells) - 1 else c for j, c in enumerate(cells)).rstrip()
+
+    return [line(header), *(line(r) for r in rows)]
+
+
+def _key_rows(config_cls: type, prefix: str) -> list[list[str]]:
+    from ehservo.config.fields import fields_of
+
+    return [[f"{prefix}.{i.key}", i.unit, i.range_text(), _default_text(i.default), i.source, i.doc]
+            for i in fields_of(config_cls)]
+
+
+def list_laws() -> list[str]:
+    from ehservo.control import COMPOSITES, LAWS
+
+    rows = []
+    for name, law in LAWS.items():
+        signals = ", ".join(s.name for s in law.signals) or "-"
+        rows.append([name, signals, str(law.n_state), _first_line(law.__doc__)])
+    lines = ["registered control laws (controller.laws = [...]; details: ehservo laws NAME):"]
+    lines += ["  " + s for s in _table(rows, ("name", "signals", "states", "description"))]
+    lines.append("built-in composites (controller.type; the laws' outputs add):")
+    lines += ["  " + s for s in _table([[n, " + ".join(laws)] for n, laws in COMPOSITES.items()],
+                                       ("type", "laws"))]
+    return lines
+
+
+def describe_law(name: str) -> list[str]:
+    from ehservo.control import COMPOSITES, law_class
+    from ehservo.control.composite import DEFAULT_TYPE, SENSOR_TABLE, SamplingConfig
+    from ehservo.control.sensor import SensorConfig
+
+    law = law_class(name, "laws")
+    prefix = f"controller.{law.name}"
+    lines = [f"law {law.name!r}: {_first_line(law.__doc__)}", f"state size: {law.n_state}"]
+    signals = [[s.name, s.unit, s.doc] for s in law.signals]
+    lines.append("logged signals:" if signals else "logged signals: none")
+    if signals:
+        lines += ["  " + s for s in _table(signals, ("signal", "unit", "description"))]
+    lines.append(f"keys ([{prefix}]):")
+    lines += ["  " + s for s in _table(_key_rows(law.Config, prefix), KEY_COLUMNS)]
+    lines.append(f"sensor keys, shared by every controller ([controller.{SENSOR_TABLE}]):")
+    lines += ["  " + s for s in _table(_key_rows(SensorConfig, f"controller.{SENSOR_TABLE}"), KEY_COLUMNS)]
+    lines.append("controller keys ([controller]):")
+    ctrl = _key_rows(SamplingConfig, "controller")
+    ctrl.append(["controller.type", "-", "one of " + ", ".join(repr(c) for c in COMPOSITES),
+                 repr(DEFAULT_TYPE), "ehservo", "a built-in composite of laws"])
+    ctrl.append(["controller.laws", "-", "a list of law names or import paths 'pkg.mod:Class'", "(from type)",
+                 "ehservo", "the laws whose outputs add, in order (instead of type)"])
+    lines += ["  " + s for s in _table(ctrl, KEY_COLUMNS)]
+    return lines
+
+
+def run(args: argparse.Namespace) -> int:
+    for line in describe_law(args.name) if args.name else list_laws():
+        print(line)
+    return codes.OK

@@ -1,0 +1,107 @@
+"""``ehservo run SCENARIO --out DIR``: simulate one scenario, write its signals, metrics and diagnostics.
+
+Prints the scenario's design rule (what ``plant.*`` and ``design.*`` mean), the run's
+status, each diagnostic on its own line (``warning: ...`` / ``info: ...``) and a one-line
+metric summary; writes ``signals.csv`` and ``run.json`` (resolved configuration, status,
+metrics and diagnostics) into ``DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from typing import Any
+
+from ehservo.cli import codes
+
+EPILOG = f"""\
+exit status:
+  {codes.OK}    the run completed (diagnostics are printed; warnings do not fail the run)
+  {codes.FAILED}    the run diverged: signals.csv and run.json are still written (up to the
+       failure) and the message says when and in which state
+  {codes.USAGE}    bad input (scenario, --set, --out): one line names it; nothing is written
+  {codes.WARNINGS}    the run completed with warning diagnostics, under --strict
+  {codes.INTERRUPTED}  interrupted (Ctrl-C); nothing is written
+"""
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "run",
+        help="run one scenario and write signals.csv and run.json",
+        description="Simulate one scenario and write signals.csv and run.json (configuration, status, metrics, "
+        "diagnostics) into --out.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("scenario", help="built-in scenario name (see 'ehservo scenarios') or a scenario TOML file")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE",
+        help="override a scenario key, e.g. plant.m=30 (the simulated plant only), design.m=30 (the controller's "
+        "design model only), controller.smc.K=3000; repeatable",
+    )
+    p.add_argument("--strict", action="store_true",
+                   help=f"exit with status {codes.WARNINGS} if the run has warning diagnostics")
+    p.set_defaults(func=run)
+
+
+def _length(x: float) -> str:
+    """A length [m] for display (mm, µm or nm)."""
+    if not math.isfinite(x):
+        return "n/a"
+    a = abs(x)
+    if a >= 1e-4 or a == 0.0:
+        return f"{x * 1e3:.3g} mm"
+    if a >= 1e-7:
+        return f"{x * 1e6:.3g} µm"
+    return f"{x * 1e9:.3g} nm"
+
+
+def metric_line(metrics: dict[str, Any]) -> str:
+    """One line: RMS e1, max |e1|, worst steady-state |e1| and the range of u."""
+    scalars = metrics.get("metrics", {})
+    parts = []
+    if "rms_e1" in metrics:
+        parts.append(f"RMS e1 {_length(float(metrics['rms_e1']))}")
+        parts.append(f"max|e1| {_length(float(metrics['max_abs_e1']))}")
+    if "ss_abs_e1" in scalars:
+        parts.append(f"steady state |e1| <= {_length(float(scalars['ss_abs_e1']))}")
+    else:
+        parts.append("steady state: no rest window")
+    if "u_min" in metrics:
+        parts.append(f"u in [{float(metrics['u_min']):.3g}, {float(metrics['u_max']):.3g}] V")
+    return "metrics: " + ", ".join(parts)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ehservo.analysis.diagnostics import WARNING, diagnose
+    from ehservo.analysis.metrics import summary
+    from ehservo.outputs import check_output_dir
+    from ehservo.scenario import load_scenario
+    from ehservo.sim.engine import build_result, prepare, run_prepared
+
+    # the scenario and its combination with the numerics are validated first (cheap: a bad
+    # --set creates nothing), the output directory next, before any simulation (a bad
+    # --out costs one line, not a run)
+    sc = load_scenario(args.scenario, args.set)
+    prepared = prepare(sc)
+    out = check_output_dir(args.out, key="--out")
+    print(sc.design_rule())
+    result = build_result(run_prepared(prepared), prepared, sc)
+    ctx = result.scenario.context()
+    diags = diagnose(result, ctx)
+    metrics = summary(result, ctx)
+    metrics["diagnostics"] = [d.to_dict() for d in diags]
+    result.save(out, metrics=metrics)
+    print(f"{sc.name}: {result.message}; wrote {out / 'signals.csv'} and {out / 'run.json'}")
+    for d in diags:
+        print(f"{d.severity}: {d.message}")
+    print(metric_line(metrics))
+    if not result.ok:
+        print(f"ehservo: {result.message}", file=sys.stderr)
+        return codes.FAILED
+    if args.strict and any(d.severity == WARNING for d in diags):
+        return codes.WARNINGS
+    return codes.OK
