@@ -25,8 +25,10 @@ import time
 
 import numpy as np
 
-from ehservo.batch import BaseSpec, run_batch, warm_up
-from ehservo.montecarlo import MonteCarloConfig, run_montecarlo
+from ehservo.scenario import load_scenario
+from ehservo.study.execution import warm_up
+from ehservo.study.montecarlo import MonteCarloConfig, run_montecarlo
+from ehservo.study.runner import run_batch
 
 SCENARIO = "paper-disturbance"
 TARGET_N = 10_000
@@ -43,9 +45,9 @@ def run_once(workload: str, n: int, workers: int) -> tuple[float, float, dict[st
     if workload == "montecarlo":
         table = run_montecarlo(MonteCarloConfig(SCENARIO, n=n, seed=SEED), workers=workers)
     else:
-        base = BaseSpec.load(SCENARIO)
+        base = load_scenario(SCENARIO)
         ks = np.linspace(*K_RANGE, n)
-        table = run_batch(base, [{"controller.K": float(k)} for k in ks], workers=workers)
+        table = run_batch(base, [{"controller.smc.K": float(k)} for k in ks], workers=workers)
     wall = time.perf_counter() - t0
     status = table["status"]
     return wall, _cpu() - cpu0, {s: int(np.sum(status == s)) for s in sorted(set(status.tolist()))}
@@ -64,7 +66,7 @@ def main() -> None:
     parser.add_argument("--workload", choices=("montecarlo", "nominal"), nargs="+", default=["montecarlo", "nominal"])
     args = parser.parse_args()
 
-    warm_up()
+    warm_up(load_scenario(SCENARIO))
     print(f"{os.cpu_count()} cores; W = {args.workers}. The load average is printed per batch: other processes "
           "on the machine slow the wall time; CPU time per run is the cost on an idle machine.")
     for workload in args.workload:

@@ -19,11 +19,7 @@ from hypothesis import strategies as st
 from ehservo.analysis import diagnostics as D
 from ehservo.analysis.context import OperatingLimits, RunContext
 from ehservo.analysis.diagnostics import Diagnostic, diagnose, diagnostic_columns, worst_severity
-
-try:  # the result module moves to ehservo.sim in the restructuring; accept either place
-    from ehservo.sim.result import Result, to_jsonable
-except ImportError:  # pragma: no cover - before the move
-    from ehservo.result import Result, to_jsonable  # type: ignore[no-redef]
+from ehservo.sim.result import Result, to_jsonable
 
 CTX = RunContext(OperatingLimits(-0.1, 0.1, 10.0, 5e-4, 0.0417), 3.5, 0.0, 1e-3)
 DT = 1e-3  # s
@@ -364,15 +360,12 @@ def test_a_sustained_sine_at_rest_is_found_at_its_frequency(f: float, amp: float
 
 
 # --------------------------------------------------------------------------------------
-# one real run (the scenario API may change in the restructuring: keep this test small)
+# one real run
 # --------------------------------------------------------------------------------------
 def _load_scenario():  # type: ignore[no-untyped-def]
-    for module in ("ehservo.scenario", "ehservo.scenarios"):
-        try:
-            return __import__(module, fromlist=["load_scenario"]).load_scenario
-        except ImportError:
-            continue
-    pytest.skip("no importable scenario loader (package restructuring in progress)")
+    from ehservo.scenario import load_scenario
+
+    return load_scenario
 
 
 def test_real_paper_disturbance_run() -> None:

@@ -1,6 +1,6 @@
 """What an analysis needs to know about a run besides its signals.
 
-Metrics and diagnostics are pure functions of a :class:`~ehservo.result.Result` and a
+Metrics and diagnostics are pure functions of a :class:`~ehservo.sim.result.Result` and a
 :class:`RunContext`. The context is built from the run's scenario (plant model limits,
 the controller's own answer to "what is my boundary layer"), so generic analysis code
 never imports a specific plant or controller.

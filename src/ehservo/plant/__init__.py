@@ -1,16 +1,10 @@
-"""The plant: valve, cylinder and friction equations, the full model and the design model."""
+"""Plant models: the paper's symmetric cylinder (``symmetric``), their equations and the design model (5).
 
-from ehservo.plant.friction import steady_state_friction
-from ehservo.plant.reduced import DesignModel
-from ehservo.plant.servo import N_STATES, STATE_NAMES, STATE_SCALES, STATE_UNITS, initial_state, rhs
+A plant model is one unit (:class:`~ehservo.plant.base.PlantModel`); see
+``docs/architecture.md`` ("add a plant model").
+"""
 
-__all__ = [
-    "N_STATES",
-    "STATE_NAMES",
-    "STATE_SCALES",
-    "STATE_UNITS",
-    "DesignModel",
-    "initial_state",
-    "rhs",
-    "steady_state_friction",
-]
+from ehservo.plant.base import PLANTS, ParameterSet, PlantModel, plant_model
+from ehservo.plant.design import DesignModel
+
+__all__ = ["PLANTS", "DesignModel", "ParameterSet", "PlantModel", "plant_model"]

@@ -3,7 +3,7 @@
 State: the LuGre bristle deflection ``z`` [m]. Inputs: piston velocity ``v`` [m/s].
 Output: friction force ``F_f`` [N], positive when it opposes positive motion.
 
-All functions take the parameters as a :class:`~ehservo.params.PlantVector` ``p`` (or
+All functions take the parameters as a plant model's generated parameter vector ``p`` (or
 plain floats) and are compiled with :func:`ehservo._jit.jit`; the same functions run
 in the engine's compiled loop and when called from Python.
 """
