@@ -67,6 +67,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("ehservo: interrupted; nothing was written for the unfinished part", file=sys.stderr)
         return codes.INTERRUPTED
+    except BrokenPipeError:  # e.g. `ehservo params | head`: the reader left, nothing is wrong
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return codes.OK
 
 
 if __name__ == "__main__":  # pragma: no cover

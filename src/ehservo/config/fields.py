@@ -104,8 +104,11 @@ class FieldInfo:
             return "true or false"
         if self.kind is str:
             return "a string"
-        lo = "-inf" if self.lo is None else f"{self.lo:g}"
-        hi = "inf" if self.hi is None else f"{self.hi:g}"
+        def fmt(x: float) -> str:
+            return f"{int(x):d}" if self.kind is int else f"{x:g}"
+
+        lo = "-inf" if self.lo is None else fmt(self.lo)
+        hi = "inf" if self.hi is None else fmt(self.hi)
         left = "(" if (self.lo is None or self.lo_open) else "["
         right = ")" if (self.hi is None or self.hi_open) else "]"
         what = "an integer" if self.kind is int else "a finite number"

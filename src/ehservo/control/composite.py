@@ -241,7 +241,8 @@ def _law_refs(table: Mapping[str, Any], prefix: str) -> tuple[str, ...]:
 def _unknown(prefix: str, key: Any, law_specs: list[LawSpec], sampling_keys: set[str]) -> ConfigError:
     """An unknown ``controller`` key: point a law's key to its table (``controller.K`` -> ``controller.smc.K``)."""
     key = str(key)
-    candidates = [f"{prefix}.{s.law.name}.{i.key}" for s in law_specs for i in fields_of(s.law.Config)]
+    laws = [s.law for s in law_specs] + [law_class(n, prefix) for n in LAWS.names()]
+    candidates = [f"{prefix}.{law.name}.{i.key}" for law in dict.fromkeys(laws) for i in fields_of(law.Config)]
     candidates += [f"{prefix}.{SENSOR_TABLE}.{i.key}" for i in fields_of(SensorConfig)]
     owner = [c for c in candidates if c.rsplit(".", 1)[1] == key]
     if owner:
@@ -250,6 +251,6 @@ def _unknown(prefix: str, key: Any, law_specs: list[LawSpec], sampling_keys: set
     hint = closest(key, valid)
     return ConfigError(
         f"{prefix}.{key}",
-        "unknown key" + (f"; did you mean '{prefix}.{hint}'?" if hint else "")
+        "unknown key" + (f"; did you mean '{prefix}.{hint}'?" if hint else ".")
         + " Valid keys: " + ", ".join(sorted(valid)),
     )

@@ -309,7 +309,7 @@ def read_scenario_table(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
         return _read_builtin(text_name), f"builtin:{text_name}"
     path = Path(name_or_path)
     if text_name and (path.suffix == ".toml" or path.exists()):
-        return load_toml(path, str(path)), str(path)
+        return load_toml(path, "scenario"), str(path)
     hint = closest(text_name, builtin_names(), cutoff=0.4)
     raise ConfigError(
         "scenario",
