@@ -10,8 +10,11 @@ Setting ``EHSERVO_DISABLE_JIT=1`` runs everything interpreted, for debugging.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar, cast
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -19,8 +22,57 @@ F = TypeVar("F", bound=Callable[..., Any])
 _DISABLED = os.environ.get("EHSERVO_DISABLE_JIT", "") not in ("", "0")
 _INLINE = "never" if os.environ.get("EHSERVO_INLINE") == "never" else "always"
 
+PACKAGE_ROOT = Path(__file__).resolve().parent
+
+
+@functools.lru_cache(maxsize=1)
+def package_source_hash() -> str:
+    """SHA-256 over every source file of the ehservo package (once per process).
+
+    numba's disk cache checks only the file a function is defined in; a compiled function
+    also contains everything it calls from other files (the law calls the fuzzy engine, the
+    plant calls the valve), so an edit there would be served stale from the cache. Every
+    cached ehservo function is therefore keyed by the whole package's source instead.
+    """
+    h = hashlib.sha256()
+    for path in sorted(PACKAGE_ROOT.rglob("*.py")):
+        h.update(str(path.relative_to(PACKAGE_ROOT)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def _key_numba_cache_by_package() -> None:
+    """Put locators in front of numba's that stamp ehservo's files with :func:`package_source_hash`."""
+    try:
+        from numba.core import caching
+
+        bases = [caching.UserProvidedCacheLocator, caching.InTreeCacheLocator, caching.UserWideCacheLocator]
+        impl = caching.CacheImpl
+    except AttributeError:  # pragma: no cover - a numba without these: its own (per-file) keys apply
+        return
+
+    def locator(base: Any) -> Any:
+        class PackageKeyed(base):  # type: ignore[misc, valid-type]
+            def get_source_stamp(self) -> Any:
+                return package_source_hash()
+
+            @classmethod
+            def from_function(cls, py_func: Any, py_file: str) -> Any:
+                if not os.path.abspath(py_file).startswith(str(PACKAGE_ROOT) + os.sep):
+                    return None
+                return super().from_function(py_func, py_file)
+
+        PackageKeyed.__name__ = f"EhservoPackageKeyed{base.__name__}"
+        return PackageKeyed
+
+    if not any(getattr(c, "__name__", "").startswith("EhservoPackageKeyed") for c in impl._locator_classes):
+        impl._locator_classes[0:0] = [locator(b) for b in bases]
+
+
 if not _DISABLED:
     import numba
+
+    _key_numba_cache_by_package()
 
     def jit(func: F) -> F:
         """Compile ``func`` in nopython mode, cached on disk, without fast-math.

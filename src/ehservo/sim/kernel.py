@@ -40,6 +40,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+from ehservo._jit import package_source_hash
 from ehservo.control.base import Law
 from ehservo.control.sensor import SIGNALS as SENSOR_SIGNALS
 from ehservo.plant.base import MEASURED, PlantModel
@@ -54,19 +55,6 @@ COMPLETED, DIVERGED, ABORTED = -1, -2, -3
 
 _LOCK = threading.Lock()
 _MODULES: dict[tuple[Any, ...], ModuleType] = {}
-_PACKAGE_HASH: list[str] = []
-
-
-def _package_hash() -> str:
-    """SHA-256 over every source file of the ehservo package (once per process)."""
-    if not _PACKAGE_HASH:
-        root = Path(__file__).resolve().parent.parent
-        h = hashlib.sha256()
-        for path in sorted(root.rglob("*.py")):
-            h.update(str(path.relative_to(root)).encode())
-            h.update(path.read_bytes())
-        _PACKAGE_HASH.append(h.hexdigest())
-    return _PACKAGE_HASH[0]
 
 
 def _file_hash(files: tuple[str, ...]) -> str:
@@ -174,7 +162,7 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
     law_args = "".join(f", P{i}, S{i}" for i in range(len(laws)))
     views = "".join(f", V{i}" for i in range(len(laws)))
     # the signal views are made once per run (a view per sample and law costs ~5 % of the loop)
-    L += ["", "@jit_inline", "def sig_views(sig):", "    return (sig[0:%d]," % n_sensor
+    L += ["", "@jit_inline", "def sig_views(sig):", f"    return (sig[0:{n_sensor}],"
           + "".join(f" sig[{a}:{b}]," for a, b in offsets) + ")", ""]
     L += ["", "@jit_inline", f"def ctrl_step_views(k, o, ref, u_prev, sp, ss, sig, VS{views}{law_args}):",
           "    m = _measure(sp, ss, k, o, ref, u_prev, VS)", "    u = 0.0"]
@@ -183,7 +171,7 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
     L += [f"    sig[{n_sig - 1}] = u", "    return u", ""]
     L += ["", "@jit", f"def ctrl_step(k, o, ref, u_prev, sp, ss, sig{law_args}):",
           "    vs = sig_views(sig)",
-          f"    return ctrl_step_views(k, o, ref, u_prev, sp, ss, sig, vs[0]"
+          "    return ctrl_step_views(k, o, ref, u_prev, sp, ss, sig, vs[0]"
           + "".join(f", vs[{i + 1}]" for i in range(len(laws))) + f"{law_args})", ""]
     # log row: t, x_ref, v_ref, a_ref, states, extra outputs, u, F_ext, controller signals
     L += ["", "@jit_inline", "def log_row(row, t, ref, y, o, u, F, sig):", "    row[0] = t",
@@ -291,7 +279,7 @@ def kernel_for(model: type[PlantModel], laws: tuple[type[Law], ...], tab: Butche
         pkg_root = str(Path(__file__).resolve().parent.parent)
         outside = tuple(f for f in deps if not f.startswith(pkg_root))
         digest = hashlib.sha256(
-            "\n".join((text, _package_hash(), _file_hash(outside), sys.version)).encode()
+            "\n".join((text, package_source_hash(), _file_hash(outside), sys.version)).encode()
         ).hexdigest()[:20]
         name = f"ehservo_kernel_{digest}"
         path = _write_once(name, text)
