@@ -13,6 +13,7 @@ Adding a method is one ``INTEGRATORS.register`` call in this file.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from fractions import Fraction
 
@@ -60,8 +61,15 @@ class ButcherTableau:
         """Stage times (row sums of a); the plant is autonomous, so only for documentation."""
         return tuple(sum(row, Fraction(0)) for row in self.a)
 
+    @functools.cached_property
+    def _stability_coefficients(self) -> np.ndarray:
+        return self._compute_stability_coefficients()
+
     def stability_coefficients(self) -> np.ndarray:
-        """Coefficients of R(z) = 1 + Σ_k (bᵀ A^{k-1} 1) z^k, lowest power first."""
+        """Coefficients of R(z) = 1 + Σ_k (bᵀ A^{k-1} 1) z^k, lowest power first (computed once)."""
+        return self._stability_coefficients.copy()
+
+    def _compute_stability_coefficients(self) -> np.ndarray:
         s = self.stages
         A = np.array([[float(self.a[i][j]) if j < i else 0.0 for j in range(s)] for i in range(s)])
         b = np.array([float(x) for x in self.b])
@@ -74,7 +82,7 @@ class ButcherTableau:
 
     def stability(self, z: np.ndarray) -> np.ndarray:
         """R(z): one step on y' = λy multiplies y by R(hλ); stable where |R| <= 1."""
-        return np.polynomial.polynomial.polyval(z, self.stability_coefficients())
+        return np.polynomial.polynomial.polyval(z, self._stability_coefficients)
 
     def weights_over_denominator(self) -> tuple[int, tuple[int, ...]]:
         """(d, w) with b = w/d, integers: the update is y + (h/d)·Σ w_i k_i."""
