@@ -165,3 +165,31 @@ def test_editing_a_user_law_recompiles_it(tmp_path: Path) -> None:
     assert run_with("1.0") == 0.5
     assert run_with("1.0") == 0.5  # second process: from the disk cache
     assert run_with("3.0") == 1.5  # edited law: a new kernel, not the cached one
+
+
+USER_LAW = ['controller.laws=["test_user_law:SuperTwisting"]']
+
+
+@pytest.mark.parametrize("start_method", ["fork", "spawn"])
+def test_user_law_in_a_two_worker_batch(start_method: str) -> None:
+    """Both pool start methods: a spawned worker imports the law by its path, a forked one inherits it."""
+    from ehservo.study.runner import run_batch
+
+    base = load_scenario("paper-nominal", [*USER_LAW, "sim.t_end=0.5"])
+    variants = [{"controller.super-twisting.k1": k1} for k1 in (200.0, 300.0, 400.0, 500.0)]
+    table = run_batch(base, variants, workers=2, chunk_size=2, start_method=start_method)
+    assert list(table["status"]) == ["completed"] * 4
+    single = [base.with_overrides(v).run() for v in variants]
+    for i, r in enumerate(single):
+        assert table["rms_e1"][i] == pytest.approx(float(np.sqrt(np.mean((r["x"] - r["x_ref"]) ** 2))), rel=1e-12)
+
+
+def test_user_law_in_a_monte_carlo(tmp_path: Path) -> None:
+    from ehservo.study.montecarlo import MonteCarloConfig, replay, run_montecarlo
+
+    cfg = MonteCarloConfig("paper-disturbance", n=4, seed=7, sets=(*USER_LAW, "sim.t_end=1.0"))
+    table = run_montecarlo(cfg, workers=2, out_dir=tmp_path)
+    assert len(table) == 4 and set(table["status"]) <= {"completed", "diverged"}
+    r = replay(table, 2)
+    assert "w_st" in r.signals  # the user law's own signal, logged
+    assert r.scenario.controller.law_names == ("super-twisting",)
