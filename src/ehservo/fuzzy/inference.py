@@ -272,7 +272,8 @@ def fresh_workspace(compiled: CompiledMamdani) -> CompiledMamdani:
 
 @jit
 def fire(c: CompiledMamdani) -> None:
-    """Fuzzify the clipped inputs and combine the rule strengths into the slots."""
+    """Fuzzify the clipped inputs (every kind of :func:`~ehservo.fuzzy.membership.mf_value`) and combine the
+    rule strengths into the slots."""
     ftab = c.ftab
     itab = c.itab
     fw = c.fwork
