@@ -43,6 +43,11 @@ LAWS: Registry[type[Law]] = Registry(
         "ehservo.control.fuzzy_pi",
         "ehservo.control.pid",
         "ehservo.control.open_loop",
+        "ehservo.control.super_twisting",
+        "ehservo.control.smc_variable_layer",
+        "ehservo.control.smc_integral",
+        "ehservo.control.smc_fuzzy_pd",
+        "ehservo.control.smc_fuzzy_tuning",
     ),
 )
 
