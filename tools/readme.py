@@ -27,11 +27,23 @@ README = ROOT / "README.md"
 MARK = re.compile(r"(<!-- BEGIN generated: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END generated: (?P=name) -->)",
                   re.S)
 
+#: lengths below this are shown as "< 1 pm": their digits are rounding, not physics
+TINY = 1e-12  # m
 #: the Monte Carlo the README quotes: the paper's ±50 % coefficient uncertainty
 MC_N = 1000
 MC_SEED = 2002
 #: controllers compared on the paper's scenarios (controller.type or laws), with their labels
-COMPARED = (("smc", "SMC"), ("smc+fuzzy", "SMC+FB (paper)"), ("pid", "PID + FF"), ("fuzzy-pi", "fuzzy PI alone"))
+COMPARED = (
+    ("controller.type=smc", "SMC"),
+    ("controller.type=smc+fuzzy", "SMC+FB (paper)"),
+    ("controller.type=pid", "PID + FF"),
+    ("controller.type=fuzzy-pi", "fuzzy PI alone"),
+    ('controller.laws=["stsmc"]', "super-twisting"),
+    ('controller.laws=["smc-integral"]', "SMC + integral in the layer"),
+    ('controller.laws=["smc-variable-layer"]', "SMC, variable layer"),
+    ('controller.laws=["smc-fuzzy-pd"]', "SMC + fuzzy PD"),
+    ('controller.laws=["smc-fuzzy-tuning"]', "SMC, fuzzy-tuned K and φ"),
+)
 SCENARIOS = (("paper-nominal", "nominal"), ("paper-disturbance", "+1 kN at 0.7 s"))
 
 
@@ -43,6 +55,8 @@ def eng(x: float, unit: str = "m") -> str:
         return "never"
     if unit == "m":
         a = abs(x)
+        if a < TINY:
+            return "< 1 pm"
         for scale, prefix in ((1e-3, "mm"), (1e-6, "µm"), (1e-9, "nm")):
             if a >= scale or scale == 1e-9:
                 return f"{x / scale:.3g} {prefix}"
@@ -72,8 +86,8 @@ def section_compare() -> str:
     rows = ["| scenario | controller | RMS e1 | max \\|e1\\| | steady state (last rest) | 1 kN recovery | warnings |",
             "|---|---|---|---|---|---|---|"]
     for name, label in SCENARIOS:
-        for ctype, clabel in COMPARED:
-            sc = load_scenario(name, [f"controller.type={ctype}"])
+        for setting, clabel in COMPARED:
+            sc = load_scenario(name, [setting])
             r = sc.run()
             ctx = sc.context()
             m = M.scalar_metrics(r, ctx)
