@@ -1,0 +1,126 @@
+"""``ehservo compare``: laws × scenarios (× an optional ±50 % Monte Carlo) in one table, with figures.
+
+Writes ``OUT/table.csv`` (exact values, SI units), ``OUT/table.md`` (the same with units),
+``OUT/runs/<scenario>.csv`` (every run: nominal and draws), ``OUT/compare.json`` (the
+configuration), ``OUT/responses_<scenario>.png`` (overlaid nominal responses) and, with
+``--mc``, ``OUT/pass_rates.png``. Law-choice syntax: :mod:`ehservo.study.compare`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+from ehservo.cli import codes
+from ehservo.outputs import check_output_dir, write_files_atomically
+from ehservo.study.compare import (
+    DEFAULT_SCENARIOS,
+    CompareConfig,
+    default_laws,
+    markdown_table,
+    parse_law,
+    run_compare,
+)
+from ehservo.study.execution import add_execution_arguments, check_chunk_size, check_workers
+from ehservo.study.montecarlo import PAPER_UNCERTAINTY
+from ehservo.study.runner import MAX_ROWS, parse_count, summary_json
+
+NAME = "compare"
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        NAME,
+        help="compare control laws over scenarios (and a ±50 %% Monte Carlo) in one table",
+        description="Run every law choice on every scenario (nominal plant) and, with --mc N, on N draws of the "
+        "paper's ±50 %% coefficient uncertainty (the same draws for every law). A law choice is a built-in "
+        "composite (smc, smc+fuzzy, pid, fuzzy-pi) or a '+'-joined list of registered law names or import "
+        "paths 'pkg.mod:Class' (e.g. smc+fuzzy-pi, super-twisting+fuzzy-pi).",
+    )
+    p.add_argument("--laws", nargs="+", default=None, metavar="LAW",
+                   help="law choices (default: smc smc+fuzzy pid fuzzy-pi and every other registered law)")
+    p.add_argument("--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS), metavar="SCENARIO",
+                   help=f"built-in names or TOML files (default: {' '.join(DEFAULT_SCENARIOS)})")
+    p.add_argument("--mc", default="0", metavar="N", help="Monte Carlo draws per law and scenario (default 0)")
+    p.add_argument("--seed", type=int, default=2002, help="root seed of the draws (default 2002)")
+    p.add_argument("--uncertainty", type=float, default=PAPER_UNCERTAINTY,
+                   help="relative fluctuation of the coefficients of eq. (5) (default 0.5)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override of every scenario")
+    p.add_argument("--no-figures", action="store_true", help="write the tables only")
+    p.add_argument("--out", required=True, help="output directory")
+    add_execution_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    check_workers(args.workers)
+    check_chunk_size(args.chunk_size, MAX_ROWS)
+    laws = tuple(args.laws) if args.laws else default_laws()
+    for name in laws:
+        parse_law(name)  # a bad name: one line before anything runs
+    config = CompareConfig(laws=laws, scenarios=tuple(args.scenarios), mc=parse_count(args.mc, "--mc", minimum=0),
+                           seed=args.seed, sets=tuple(args.set), uncertainty=args.uncertainty)
+    for scenario in config.scenarios:
+        if config.mc:
+            config.montecarlo(scenario).base()
+        else:
+            from ehservo.scenario import load_scenario
+
+            load_scenario(scenario, list(config.sets))
+    out = check_output_dir(args.out)
+    t0 = time.perf_counter()
+    result = run_compare(config, workers=args.workers, dask=args.dask, chunk_size=args.chunk_size, out_dir=out,
+                         progress=not args.no_progress)
+    wall = time.perf_counter() - t0
+    md = markdown_table(result.table)
+    files: dict[str, str | bytes] = {
+        "table.csv": result.table.csv_text(),
+        "table.md": md,
+        "compare.json": summary_json({"configuration": config.to_config(), "wall_time_s": wall,
+                                      "units": dict(result.table.units)}),
+    }
+    for scenario, table in result.runs.items():
+        files[f"runs/{_stem(scenario)}.csv"] = table.csv_text()
+    if not args.no_figures:
+        files.update(_figures(config, result))
+    runs_files = {k[len("runs/"):]: v for k, v in files.items() if k.startswith("runs/")}
+    write_files_atomically(out / "runs", runs_files)
+    write_files_atomically(out, {k: v for k, v in files.items() if not k.startswith("runs/")})
+    print(md, end="")
+    n_runs = sum(len(t) for t in result.runs.values())
+    print(f"{NAME}: {len(config.laws)} laws x {len(config.scenarios)} scenarios, {n_runs} runs in {wall:.1f} s; "
+          f"wrote {out / 'table.csv'}, table.md and figures")
+    failed = any(s not in ("completed", "diverged") for s in result.table["status"])
+    return codes.FAILED if failed else codes.OK
+
+
+def _stem(scenario: str) -> str:
+    from pathlib import Path
+
+    return Path(scenario).stem if scenario.endswith(".toml") else scenario
+
+
+def _figures(config: CompareConfig, result: Any) -> dict[str, str | bytes]:
+    from ehservo.figures.compare import plot_pass_rates, plot_responses
+    from ehservo.figures.study import png_bytes
+    from ehservo.scenario import load_scenario
+
+    files: dict[str, str | bytes] = {}
+    for scenario in config.scenarios:
+        base = load_scenario(scenario, list(config.sets))
+        runs, labels = [], []
+        for choice in config.choices():
+            r = base.with_overrides(choice.overrides()).run()
+            if r.t.size:
+                runs.append(r)
+                labels.append(choice.name if r.ok else f"{choice.name} ({r.status.value})")
+        if runs:
+            fig = plot_responses(runs, labels, f"{base.name}: nominal plant")
+            files[f"responses_{_stem(scenario)}.png"] = png_bytes(fig)
+    if config.mc:
+        files["pass_rates.png"] = png_bytes(plot_pass_rates(result.table))
+    return files
+
+
+__all__ = ["register", "run"]

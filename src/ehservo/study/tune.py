@@ -1,0 +1,528 @@
+"""Robust tuning of a law's gains: differential evolution over scenarios × Monte Carlo draws.
+
+Objective of a candidate (gains g), over the training scenarios S and N draws of the
+study's coefficient mode (±50 % on a1, a2, a3, b; :class:`~ehservo.study.montecarlo.MonteCarloConfig`)::
+
+    J(g) = w_failure · (failed draws / (|S|·N))                 failure rate under the claims
+         + w_rms     · mean_S(nominal RMS e1) / RMS_REFERENCE   (the paper's SMC+FB: ~40 µm)
+         + w_effort  · mean_S(nominal u_rms) / U_REFERENCE      (10 V = u_max)
+
+A draw *fails* unless it completes and keeps every applicable claim (the batch's
+``pass`` flag, thresholds :class:`ehservo.analysis.claims.PassCriteria`). With N = 0 the
+failure rate is that of the nominal runs. A candidate whose nominal run does not
+complete gets :data:`NOMINAL_PENALTY` for its RMS term.
+
+Common random numbers: every candidate sees the same draws (row i is the plant of
+``SeedSequence(seed, spawn_key=(i,))``), so J is a deterministic function of g and
+candidates are compared on the same plants.
+
+Optimiser: :func:`scipy.optimize.differential_evolution` — maintained, derivative-free
+(J is piecewise constant in its failure term), bounded, reproducible by ``seed=``, and
+its ``workers=`` accepts a map-like callable: ours evaluates a whole generation as one
+batch per scenario (candidates × (1 + N) rows) on the study executors (process pool or
+Dask), so a generation runs in parallel. ``polish=False`` (a gradient polish is
+meaningless on a failure rate), ``updating="deferred"`` (required with ``workers``).
+Log-scaled gains are searched in log10.
+
+Resume: every evaluated candidate is stored in ``OUT/evaluations.csv`` after each
+generation (components, keyed by a hash of the configuration and the exact gain
+values), and a generation's finished chunks in ``OUT/work``. A resumed run (same
+configuration) replays DE from its seed: the same candidates come up in the same order,
+their values are read instead of simulated, and the result is identical to an
+uninterrupted run (tested), also with a larger ``maxiter`` than the interrupted one.
+
+Validation: the tuned gains on *fresh* draws (another seed, default
+:data:`DEFAULT_VALIDATION_DRAWS`), with the 95 % Wilson interval of the pass rate: the
+number that counts, never the training draws.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import io
+import json
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ehservo import __version__
+from ehservo.config.fields import fields_of
+from ehservo.control.base import law_class
+from ehservo.errors import ConfigError
+from ehservo.outputs import write_files_atomically
+from ehservo.scenario import Scenario
+from ehservo.study.compare import LawChoice, parse_law
+from ehservo.study.montecarlo import MAX_SEED, PAPER_UNCERTAINTY, MonteCarloConfig
+from ehservo.study.runner import STATUS_COMPLETED, RunOptions, run_batch
+from ehservo.study.summary import failed_mask, wilson_interval
+from ehservo.study.table import BatchTable
+
+__all__ = [
+    "DEFAULT_VALIDATION_DRAWS",
+    "RMS_REFERENCE",
+    "U_REFERENCE",
+    "Gain",
+    "TuneConfig",
+    "TuneResult",
+    "Weights",
+    "default_gains",
+    "gains_toml",
+    "parse_gain",
+    "parse_weights",
+    "tune",
+    "validate",
+]
+
+#: Normalisation of the nominal RMS e1 [m]: the paper's SMC+FB on paper-nominal (39.9 µm).
+RMS_REFERENCE = 40e-6
+#: Normalisation of u_rms [V]: u_max.
+U_REFERENCE = 10.0
+#: RMS term of a candidate whose nominal run did not complete (or is not finite).
+NOMINAL_PENALTY = 1e3
+DEFAULT_VALIDATION_DRAWS = 10_000
+#: The validation seed, unless given: the training seed plus this (different draws).
+VALIDATION_SEED_OFFSET = 1_000_003
+EVALUATIONS = "evaluations.csv"
+_MAGIC = "# ehservo-tune"
+
+
+# ----------------------------------------------------------------------------- gains
+@dataclasses.dataclass(frozen=True)
+class Gain:
+    """A tuned key (``controller.<law>.<key>``), its bounds, and whether it is searched in log scale."""
+
+    key: str
+    lo: float
+    hi: float
+    log: bool = False
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.lo) and math.isfinite(self.hi) and self.lo < self.hi):
+            raise ConfigError(self.key, f"bounds must be finite with LO < HI, got {self.lo:g}:{self.hi:g}")
+        if self.log and self.lo <= 0:
+            raise ConfigError(self.key, f"a log-scaled gain needs LO > 0, got {self.lo:g}")
+
+    def bounds(self) -> tuple[float, float]:
+        return (math.log10(self.lo), math.log10(self.hi)) if self.log else (self.lo, self.hi)
+
+    def value(self, u: float) -> float:
+        """The gain for the optimiser's coordinate ``u`` (clipped into the bounds)."""
+        v = 10.0 ** float(u) if self.log else float(u)
+        return min(max(v, self.lo), self.hi)
+
+    def text(self) -> str:
+        return f"{self.key}={self.lo!r}:{self.hi!r}" + (":log" if self.log else "")
+
+
+def _resolve_key(key: str, choice: LawChoice) -> str:
+    """``K`` / ``smc.K`` / ``controller.smc.K`` → ``controller.smc.K`` (checked against the laws' configs)."""
+    parts = key.split(".")
+    if parts[0] == "controller":
+        parts = parts[1:]
+    tables = choice.tables()
+    keys_of = {t: {i.key for i in fields_of(law_class(ref, "--gain").Config)} for t, ref in zip(tables, choice.laws)}
+    if len(parts) == 1:
+        owners = [t for t in tables if parts[0] in keys_of[t]]
+        if len(owners) != 1:
+            what = "no law" if not owners else f"several laws ({', '.join(owners)})"
+            raise ConfigError("--gain", f"{key!r}: {what} of {choice.name!r} has this key; write LAW.KEY")
+        return f"controller.{owners[0]}.{parts[0]}"
+    if len(parts) == 2 and parts[0] in keys_of:
+        if parts[1] not in keys_of[parts[0]]:
+            raise ConfigError("--gain", f"{key!r}: law {parts[0]!r} has no key {parts[1]!r}; "
+                              f"it has {', '.join(sorted(keys_of[parts[0]]))}")
+        return f"controller.{parts[0]}.{parts[1]}"
+    raise ConfigError("--gain", f"{key!r} is not a key of the laws of {choice.name!r} ({', '.join(tables)})")
+
+
+def parse_gain(text: str, choice: LawChoice) -> Gain:
+    """``KEY=LO:HI[:log]`` → :class:`Gain` (KEY as ``K``, ``smc.K`` or ``controller.smc.K``)."""
+    key, sep, rest = str(text).partition("=")
+    parts = rest.split(":")
+    if not sep or len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] not in ("log", "lin")):
+        raise ConfigError("--gain", f"{text!r}: must look like KEY=LO:HI or KEY=LO:HI:log")
+    try:
+        lo, hi = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise ConfigError("--gain", f"{text!r}: LO and HI must be numbers") from None
+    return Gain(_resolve_key(key.strip(), choice), lo, hi, len(parts) == 3 and parts[2] == "log")
+
+
+def default_gains(choice: LawChoice) -> tuple[Gain, ...]:
+    """The gains each law declares tunable (``Law.tunable = {key: (lo, hi, log)}``)."""
+    out = []
+    for table, ref in zip(choice.tables(), choice.laws):
+        for key, (lo, hi, log) in law_class(ref, "--gain").tunable.items():
+            out.append(Gain(f"controller.{table}.{key}", float(lo), float(hi), bool(log)))
+    if not out:
+        raise ConfigError("--gain", f"the laws of {choice.name!r} declare no tunable gains; name them with --gain")
+    return tuple(out)
+
+
+@dataclasses.dataclass(frozen=True)
+class Weights:
+    """Weights of the objective's terms (module docstring)."""
+
+    failure: float = 1.0
+    rms: float = 0.1
+    effort: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ConfigError("--weights", f"{f.name} must be a finite number >= 0, got {v!r}")
+
+    def objective(self, failure_rate: float, rms_e1: float, u_rms: float) -> float:
+        rms_term = rms_e1 / RMS_REFERENCE if math.isfinite(rms_e1) else NOMINAL_PENALTY
+        effort_term = u_rms / U_REFERENCE if math.isfinite(u_rms) else NOMINAL_PENALTY
+        return self.failure * failure_rate + self.rms * rms_term + self.effort * effort_term
+
+
+def parse_weights(text: str | None) -> Weights:
+    """``failure=1,rms=0.1,effort=0`` (any subset; the rest keep their defaults)."""
+    if not text:
+        return Weights()
+    names = {f.name for f in dataclasses.fields(Weights)}
+    values: dict[str, float] = {}
+    for item in text.split(","):
+        k, sep, v = item.partition("=")
+        k = k.strip()
+        if not sep or k not in names:
+            raise ConfigError("--weights", f"{item!r}: expected NAME=VALUE with NAME one of {', '.join(sorted(names))}")
+        try:
+            values[k] = float(v)
+        except ValueError:
+            raise ConfigError("--weights", f"{item!r}: {v!r} is not a number") from None
+    return Weights(**values)
+
+
+# ----------------------------------------------------------------------------- configuration
+@dataclasses.dataclass(frozen=True)
+class TuneConfig:
+    """Everything that determines a tuning result (the executors do not).
+
+    ``law`` is a law choice (:func:`ehservo.study.compare.parse_law`); ``gains`` default
+    to the laws' ``tunable`` declarations.
+    """
+
+    law: str
+    scenarios: tuple[str, ...] = ("paper-nominal", "paper-disturbance")
+    draws: int = 20
+    seed: int = 2002
+    gains: tuple[Gain, ...] = ()
+    weights: Weights = dataclasses.field(default_factory=Weights)
+    maxiter: int = 10
+    popsize: int = 10
+    tol: float = 0.01
+    sets: tuple[str, ...] = ()
+    uncertainty: float = PAPER_UNCERTAINTY
+
+    def __post_init__(self) -> None:
+        if not self.scenarios:
+            raise ConfigError("--scenarios", "name at least one scenario")
+        for name, minimum in (("draws", 0), ("maxiter", 1), ("popsize", 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
+                raise ConfigError(f"--{name}", f"must be an integer >= {minimum}, got {v!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed <= MAX_SEED:
+            raise ConfigError("--seed", f"must be an integer in [0, 2**63), got {self.seed!r}")
+        if not self.gains:
+            object.__setattr__(self, "gains", default_gains(self.choice))
+        keys = [g.key for g in self.gains]
+        if len(set(keys)) != len(keys):
+            raise ConfigError("--gain", "a gain is named twice")
+
+    @property
+    def choice(self) -> LawChoice:
+        return parse_law(self.law, "law")
+
+    def evaluation_config(self) -> dict[str, Any]:
+        """What one candidate's value depends on (its cache key includes the hash of this)."""
+        return {"version": __version__, "laws": list(self.choice.laws), "scenarios": list(self.scenarios),
+                "draws": self.draws, "seed": self.seed, "sets": list(self.sets), "uncertainty": self.uncertainty,
+                "keys": [g.key for g in self.gains]}
+
+    def to_config(self) -> dict[str, Any]:
+        return {"law": self.law, "laws": list(self.choice.laws), "scenarios": list(self.scenarios),
+                "draws": self.draws, "seed": self.seed, "gains": [g.text() for g in self.gains],
+                "weights": dataclasses.asdict(self.weights), "maxiter": self.maxiter, "popsize": self.popsize,
+                "tol": self.tol, "sets": list(self.sets), "uncertainty": self.uncertainty}
+
+
+def _digest(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=repr).encode()).hexdigest()
+
+
+# ----------------------------------------------------------------------------- evaluation
+@dataclasses.dataclass(frozen=True)
+class Evaluation:
+    """Components of one candidate's objective."""
+
+    gains: tuple[float, ...]
+    n_fail: int
+    n_runs: int
+    rms_e1: float  # mean nominal RMS e1 over the scenarios [m] (NaN if a nominal run did not complete)
+    u_rms: float  # mean nominal u_rms [V]
+
+    @property
+    def failure_rate(self) -> float:
+        return self.n_fail / self.n_runs
+
+
+@dataclasses.dataclass
+class Execution:
+    """Where batches run (never changes a value)."""
+
+    workers: int | None = None
+    dask: Any = None
+    chunk_size: int | None = None
+    progress: bool = False
+
+
+def evaluate_many(
+    config: TuneConfig, candidates: Sequence[Mapping[str, float]], *, draws: int, seed: int,
+    execution: Execution, work_dir: Path | None,
+) -> list[Evaluation]:
+    """Evaluate candidates (gain key → value) on ``draws`` draws of ``seed``: one batch per scenario."""
+    laws = config.choice.overrides()
+    n_rows = 1 + draws
+    per: list[dict[str, list[Any]]] = [{"fail": [], "rms": [], "u": []} for _ in candidates]
+    options = RunOptions(auto_step=True)
+    for scenario in config.scenarios:
+        mc = MonteCarloConfig(scenario=scenario, n=max(1, draws), seed=seed, sets=config.sets,
+                              uncertainty=config.uncertainty)
+        base: Scenario = mc.base()
+        plants: list[dict[str, Any]] = [{}] + [mc.draw(i, base)[1] for i in range(draws)]
+        variants = [{**laws, **dict(c), **p} for c in candidates for p in plants]
+        where = None if work_dir is None else work_dir / Path(scenario).stem
+        table = run_batch(base, variants, options=options, workers=execution.workers, dask=execution.dask,
+                          chunk_size=execution.chunk_size, out_dir=where, progress=execution.progress)
+        failed = failed_mask(table)
+        for j, acc in enumerate(per):
+            rows = slice(j * n_rows, (j + 1) * n_rows)
+            nominal = table.row(j * n_rows)
+            ok = nominal["status"] == STATUS_COMPLETED
+            acc["rms"].append(float(nominal["rms_e1"]) if ok else math.nan)
+            acc["u"].append(float(nominal["u_rms"]) if ok else math.nan)
+            acc["fail"].append(failed[rows][1:] if draws else failed[rows][:1])
+    out = []
+    for c, acc in zip(candidates, per):
+        fails = np.concatenate(acc["fail"])
+        out.append(Evaluation(tuple(float(v) for v in c.values()), int(np.sum(fails)), int(fails.size),
+                              float(np.mean(acc["rms"])), float(np.mean(acc["u"]))))
+    return out
+
+
+class _Cache:
+    """Evaluated candidates by hash (configuration + exact gain values), persisted as CSV."""
+
+    FIELDS = ("key", "n_fail", "n_runs", "rms_e1", "u_rms")
+
+    def __init__(self, config: TuneConfig, path: Path | None, resume: bool) -> None:
+        self.config_digest = _digest(config.evaluation_config())
+        self.keys = [g.key for g in config.gains]
+        self.path = path
+        self.items: dict[str, Evaluation] = {}
+        if path is not None and resume and path.exists():
+            self._load(path)
+
+    def key(self, gains: Sequence[float]) -> str:
+        return _digest({"config": self.config_digest, "gains": [repr(float(g)) for g in gains]})[:32]
+
+    def _load(self, path: Path) -> None:
+        lines = path.read_text(encoding="utf-8").splitlines()
+        if not lines or lines[0] != f"{_MAGIC} {self.config_digest}":
+            raise ConfigError("--resume", f"{path} holds evaluations of another tuning configuration; "
+                              "use another --out or run without --resume")
+        for row in csv.DictReader(lines[1:]):
+            gains = tuple(float(row[k]) for k in self.keys)
+            self.items[row["key"]] = Evaluation(gains, int(row["n_fail"]), int(row["n_runs"]),
+                                                float(row["rms_e1"]), float(row["u_rms"]))
+
+    def save(self) -> None:
+        if self.path is None:
+            return
+        buf = io.StringIO()
+        buf.write(f"{_MAGIC} {self.config_digest}\n")
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow([*self.FIELDS, *self.keys])
+        for k, e in self.items.items():
+            w.writerow([k, e.n_fail, e.n_runs, repr(e.rms_e1), repr(e.u_rms), *(repr(g) for g in e.gains)])
+        write_files_atomically(self.path.parent, {self.path.name: buf.getvalue()})
+
+
+# ----------------------------------------------------------------------------- optimisation
+@dataclasses.dataclass(frozen=True)
+class TuneResult:
+    """The tuned gains, their training evaluation, the convergence history and the DE result."""
+
+    config: TuneConfig
+    gains: Mapping[str, float]
+    objective: float
+    training: Evaluation
+    history: tuple[Mapping[str, Any], ...]
+    evaluations: int
+    computed: int
+    message: str
+
+    def summary(self) -> dict[str, Any]:
+        t = self.training
+        k = t.n_runs - t.n_fail
+        return {
+            "configuration": self.config.to_config(),
+            "gains": dict(self.gains),
+            "objective": self.objective,
+            "training": {"draws_total": t.n_runs, "pass": k, "pass_rate": k / t.n_runs,
+                         "pass_rate_ci95": wilson_interval(k, t.n_runs), "rms_e1": t.rms_e1, "u_rms": t.u_rms},
+            "history": list(self.history),
+            "candidates_evaluated": self.evaluations,
+            "candidates_simulated": self.computed,
+            "optimizer": self.message,
+        }
+
+
+def tune(
+    config: TuneConfig,
+    *,
+    out_dir: str | Path | None = None,
+    resume: bool = False,
+    workers: int | None = None,
+    dask: Any = None,
+    chunk_size: int | None = None,
+    progress: bool = False,
+    on_generation: Callable[[int], None] | None = None,
+) -> TuneResult:
+    """Optimise the gains of ``config.law`` by differential evolution (module docstring).
+
+    With ``out_dir`` every evaluation is stored in ``out_dir/evaluations.csv`` after each
+    generation; ``resume=True`` re-uses them (the result equals an uninterrupted run).
+    ``on_generation(g)`` is called after generation g is stored (tests use it to interrupt).
+    """
+    from scipy.optimize import differential_evolution
+
+    out = Path(out_dir) if out_dir is not None else None
+    cache = _Cache(config, out / EVALUATIONS if out is not None else None, resume)
+    execution = Execution(workers, dask, chunk_size, progress)
+    gains = config.gains
+    computed = 0
+    evaluated: list[float] = []  # objective of every candidate of the current generation (for the mean)
+
+    def decode(u: Iterable[float]) -> tuple[float, ...]:
+        return tuple(g.value(x) for g, x in zip(gains, u))
+
+    def objective_of(e: Evaluation) -> float:
+        return config.weights.objective(e.failure_rate, e.rms_e1, e.u_rms)
+
+    def evaluate(xs: Sequence[np.ndarray]) -> list[float]:
+        nonlocal computed
+        values = [decode(x) for x in xs]
+        keys = [cache.key(v) for v in values]
+        todo = list(dict.fromkeys(k for k in keys if k not in cache.items))
+        if todo:
+            first = {k: v for k, v in zip(keys, values)}
+            cand = [dict(zip((g.key for g in gains), first[k])) for k in todo]
+            work = out / "work" if out is not None else None
+            for k, e in zip(todo, evaluate_many(config, cand, draws=config.draws, seed=config.seed,
+                                                execution=execution, work_dir=work)):
+                cache.items[k] = e
+            computed += len(todo)
+            cache.save()
+        result = [objective_of(cache.items[k]) for k in keys]
+        evaluated[:] = result
+        return result
+
+    def objective(x: np.ndarray) -> float:  # what DE calls per candidate; our map evaluates whole generations
+        return evaluate([x])[0]
+
+    def mapper(func: Callable[[np.ndarray], float], xs: Iterable[np.ndarray]) -> list[float]:
+        del func  # func(x) == objective(x); a generation is one batch instead of len(xs) calls
+        return evaluate(list(xs))
+
+    history: list[dict[str, Any]] = []
+
+    def callback(intermediate_result: Any) -> None:
+        best = cache.items[cache.key(decode(intermediate_result.x))]
+        history.append({"generation": len(history) + 1, "best": float(intermediate_result.fun),
+                        "mean": float(np.mean(evaluated)) if evaluated else math.nan,
+                        "failure_rate": best.failure_rate, "rms_e1": best.rms_e1, "u_rms": best.u_rms,
+                        "gains": dict(zip((g.key for g in gains), best.gains))})
+        if on_generation is not None:
+            on_generation(len(history))
+
+    res = differential_evolution(
+        objective, [g.bounds() for g in gains], seed=config.seed, maxiter=config.maxiter, popsize=config.popsize,
+        tol=config.tol, polish=False, updating="deferred", workers=mapper, callback=callback, init="latinhypercube",
+    )
+    best_values = decode(res.x)
+    best = cache.items[cache.key(best_values)]
+    return TuneResult(config, dict(zip((g.key for g in gains), best_values)), float(res.fun), best,
+                      tuple(history), len(cache.items), computed, str(res.message))
+
+
+@dataclasses.dataclass(frozen=True)
+class Validation:
+    """The tuned gains on fresh draws: pass rate with its 95 % Wilson interval (all scenarios pooled)."""
+
+    seed: int
+    draws: int
+    n_runs: int
+    n_pass: int
+    per_scenario: Mapping[str, Mapping[str, Any]]
+
+    @property
+    def pass_rate(self) -> float:
+        return self.n_pass / self.n_runs
+
+    def summary(self) -> dict[str, Any]:
+        return {"seed": self.seed, "draws_per_scenario": self.draws, "runs": self.n_runs, "pass": self.n_pass,
+                "pass_rate": self.pass_rate, "pass_rate_ci95": wilson_interval(self.n_pass, self.n_runs),
+                "per_scenario": dict(self.per_scenario)}
+
+
+def validate(
+    config: TuneConfig, gains: Mapping[str, float], *, draws: int, seed: int, out_dir: str | Path | None = None,
+    workers: int | None = None, dask: Any = None, chunk_size: int | None = None, progress: bool = False,
+) -> Validation:
+    """Run ``gains`` on ``draws`` fresh draws (seed ``seed``) of every training scenario; chunks resume."""
+    if draws < 1:
+        raise ConfigError("--validate", f"needs at least 1 draw, got {draws}")
+    if seed == config.seed:
+        raise ConfigError("--validation-seed", "must differ from the training seed: fresh draws, not the same")
+    per: dict[str, dict[str, Any]] = {}
+    n_pass = n_runs = 0
+    for scenario in config.scenarios:
+        mc = MonteCarloConfig(scenario=scenario, n=draws, seed=seed, sets=config.sets, uncertainty=config.uncertainty)
+        base = mc.base()
+        variants = [{**config.choice.overrides(), **dict(gains), **mc.draw(i, base)[1]} for i in range(draws)]
+        where = None if out_dir is None else Path(out_dir) / "validation" / Path(scenario).stem
+        table: BatchTable = run_batch(base, variants, options=RunOptions(auto_step=True), workers=workers, dask=dask,
+                                      chunk_size=chunk_size, out_dir=where, progress=progress)
+        k = int(len(table) - np.sum(failed_mask(table)))
+        per[scenario] = {"runs": len(table), "pass": k, "pass_rate": k / len(table),
+                         "pass_rate_ci95": wilson_interval(k, len(table))}
+        n_pass += k
+        n_runs += len(table)
+    return Validation(seed, draws, n_runs, n_pass, per)
+
+
+def gains_toml(config: TuneConfig, gains: Mapping[str, float], comment: str = "") -> str:
+    """The tuned gains as TOML: ``[controller] laws = [...]`` and one ``[controller.<law>]`` table per law.
+
+    Loadable as a scenario file (``load_scenario(path)``), or pasted into one; each value
+    also works as ``--set controller.<law>.<key>=<value>``.
+    """
+    lines = [f"# {line}" for line in comment.splitlines()] if comment else []
+    lines += ["[controller]", "laws = [" + ", ".join(json.dumps(x) for x in config.choice.laws) + "]"]
+    by_table: dict[str, list[tuple[str, float]]] = {}
+    for key, value in gains.items():
+        _, table, name = key.split(".", 2)
+        by_table.setdefault(table, []).append((name, value))
+    for table, items in by_table.items():
+        lines += ["", f"[controller.{table}]"] + [f"{name} = {float(v)!r}" for name, v in items]
+    return "\n".join(lines) + "\n"
