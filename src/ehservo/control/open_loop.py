@@ -18,6 +18,7 @@ import numpy as np
 
 from ehservo._jit import jit
 from ehservo.config.fields import param, validate
+from ehservo.config.time import TIME_TOL
 from ehservo.control.base import LAWS, CompileContext, Law, Meas
 from ehservo.errors import ConfigError
 
@@ -49,9 +50,9 @@ class OpenLoopConfig:
         """u(t) [V] at the sample times t [s]."""
         t = np.asarray(t, dtype=float)
         if self.signal == "step":
-            # the 1e-9 s tolerance makes a step at t0 land on the sample k·Ts that equals t0
-            # even when k·Ts rounds just below it
-            return self.bias + self.amp * (t >= self.t0 - 1e-9)
+            # the tolerance makes a step at t0 land on the sample k·Ts that equals t0 even when
+            # k·Ts rounds just below it
+            return self.bias + self.amp * (t >= self.t0 - TIME_TOL)
         if self.signal == "sine":
             return self.bias + self.amp * np.sin(2 * np.pi * self.freq * t)
         if self.signal == "chirp":
@@ -67,8 +68,8 @@ def _csv_voltage(path: Path, t: np.ndarray) -> np.ndarray:
 
     cols = read_csv_columns(path, ("t", "u"), "controller.open-loop.file", min_rows=1)
     tt, uu = cols["t"], cols["u"]
-    # the 1e-12 s tolerance lets a sample time k·Ts that rounds just below a table time hold that row
-    idx = np.searchsorted(tt, t + 1e-12, side="right") - 1
+    # the tolerance lets a sample time k·Ts that rounds just below a table time hold that row
+    idx = np.searchsorted(tt, t + TIME_TOL, side="right") - 1
     return np.where(idx < 0, uu[0], uu[np.clip(idx, 0, tt.size - 1)])
 
 

@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ehservo.config.fields import param, validate
+from ehservo.config.time import GRID_RTOL
 from ehservo.errors import ConfigError, SimulationError
 from ehservo.plant.base import PlantModel
 from ehservo.sim import integrators, kernel
@@ -44,8 +45,6 @@ from ehservo.sim.result import Result, Status
 if TYPE_CHECKING:
     from ehservo.scenario import Scenario
 
-#: Ts must be an integer multiple of h to this relative tolerance (one tolerance for every time grid)
-GRID_RTOL = 1e-9
 #: stability test: |R(hλ)| may exceed 1 by this much (rounding of the polynomial)
 STABILITY_TOL = 1e-12
 #: bisection steps of max_stable_step (2^-60 of the initial bracket: far below any useful resolution)
