@@ -2,9 +2,9 @@
 
 Run by hand:  python benchmarks/bench_paper_cold.py
 
-"Cold" points numba at an empty cache directory (NUMBA_CACHE_DIR), so every compiled
-function is compiled again, as on a fresh install; "warm" reuses that cache. Target
-(issue 5): cold <= 60 s on the 2-core machine.
+"Cold" points numba at an empty cache directory (NUMBA_CACHE_DIR) and the generated
+kernels at an empty one (EHSERVO_CACHE_DIR), so every compiled function is compiled again,
+as on a fresh install; "warm" reuses both. Target: cold <= 15 s on the 2-core machine.
 """
 
 from __future__ import annotations
@@ -15,13 +15,13 @@ import sys
 import tempfile
 import time
 
-TARGET_S = 60.0
+TARGET_S = 15.0
 
 
 def run(out_dir: str, cache_dir: str) -> float:
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, MPLBACKEND="Agg")
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, EHSERVO_CACHE_DIR=cache_dir + "-kernels", MPLBACKEND="Agg")
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "ehservo.cli", "paper", "--out", out_dir, "--quiet"], env=env, check=True,
+    subprocess.run([sys.executable, "-m", "ehservo", "paper", "--out", out_dir], env=env, check=True,
                    stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
 
