@@ -34,7 +34,7 @@ def register(subparsers: Any) -> None:
         NAME,
         help="compare control laws over scenarios (and a ±50 %% Monte Carlo) in one table",
         description="Run every law choice on every scenario (nominal plant) and, with --mc N, on N draws of the "
-        "paper's ±50 %% coefficient uncertainty (the same draws for every law). A law choice is a built-in "
+        "paper's ±50 % coefficient uncertainty (the same draws for every law). A law choice is a built-in "
         "composite (smc, smc+fuzzy, pid, fuzzy-pi) or a '+'-joined list of registered law names or import "
         "paths 'pkg.mod:Class' (e.g. smc+fuzzy-pi, super-twisting+fuzzy-pi).",
     )
