@@ -41,7 +41,7 @@ if TYPE_CHECKING:
     from ehservo.plant.design import DesignModel
 
 PLANTS: Registry[type[PlantModel]] = Registry(
-    "plant model", builtin_modules=("ehservo.plant.symmetric",)
+    "plant model", builtin_modules=("ehservo.plant.symmetric", "ehservo.plant.single_rod")
 )
 
 #: Outputs every plant model lists first, in this order: position [m], velocity [m/s],
