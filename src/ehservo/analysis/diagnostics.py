@@ -450,6 +450,12 @@ def _limit_cycle(r: Result, ctx: RunContext) -> list[Diagnostic]:
     windows = rest_windows(r)
     for w in windows:
         i0, i1 = settled_span(w)
+        # cheap screen first: a fitted sinusoid's amplitude is at most √2 × the segment's standard deviation
+        # (de-trending and projecting only remove variance), so a window where no signal's spread can reach
+        # its threshold needs no spectrum (the common case: it saves ~5 ms per run in a Monte Carlo)
+        if not any(np.sqrt(2.0) * float(np.std(y[i0:i1])) >= thresholds[name] for name, y in signals.items()
+                   if i1 - i0 >= LC_MIN_SAMPLES and np.all(np.isfinite(y[i0:i1]))):
+            continue
         osc = {name: _oscillation(y[i0:i1], dt) for name, y in signals.items()}
         for name, o in osc.items():
             if o is not None and o[1] >= thresholds[name] and o[2] >= LC_MIN_SHARE and o[3] >= LC_SUSTAIN_RATIO:

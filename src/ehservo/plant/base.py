@@ -110,7 +110,7 @@ class ParameterSet:
     GROUPS: ClassVar[dict[str, type]] = {}
     Vector: ClassVar[type]
     DEFAULT_FILE: ClassVar[str | None] = None
-    __slots__ = ("_groups",)
+    __slots__ = ("_groups", "_vector")
 
     def __init__(self, groups: Mapping[str, Any] | None = None) -> None:
         given = dict(groups or {})
@@ -119,6 +119,7 @@ class ParameterSet:
                 raise unknown_key_error("", g, self.GROUPS)
         built = {g: given.get(g) or cls() for g, cls in self.GROUPS.items()}
         object.__setattr__(self, "_groups", built)
+        object.__setattr__(self, "_vector", None)
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError(f"{type(self).__name__} is frozen; use with_overrides()")
@@ -237,12 +238,17 @@ class ParameterSet:
         return dict(self.items())
 
     def vector(self) -> Any:
-        """The compiled parameter NamedTuple (choice fields as the index of their value)."""
+        """The compiled parameter NamedTuple (choice fields as the index of their value); built once."""
+        cached = object.__getattribute__(self, "_vector")
+        if cached is not None:
+            return cached
         values: list[float] = []
         for s, v in self.items():
             info = self.field_info(s)
             values.append(float(info.choices.index(v)) if info.choices else float(v))
-        return self.Vector(*values)
+        vec = self.Vector(*values)
+        object.__setattr__(self, "_vector", vec)
+        return vec
 
     def describe(self, prefix: str = "plant") -> list[dict[str, str]]:
         """One row per parameter: symbol, value, unit, range, source, description."""

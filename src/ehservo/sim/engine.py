@@ -296,11 +296,15 @@ def divergence_message(run: PreparedRun, t: float, y: np.ndarray) -> str:
     return f"diverged at t = {t:.6g} s: state {what} {why}; state: {state}"
 
 
-def build_result(raw: RawRun, run: PreparedRun, sc: Scenario) -> Result:
-    """Wrap a kernel output as a :class:`Result` with its scenario, status and provenance."""
+def build_result(raw: RawRun, run: PreparedRun, sc: Scenario, *, record_config: bool = True) -> Result:
+    """Wrap a kernel output as a :class:`Result` with its scenario, status and provenance.
+
+    ``record_config=False`` skips writing the resolved configuration into ``meta`` (batch rows
+    are judged and dropped, never saved; their scenario stays available as ``r.scenario``).
+    """
     signals = {name: raw.log[:, j].copy() for j, (name, _) in enumerate(run.columns)}
     units = dict(run.columns)
-    return Result.create(signals, units, sc, raw.status, raw.message)
+    return Result.create(signals, units, sc, raw.status, raw.message, record_config=record_config)
 
 
 def simulate(sc: Scenario) -> Result:

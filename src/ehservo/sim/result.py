@@ -84,8 +84,14 @@ class Result:
         status: Status,
         message: str,
         extra_meta: Mapping[str, Any] | None = None,
+        *,
+        record_config: bool = True,
     ) -> Result:
-        """A result of ``scenario`` with its provenance (version, time, resolved configuration)."""
+        """A result of ``scenario`` with its provenance (version, time, resolved configuration).
+
+        ``record_config=False`` attaches the scenario without writing its resolved configuration
+        into ``meta`` (for batch rows that are judged and dropped).
+        """
         from ehservo import __version__
 
         meta = {
@@ -93,7 +99,7 @@ class Result:
             "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "status": status.value,
             "message": message,
-            "config": scenario.resolved_config() if scenario is not None else {},
+            "config": scenario.resolved_config() if scenario is not None and record_config else {},
             **dict(extra_meta or {}),
         }
         return cls(signals=dict(signals), units=dict(units), meta=meta, scenario=scenario)
