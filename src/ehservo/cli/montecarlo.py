@@ -9,7 +9,11 @@ and its metrics are compared with the table's.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import csv
+import io
 import math
+import os
 import secrets
 import sys
 import time
@@ -20,8 +24,18 @@ import numpy as np
 
 from ehservo.cli import codes
 from ehservo.errors import ConfigError
-from ehservo.outputs import check_output_dir
-from ehservo.study.execution import add_execution_arguments, check_chunk_size, check_workers, cpu_count
+from ehservo.study.execution import (
+    StudyLock,
+    WorkerDied,
+    add_execution_arguments,
+    check_chunk_size,
+    check_workers,
+    cpu_count,
+    dask_client,
+    output_directory,
+    parse_dask_address,
+    sigterm_as_interrupt,
+)
 from ehservo.study.montecarlo import (
     DISTRIBUTION_FORMS,
     PAPER_UNCERTAINTY,
@@ -82,29 +96,42 @@ def _config_from_args(args: argparse.Namespace) -> MonteCarloConfig:
 
 
 def run(args: argparse.Namespace) -> int:
+    with sigterm_as_interrupt():  # a terminated study stops like an interrupted one: nothing half-written
+        try:
+            return _run(args)
+        except WorkerDied as exc:  # not bad input, but one line all the same
+            print(f"ehservo: error: {exc}", file=sys.stderr)
+            return codes.FAILED
+
+
+def _run(args: argparse.Namespace) -> int:
     check_workers(args.workers)
     check_chunk_size(args.chunk_size, MAX_ROWS)
+    if args.dask is not None:
+        parse_dask_address(args.dask)
     if args.replay is not None:
         return _replay(args)
     config = _config_from_args(args)
     base = config.base()  # a bad scenario, key or uncertainty: one line, before anything is written
-    out = check_output_dir(args.out)
-    print(f"{NAME}: {base.design_rule()}")
-    if args.seed is None:
-        print(f"{NAME}: seed {config.seed} (drawn at random; pass --seed {config.seed} to repeat)")
-    t0 = time.perf_counter()
-    table = run_montecarlo(
-        config,
-        workers=args.workers,
-        out_dir=out,
-        dask=args.dask,
-        chunk_size=args.chunk_size,
-        progress=not args.no_progress,
-        base=base,
-    )
-    wall = time.perf_counter() - t0
-    workers = "dask " + str(args.dask) if args.dask else (args.workers or cpu_count())
-    record = write_results(out, table, workers=workers, wall_time=wall)
+    # connect before the output directory is created: a wrong --dask address writes nothing
+    with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client, \
+            output_directory(args.out) as out, StudyLock(out):
+        print(f"{NAME}: {base.design_rule()}")
+        if args.seed is None:
+            print(f"{NAME}: seed {config.seed} (drawn at random; pass --seed {config.seed} to repeat)")
+        t0 = time.perf_counter()
+        table = run_montecarlo(
+            config,
+            workers=args.workers,
+            out_dir=out,
+            dask=client,
+            chunk_size=args.chunk_size,
+            progress=not args.no_progress,
+            base=base,
+        )
+        wall = time.perf_counter() - t0
+        workers = "dask " + str(args.dask) if args.dask else (args.workers or cpu_count())
+        record = write_results(out, table, workers=workers, wall_time=wall)
     stats = table.meta["stats"]
     lo, hi = record["failure_rate_ci95"]
     counts = ", ".join(f"{k} {v}" for k, v in record["status_counts"].items() if v)
@@ -115,6 +142,35 @@ def run(args: argparse.Namespace) -> int:
         f"wrote {out / 'table.csv'}, summary.json and plots"
     )
     return codes.FAILED if record["status_counts"].get("exception") else codes.OK
+
+
+def _read_table(path: Path) -> BatchTable | None:
+    """The study's table.csv if there is one, read safely; a damaged one is a ConfigError naming it."""
+    from ehservo.config.files import read_csv_text, show_path
+
+    if not os.path.lexists(path):
+        return None
+    text = read_csv_text(path, "--replay")
+    shown = show_path(path)
+
+    def damaged(why: str) -> ConfigError:
+        return ConfigError("--replay", f"{shown} is not a table written by ehservo montecarlo: {why}; "
+                           "remove it or give the --out of the study")
+
+    lines = [line for line in io.StringIO(text, newline="") if not line.startswith("#")]
+    try:
+        rows = list(csv.reader(lines))
+    except csv.Error:
+        raise damaged("not readable as CSV") from None
+    if not rows or "index" not in rows[0]:
+        raise damaged("no header line with an index column")
+    ragged = next((i for i, r in enumerate(rows) if len(r) != len(rows[0])), None)
+    if ragged is not None:
+        raise damaged(f"line {ragged + 1} has {len(rows[ragged])} cells, the header {len(rows[0])}")
+    try:
+        return BatchTable.from_lines(lines, kinds={"message": "str", "status": "str", "index": "int"})
+    except (ValueError, IndexError):
+        raise damaged("a cell is not a value of its column (the index must be an integer)") from None
 
 
 def _replay(args: argparse.Namespace) -> int:
@@ -130,16 +186,16 @@ def _replay(args: argparse.Namespace) -> int:
             )
     if index >= config.n:
         raise ConfigError("--replay", f"row {index} does not exist: the study has {config.n} rows, 0 to {config.n - 1}")
-    base = config.base()
-    target = check_output_dir(out / f"replay_{index:05d}")
-    print(f"{NAME}: {base.design_rule()}")
-    result, inputs, overrides = replay_index(config, index, base=base)
-    metrics = metric_row(result, config.options.criteria) if result.ok else {}
-    result.save(target, metrics={"row": {**inputs, **overrides}, **metrics})
-    print(f"replayed row {index}: {result.message}; wrote {target / 'signals.csv'} and run.json")
     table_path = out / "table.csv"
-    if table_path.exists():
-        table = BatchTable.from_csv(table_path, kinds={"message": "str", "status": "str"})
+    table = _read_table(table_path)  # before the run: a damaged table costs one line and writes nothing
+    base = config.base()
+    with output_directory(out / f"replay_{index:05d}") as target:
+        print(f"{NAME}: {base.design_rule()}")
+        result, inputs, overrides = replay_index(config, index, base=base)
+        metrics = metric_row(result, config.options.criteria) if result.ok else {}
+        result.save(target, metrics={"row": {**inputs, **overrides}, **metrics})
+    print(f"replayed row {index}: {result.message}; wrote {target / 'signals.csv'} and run.json")
+    if table is not None:
         rows = np.nonzero(table["index"] == index)[0]
         if rows.size:
             row = table.row(int(rows[0]))

@@ -81,9 +81,12 @@ def format_rows(table: Sequence[dict[str, str]]) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     from ehservo.config.fields import parse_override
+    from ehservo.errors import ConfigError
     from ehservo.scenario import Scenario, load_scenario
 
     overrides: dict[str, Any] = {}
+    if args.file is not None and not args.file.strip():
+        raise ConfigError("--file", "must name a parameter-set TOML file, got ''")
     if args.file:
         # relative to the working directory, whatever the scenario file's location
         path = Path(args.file)

@@ -13,7 +13,15 @@ import math
 import sys
 from typing import Any
 
+import numpy as np
+
 from ehservo.cli import codes
+from ehservo.errors import ConfigError
+
+#: most logged values `run` writes: ~24 bytes each in signals.csv (17 significant digits),
+#: so about 0.5 GB of CSV and 160 MB of log in memory (the engine's own limit is for memory only)
+MAX_CSV_VALUES = 20_000_000
+CSV_BYTES_PER_VALUE = 24
 
 EPILOG = f"""\
 exit status:
@@ -21,8 +29,9 @@ exit status:
   {codes.FAILED}    the run diverged: signals.csv and run.json are still written (up to the
        failure) and the message says when and in which state
   {codes.USAGE}    bad input (scenario, --set, --out): one line names it; nothing is written
-  {codes.WARNINGS}    the run completed with warning diagnostics, under --strict
-  {codes.INTERRUPTED}  interrupted (Ctrl-C); nothing is written
+  {codes.WARNINGS}    the run completed with warning diagnostics, under --strict (e.g. a reference
+       outside the stroke: warned about before the run, the piston stops at the end stop)
+  {codes.INTERRUPTED}  interrupted (Ctrl-C or SIGTERM); nothing is written
 """
 
 
@@ -75,26 +84,68 @@ def metric_line(metrics: dict[str, Any]) -> str:
     return "metrics: " + ", ".join(parts)
 
 
+def check_log_size(prepared: Any) -> None:
+    """Refuse a run whose signals.csv would be unreasonably large (ConfigError naming the size)."""
+    rows, cols = prepared.n_rows, len(prepared.columns)
+    values = rows * cols
+    if values > MAX_CSV_VALUES:
+        size = values * CSV_BYTES_PER_VALUE / 1e9
+        raise ConfigError(
+            "sim.log_every",
+            f"the run would log {rows:,} rows x {cols} signals = {values:,} values (a signals.csv of about "
+            f"{size:.1f} GB and {values * 8 / 1e9:.1f} GB in memory); `run` writes at most {MAX_CSV_VALUES:,} "
+            "values: log less often (sim.log_every = a multiple of the steps per sample) or shorten sim.t_end",
+        )
+
+
+def stroke_warning(sc: Any, prepared: Any) -> str | None:
+    """One line if the reference leaves the plant's stroke (the piston will sit at an end stop), else None."""
+    lim = sc.plant_model.operating_limits(sc.plant)
+    x_ref = prepared.ref[:, 0]
+    outside = (x_ref > lim.x_max) | (x_ref < lim.x_min)
+    if not outside.any():
+        return None
+    k = int(np.argmax(outside))
+    hi, lo = float(x_ref.max()), float(x_ref.min())
+    extreme = hi if hi - lim.x_max >= lim.x_min - lo else lo
+    return (
+        f"reference: x_ref leaves the stroke ({_length(lim.x_min)}, {_length(lim.x_max)}) of the plant at "
+        f"t = {k * sc.controller.Ts:.6g} s and reaches {_length(extreme)}: the piston will stop at an end stop "
+        f"(a warning; --strict makes it exit status {codes.WARNINGS})"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
+    from ehservo.study.execution import sigterm_as_interrupt
+
+    with sigterm_as_interrupt():  # `kill` stops the run like Ctrl-C: exit 130, nothing written
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     from ehservo.analysis.diagnostics import WARNING, diagnose
     from ehservo.analysis.metrics import summary
-    from ehservo.outputs import check_output_dir
     from ehservo.scenario import load_scenario
     from ehservo.sim.engine import build_result, prepare, run_prepared
+    from ehservo.study.execution import output_directory
 
     # the scenario and its combination with the numerics are validated first (cheap: a bad
     # --set creates nothing), the output directory next, before any simulation (a bad
     # --out costs one line, not a run)
     sc = load_scenario(args.scenario, args.set)
     prepared = prepare(sc)
-    out = check_output_dir(args.out, key="--out")
-    print(sc.design_rule())
-    result = build_result(run_prepared(prepared), prepared, sc)
-    ctx = result.scenario.context()
-    diags = diagnose(result, ctx)
-    metrics = summary(result, ctx)
-    metrics["diagnostics"] = [d.to_dict() for d in diags]
-    result.save(out, metrics=metrics)
+    check_log_size(prepared)
+    warning = stroke_warning(sc, prepared)
+    with output_directory(args.out, key="--out") as out:
+        print(sc.design_rule())
+        if warning is not None:
+            print(f"ehservo: warning: {warning}", file=sys.stderr)
+        result = build_result(run_prepared(prepared), prepared, sc)
+        ctx = result.scenario.context()
+        diags = diagnose(result, ctx)
+        metrics = summary(result, ctx)
+        metrics["diagnostics"] = [d.to_dict() for d in diags]
+        result.save(out, metrics=metrics)
     print(f"{sc.name}: {result.message}; wrote {out / 'signals.csv'} and {out / 'run.json'}")
     for d in diags:
         print(f"{d.severity}: {d.message}")

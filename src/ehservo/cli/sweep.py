@@ -8,15 +8,26 @@ finished chunks are kept in ``OUT/chunks`` so an interrupted sweep resumes.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import sys
 import time
 from typing import Any
 
 from ehservo.cli import codes
 from ehservo.errors import ConfigError
-from ehservo.outputs import check_output_dir
 from ehservo.scenario import load_scenario
-from ehservo.study.execution import add_execution_arguments, check_chunk_size, check_workers
-from ehservo.study.runner import MAX_ROWS, RunOptions
+from ehservo.study.execution import (
+    StudyLock,
+    WorkerDied,
+    add_execution_arguments,
+    check_chunk_size,
+    check_workers,
+    dask_client,
+    output_directory,
+    parse_dask_address,
+    sigterm_as_interrupt,
+)
+from ehservo.study.runner import MAX_ROWS, RunOptions, check_base
 from ehservo.study.sweep import (
     GRID_FORM,
     MAX_AXES_PLOTTED,
@@ -56,29 +67,44 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    with sigterm_as_interrupt():  # a terminated sweep stops like an interrupted one: nothing half-written
+        try:
+            return _run(args)
+        except WorkerDied as exc:  # not bad input, but one line all the same
+            print(f"ehservo: error: {exc}", file=sys.stderr)
+            return codes.FAILED
+
+
+def _run(args: argparse.Namespace) -> int:
     check_workers(args.workers)
     check_chunk_size(args.chunk_size, MAX_ROWS)
+    if args.dask is not None:
+        parse_dask_address(args.dask)
     axes = [parse_grid(g, args.log) for g in args.grid]
     unknown_log = set(args.log) - {a.key for a in axes}
     if unknown_log:
         raise ConfigError("--log", f"{sorted(unknown_log)[0]} is not a --grid key")
     base = load_scenario(args.scenario, args.set)
     check_axes(base, axes)  # before anything is written
-    out = check_output_dir(args.out)
-    print(f"{NAME}: {base.design_rule()}")
-    t0 = time.perf_counter()
-    table = run_sweep(
-        base,
-        axes,
-        options=RunOptions(auto_step=args.auto_step, snap_ts=args.snap_ts),
-        workers=args.workers,
-        out_dir=out,
-        dask=args.dask,
-        chunk_size=args.chunk_size,
-        progress=not args.no_progress,
-    )
-    wall = time.perf_counter() - t0
-    record = write_results(out, table, axes, args.metric, wall_time=wall)
+    options = RunOptions(auto_step=args.auto_step, snap_ts=args.snap_ts)
+    check_base(base, options, [a.key for a in axes])  # an error every point would have: one line
+    # connect before the output directory is created: a wrong --dask address writes nothing
+    with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client, \
+            output_directory(args.out) as out, StudyLock(out):
+        print(f"{NAME}: {base.design_rule()}")
+        t0 = time.perf_counter()
+        table = run_sweep(
+            base,
+            axes,
+            options=options,
+            workers=args.workers,
+            out_dir=out,
+            dask=client,
+            chunk_size=args.chunk_size,
+            progress=not args.no_progress,
+        )
+        wall = time.perf_counter() - t0
+        record = write_results(out, table, axes, args.metric, wall_time=wall)
     counts = ", ".join(f"{k} {v}" for k, v in record["status_counts"].items() if v)
     plotted = " and sweep.png" if len(axes) <= MAX_AXES_PLOTTED else ""
     print(f"{NAME} {args.scenario}: {len(table)} points in {wall:.1f} s; {counts}; "

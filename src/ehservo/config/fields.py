@@ -18,6 +18,7 @@ import tomllib
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
+from ehservo.config.files import INT64_MAX, INT64_MIN, MAX_TOML_DEPTH
 from ehservo.errors import ConfigError
 
 T = TypeVar("T")
@@ -204,6 +205,7 @@ def closest(name: str, options: Any, cutoff: float = 0.5) -> str | None:
 def unknown_key_error(where: str, key: str, valid: Any) -> ConfigError:
     """The error for a key that does not exist, suggesting the closest valid one."""
     valid = sorted(valid)
+    key = _shown(str(key))
     full = f"{where}.{key}" if where else key
     hint = closest(key, valid)
     msg = "unknown key"
@@ -244,24 +246,65 @@ def to_mapping(obj: Any) -> dict[str, Any]:
     return {i.key: getattr(obj, i.name) for i in fields_of(obj)}
 
 
+#: Longest value of a ``key=value`` override: command-line values are short (a number, a
+#: word, a small inline array); the cap keeps :mod:`tomllib`'s recursion and its quadratic
+#: cost on dotted keys far from mattering. Longer values belong in the scenario file.
+MAX_OVERRIDE_CHARS = 4096
+
+
+def _check_override_value(key: str, value: Any) -> None:
+    """Refuse nesting deeper than the TOML files allow and integers outside 64 bits (iteratively)."""
+    stack: list[tuple[int, Any]] = [(0, value)]
+    while stack:
+        depth, v = stack.pop()
+        if isinstance(v, dict | list):
+            if depth >= MAX_TOML_DEPTH:
+                raise ConfigError(key, f"the value is nested too deeply: at most {MAX_TOML_DEPTH} levels of "
+                                  "arrays and tables are allowed")
+            stack.extend((depth + 1, x) for x in (v.values() if isinstance(v, dict) else v))
+        elif isinstance(v, int) and not isinstance(v, bool) and not INT64_MIN <= v <= INT64_MAX:
+            raise ConfigError(key, f"integer out of range: integers must lie in the signed 64-bit range "
+                              f"{INT64_MIN} … {INT64_MAX}")
+
+
 def parse_override(text: str) -> tuple[str, Any]:
     """Parse a ``key=value`` command-line override.
 
     The value is read as a TOML value (``1e-4``, ``true``, ``"text"``, ``[1, 2]``); a bare
     word that is not valid TOML is taken as a string, so ``controller.type=smc`` works.
+    Values are held to the limits of scenario files (:mod:`ehservo.config.files`): at most
+    :data:`MAX_OVERRIDE_CHARS` characters, the same nesting depth, 64-bit integers.
     """
+    if not isinstance(text, str):
+        raise ConfigError("--set", f"an override must be a 'key=value' text, got {text!r} ({type(text).__name__})")
     if "=" not in text:
-        raise ConfigError(text, "an override must look like key=value (e.g. controller.K=3000)")
+        raise ConfigError(_shown(text), "an override must look like key=value (e.g. controller.K=3000)")
     key, raw = text.split("=", 1)
     key = key.strip()
     raw = raw.strip()
     if not key or any(not part for part in key.split(".")):
-        raise ConfigError(text, "an override must look like key=value (e.g. controller.K=3000)")
+        raise ConfigError(_shown(text), "an override must look like key=value (e.g. controller.K=3000)")
+    where = _shown(key)
+    if len(raw) > MAX_OVERRIDE_CHARS:
+        raise ConfigError(where, f"the value has {len(raw):,} characters, more than the {MAX_OVERRIDE_CHARS:,} "
+                          "allowed on the command line; put it in the scenario file")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+    except RecursionError:
+        raise ConfigError(where, "the value is nested too deeply for a TOML value") from None
+    except ValueError:  # e.g. an integer of more digits than int() converts
+        raise ConfigError(where, "the value is not a usable TOML value (an integer with too many digits?)") from None
+    _check_override_value(where, value)
     return key, value
+
+
+def _shown(text: str) -> str:
+    """A key for a message: one printable line of at most 100 characters (keys are user input)."""
+    if not text.isprintable():
+        text = repr(text)
+    return text if len(text) <= 100 else text[:60] + "…" + text[-20:]
 
 
 def set_dotted(table: dict[str, Any], key: str, value: Any) -> None:

@@ -35,14 +35,16 @@ account u_max = 10 V", paper §6).
 
 from __future__ import annotations
 
+import array
 import csv
 import dataclasses
 import difflib
+import io
 import math
 import os
+import re
 from collections.abc import Mapping
 from collections.abc import Sequence as SequenceABC
-from pathlib import Path
 from typing import Any, ClassVar, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
@@ -647,13 +649,21 @@ def load_csv_path(obj: Any, columns: SequenceABC[str], min_rows: int) -> dict[st
     return read_csv_columns(obj.path, columns, where, min_rows=min_rows)
 
 
+#: A header cell shown in messages: a short column name. Anything else (``root:x:0:0:...``
+#: of a wrong file) is file content and is never echoed.
+_COLUMN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_ .()\[\]/-]{0,31}")
+
+
 def read_csv_columns(
     path: str | os.PathLike[str], columns: SequenceABC[str], where: str, min_rows: int = 2
 ) -> dict[str, FloatArray]:
-    """Read named numeric columns from a CSV file with a header line, strictly.
+    """Read named numeric columns from a CSV file with a header line, strictly and safely.
 
     Extra columns are ignored. The first requested column is a time that must be strictly
-    increasing.
+    increasing. The file is read with :func:`ehservo.config.files.read_csv_text`: a regular
+    file (never a FIFO or a device), at most :data:`~ehservo.config.files.MAX_CSV_BYTES`,
+    UTF-8; it is parsed row by row into float arrays. Messages name the file, the line and
+    the column, never the file's contents (only header cells that look like column names).
 
     Parameters
     ----------
@@ -674,66 +684,87 @@ def read_csv_columns(
     Raises
     ------
     ConfigError
-        Missing/unreadable file, no header, missing column, non-numeric or non-finite
-        value, too few rows, time not strictly increasing.
+        Missing/unreadable file, not a regular file, too large, not UTF-8, no header,
+        missing column, non-numeric or non-finite value, too few rows, time not strictly
+        increasing.
     """
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(where, f"file not found: {str(p)!r}")
+    from ehservo.config.files import read_csv_text, show_path
+
+    shown = show_path(path)
     try:
-        with p.open(newline="", encoding="utf-8") as fh:
-            rows = [r for r in csv.reader(fh, skipinitialspace=True) if any(c.strip() for c in r)]
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise ConfigError(where, f"cannot read {str(p)!r}: {exc}") from exc
-    if not rows:
-        raise ConfigError(where, f"{str(p)!r} is empty; expected a header line naming {', '.join(columns)}")
-    header = [c.strip() for c in rows[0]]
-    cols: dict[str, FloatArray] = {}
-    for name in columns:
-        if name not in header:
-            if all(_is_number(c) for c in header):
-                raise ConfigError(
-                    where,
-                    f"{str(p)!r} has no header line: the first line must name the columns "
-                    f"({', '.join(columns)})",
-                )
-            hint = difflib.get_close_matches(name, header, n=1, cutoff=0.5)
-            raise ConfigError(
-                where,
-                f"{str(p)!r} has no column {name!r} (columns: {', '.join(header)})"
-                + (f"; did you mean {hint[0]!r}?" if hint else ""),
-            )
-    index = {name: header.index(name) for name in columns}
-    data = rows[1:]
-    if len(data) < min_rows:
-        raise ConfigError(where, f"{str(p)!r} has {len(data)} data rows; at least {min_rows} are needed")
-    for name, j in index.items():
-        values = np.empty(len(data))
-        for i, row in enumerate(data):
-            line = i + 2  # 1-based, after the header
-            if j >= len(row):
-                raise ConfigError(where, f"{str(p)!r} line {line}: missing value for column {name!r}")
-            try:
-                values[i] = float(row[j])
-            except ValueError:
-                raise ConfigError(
-                    where, f"{str(p)!r} line {line}: column {name!r} is not a number: {row[j]!r}"
-                ) from None
-            if not math.isfinite(values[i]):
-                raise ConfigError(
-                    where, f"{str(p)!r} line {line}: column {name!r} must be finite, got {row[j]!r}"
-                )
-        cols[name] = values
+        os.stat(path)
+    except FileNotFoundError:
+        raise ConfigError(where, f"file not found: {shown}") from None
+    except (OSError, ValueError):
+        pass  # read_csv_text says what is wrong
+    text = read_csv_text(path, where)
+    reader = csv.reader(io.StringIO(text, newline=""), skipinitialspace=True)
+    header: list[str] | None = None
+    index: dict[str, int] = {}
+    values: dict[str, array.array[float]] = {name: array.array("d") for name in columns}
+    lines = array.array("q")
+    try:
+        for row in reader:
+            if not any(c.strip() for c in row):
+                continue
+            if header is None:
+                header = [c.strip() for c in row]
+                index = _column_index(header, columns, where, shown)
+                continue
+            line = reader.line_num
+            lines.append(line)
+            for name, j in index.items():
+                if j >= len(row):
+                    raise ConfigError(where, f"{shown} line {line}: missing value for column {name!r}")
+                try:
+                    v = float(row[j])
+                except ValueError:
+                    raise ConfigError(where, f"{shown} line {line}: column {name!r} is not a number") from None
+                if not math.isfinite(v):
+                    raise ConfigError(where, f"{shown} line {line}: column {name!r} must be finite, got {v!r}")
+                values[name].append(v)
+    except csv.Error as exc:
+        raise ConfigError(where, f"{shown} line {reader.line_num}: not readable as CSV ({exc})") from None
+    if header is None:
+        raise ConfigError(where, f"{shown} is empty; expected a header line naming {', '.join(columns)}")
+    if len(lines) < min_rows:
+        raise ConfigError(where, f"{shown} has {len(lines)} data rows; at least {min_rows} are needed")
+    cols = {name: np.frombuffer(values[name], dtype=float).copy() for name in columns}
     t = cols[columns[0]]
     bad = np.flatnonzero(np.diff(t) <= 0.0)
     if bad.size:
-        line = int(bad[0]) + 3  # the second row of the offending pair, 1-based after header
+        i = int(bad[0])
         raise ConfigError(
             where,
-            f"{str(p)!r} line {line}: column {columns[0]!r} must be strictly increasing "
-            f"({float(t[bad[0]]):g} then {float(t[bad[0] + 1]):g})",
+            f"{shown} line {lines[i + 1]}: column {columns[0]!r} must be strictly increasing "
+            f"({float(t[i]):g} then {float(t[i + 1]):g})",
         )
     return cols
+
+
+def _column_index(header: list[str], columns: SequenceABC[str], where: str, shown: str) -> dict[str, int]:
+    """Position of each wanted column in the header (errors never echo cells that are not column names)."""
+    names = [c for c in header if _COLUMN_NAME.fullmatch(c)]
+    for name in columns:
+        if name in header:
+            continue
+        if all(_is_number(c) for c in header):
+            raise ConfigError(
+                where, f"{shown} has no header line: the first line must name the columns ({', '.join(columns)})"
+            )
+        if len(names) < len(header):
+            raise ConfigError(
+                where,
+                f"{shown} has no column {name!r}: its first line is not a header of column names "
+                f"(it must name the columns {', '.join(columns)}; is it a CSV file?)",
+            )
+        hint = difflib.get_close_matches(name, names, n=1, cutoff=0.5)
+        raise ConfigError(
+            where,
+            f"{shown} has no column {name!r} (columns: {', '.join(names)})"
+            + (f"; did you mean {hint[0]!r}?" if hint else ""),
+        )
+    return {name: header.index(name) for name in columns}
 
 
 def _is_number(text: str) -> bool:

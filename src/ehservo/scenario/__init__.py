@@ -32,6 +32,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
+import os
 from collections.abc import Iterable, Mapping
 from importlib import resources
 from pathlib import Path
@@ -40,13 +41,13 @@ from typing import Any
 from ehservo.analysis.context import RunContext
 from ehservo.config.fields import closest, from_mapping, parse_override, set_dotted, to_mapping, unknown_key_error
 from ehservo.control.composite import ControllerSpec
-from ehservo.inputs.disturbance import disturbance_from_config
 from ehservo.errors import ConfigError
+from ehservo.inputs.disturbance import disturbance_from_config
+from ehservo.inputs.reference import reference_from_config
 from ehservo.plant.base import ParameterSet, PlantModel, plant_model
 from ehservo.plant.design import DesignModel
 from ehservo.sim.engine import SimConfig
 from ehservo.sim.result import Result
-from ehservo.inputs.reference import reference_from_config
 
 TABLES = ("scenario", "sim", "plant", "design", "controller", "reference", "disturbance")
 SCENARIO_KEYS = ("name", "description")
@@ -100,13 +101,16 @@ class Scenario:
         Equal to building the modified table from scratch (tested); only the touched
         parts are rebuilt, which is what makes it cheap enough for 10 000-run batches.
         """
+        if not isinstance(overrides, Mapping):
+            raise ConfigError("overrides", f"must be a mapping of dotted key -> value, got {type(overrides).__name__}")
         if not overrides:
             return self
         table = copy.deepcopy(dict(self.table))
         touched: set[str] = set()
         for key, value in overrides.items():
-            if not isinstance(key, str) or not key or any(not p for p in key.split(".")):
-                raise ConfigError(str(key), "a key must look like table.name, e.g. plant.k_v")
+            if not isinstance(key, str) or not key or any(not p for p in key.split(".")) or not key.isprintable():
+                shown = key if isinstance(key, str) and key.isprintable() else repr(key)
+                raise ConfigError(shown, "a key must look like table.name, e.g. plant.k_v")
             top = key.split(".")[0]
             if top not in TABLES:
                 raise unknown_key_error("", top, TABLES)
@@ -120,6 +124,8 @@ class Scenario:
 
     def with_sets(self, sets: Iterable[str]) -> Scenario:
         """A variant from ``key=value`` texts (``--set``)."""
+        if isinstance(sets, str | bytes) or not isinstance(sets, Iterable):
+            raise ConfigError("--set", f"must be a list of 'key=value' texts, got {sets!r}")
         return self.with_overrides(dict(parse_override(s) for s in sets))
 
     # -- description ------------------------------------------------------------------
@@ -222,7 +228,10 @@ def _params_from(
 def _build(table: dict[str, Any], source: str, prev: Scenario | None, touched: set[str]) -> Scenario:
     base_dir = _base_dir(source)
     meta = table.get("scenario", {})
-    sim = prev.sim if prev is not None and "sim" not in touched else from_mapping(SimConfig, table.get("sim", {}), "sim")
+    if prev is not None and "sim" not in touched:
+        sim = prev.sim
+    else:
+        sim = from_mapping(SimConfig, table.get("sim", {}), "sim")
     if prev is not None and not touched & {"plant", "design"}:
         plant_model_, plant, design_model_, design, follows = (
             prev.plant_model, prev.plant, prev.design_model, prev.design, prev.design_follows_plant)
@@ -304,11 +313,20 @@ def read_scenario_table(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
     """The raw TOML table of a built-in scenario name or a scenario file, and its origin."""
     from ehservo.config.files import load_toml
 
-    text_name = str(name_or_path)
+    if not isinstance(name_or_path, str | os.PathLike):
+        raise ConfigError(
+            "scenario", f"must be a built-in scenario name or a file path, got {name_or_path!r} "
+            f"({type(name_or_path).__name__}); built-in: {', '.join(builtin_names())}"
+        )
+    text_name = os.fsdecode(os.fspath(name_or_path))
     if text_name in builtin_names():
         return _read_builtin(text_name), f"builtin:{text_name}"
-    path = Path(name_or_path)
-    if text_name and (path.suffix == ".toml" or path.exists()):
+    path = Path(text_name)
+    try:
+        exists = path.exists()
+    except (OSError, ValueError):  # e.g. a NUL character or a name too long: load_toml says which
+        exists = True
+    if text_name and (path.suffix == ".toml" or exists):
         return load_toml(path, "scenario"), str(path)
     hint = closest(text_name, builtin_names(), cutoff=0.4)
     raise ConfigError(

@@ -11,9 +11,19 @@ study resumes where it stopped.
   this process has a single thread (workers inherit the warm kernels) and spawns
   otherwise (forking a multi-threaded process can deadlock). Pool workers ignore SIGINT:
   on Ctrl-C the parent cancels what has not started, terminates the workers at once
-  (it never waits for running chunks) and re-raises.
+  (it never waits for running chunks) and re-raises. Each worker watches its parent (a
+  thread polling ``os.getppid()``) and exits when the parent is gone, so a SIGKILLed
+  study leaves no workers running; a worker that dies is reported as
+  :class:`WorkerDied` (its signal and chunk), not as ``BrokenProcessPool``.
 - :class:`DaskExecutor` maps chunks on a ``distributed`` cluster; a worker lost
-  mid-chunk has its chunk rescheduled elsewhere.
+  mid-chunk has its chunk rescheduled elsewhere. :func:`dask_client` connects first
+  (an endpoint that is not a Dask scheduler fails within :data:`CONNECT_TIMEOUT_S`,
+  before anything is written) or starts a ``LocalCluster`` for ``local[:N]``.
+
+:class:`StudyLock` keeps two studies from writing into one output directory at once
+(``fcntl.flock`` on ``OUT/.ehservo.lock``, which names the holder's pid); the lock goes
+with its process, however it ends. Stored chunks carry a SHA-256 of their contents, so
+a hand-edited value is recomputed, never reused.
 
 numba compiles a kernel once per process and caches it on disk: :func:`warm_up` runs a
 very short version of the base scenario first, so the cache exists before workers start
@@ -24,21 +34,25 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import concurrent.futures.process
 import contextlib
 import dataclasses
+import hashlib
 import json
 import math
 import multiprocessing
 import os
 import signal
+import socket
+import struct
 import sys
 import threading
 import time
 from collections.abc import Callable, Generator, Iterator, Sequence
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any, Protocol
+from typing import IO, TYPE_CHECKING, Any, ClassVar, Protocol
 
-from ehservo.errors import ConfigError
+from ehservo.errors import ConfigError, SimulationError
 from ehservo.outputs import remove_stale, write_files_atomically
 from ehservo.study.table import BatchTable
 
@@ -47,6 +61,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CHUNK_MAGIC",
+    "CONNECT_TIMEOUT_S",
     "MAX_WORKERS_PER_CPU",
     "ChunkFn",
     "ChunkOutput",
@@ -56,11 +71,18 @@ __all__ = [
     "Executor",
     "LocalExecutor",
     "Progress",
+    "StudyLock",
+    "WorkerDied",
     "add_execution_arguments",
     "check_chunk_size",
     "check_workers",
+    "dask_client",
     "default_chunk_size",
     "max_workers",
+    "output_directory",
+    "parse_dask_address",
+    "probe_scheduler",
+    "sigterm_as_interrupt",
     "single_threaded_blas",
     "warm_up",
 ]
@@ -76,9 +98,21 @@ WARM_SAMPLES = 4
 #: progress bar: redraw at most this often [s] on a terminal, print a line this often otherwise
 PROGRESS_TTY_INTERVAL = 0.2
 PROGRESS_LOG_INTERVAL = 10.0
-CHUNK_MAGIC = "# ehservo-chunk v2"
-#: a wrong --dask address fails after this, not after Dask's default 30 s
-CONNECT_TIMEOUT = "10s"
+#: v3: the header carries a SHA-256 of the chunk's contents (v2 chunks are recomputed)
+CHUNK_MAGIC = "# ehservo-chunk v3"
+#: a wrong --dask address fails after this [s], not after Dask's default 30 s (or never)
+CONNECT_TIMEOUT_S = 10.0
+CONNECT_TIMEOUT = f"{CONNECT_TIMEOUT_S:g}s"
+#: a Dask scheduler greets with a handshake of ~60 bytes; a first message announcing more
+#: than this is not from a scheduler (read blindly, a random length is an EiB allocation)
+MAX_HANDSHAKE_BYTES = 64 * 1024
+MAX_HANDSHAKE_FRAMES = 16
+#: a pool worker checks this often [s] whether its parent is still there
+PARENT_POLL_S = 0.2
+#: exit status of a worker whose parent is gone
+ORPHAN_EXIT = 70
+#: the lock file of a study's output directory
+LOCK_NAME = ".ehservo.lock"
 #: more local workers than this many per CPU only thrash (each run is CPU-bound); more
 #: is almost certainly a typo (``--workers 400``) and would exhaust memory and file handles
 MAX_WORKERS_PER_CPU = 4
@@ -145,14 +179,98 @@ def warm_up(scenario: Scenario) -> None:
         scenario.with_overrides({"sim.t_end": WARM_SAMPLES * scenario.controller.Ts}).run()
 
 
-def _worker_init(warm: Callable[[], None] | None) -> None:
-    """Pool worker start-up: leave Ctrl-C to the parent, and (spawned) load the kernels once."""
+# Which chunk each pool worker runs: slot i holds (pid, chunk or -1), shared with the
+# parent, so that a worker that dies can be named with its chunk.
+_SLOTS: Any = None
+_SLOT = -1
+
+
+def _watch_parent(parent: int) -> None:
+    """Exit this worker at once when its parent is gone (SIGKILLed: nobody would stop us)."""
+    while True:
+        if os.getppid() != parent:
+            os._exit(ORPHAN_EXIT)
+        time.sleep(PARENT_POLL_S)
+
+
+def _worker_init(warm: Callable[[], None] | None, parent: int = 0, slots: Any = None, counter: Any = None) -> None:
+    """Pool worker start-up: leave Ctrl-C to the parent, die with it, and (spawned) load the kernels once."""
+    global _SLOTS, _SLOT
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # a forked worker inherits the parent's SIGTERM handler (an interrupt); the parent
+    # terminates its workers with SIGTERM and they must die at once, mid-kernel too
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if parent:
+        if os.getppid() != parent:
+            os._exit(ORPHAN_EXIT)
+        threading.Thread(target=_watch_parent, args=(parent,), name="ehservo-parent-watch", daemon=True).start()
+    if slots is not None and counter is not None:
+        with counter.get_lock():
+            _SLOT = counter.value
+            counter.value += 1
+        _SLOTS = slots
+        if 2 * _SLOT + 1 < len(slots):
+            slots[2 * _SLOT] = os.getpid()
+            slots[2 * _SLOT + 1] = -1
+        else:
+            _SLOTS = None
     if warm is not None:
         warm()
 
 
+def _run_tracked(fn: ChunkFn, task: ChunkTask) -> ChunkOutput:
+    """``fn(task)`` in a pool worker, with the chunk recorded in the worker's slot while it runs."""
+    if _SLOTS is not None:
+        _SLOTS[2 * _SLOT + 1] = task.chunk
+    try:
+        return fn(task)
+    finally:
+        if _SLOTS is not None:
+            _SLOTS[2 * _SLOT + 1] = -1
+
+
+class WorkerDied(SimulationError):
+    """A worker process died while running a chunk (killed, out of memory, a crash in compiled code).
+
+    Attributes
+    ----------
+    signal:
+        The signal that killed it, or None.
+    exitcode:
+        Its exit status (negative: killed by a signal), or None if unknown.
+    chunk:
+        The chunk it was running, or None if unknown.
+    """
+
+    def __init__(self, exitcode: int | None, chunk: int | None, store: Path | None = None,
+                 what: str = "a worker process") -> None:
+        self.exitcode = exitcode
+        self.signal = -exitcode if exitcode is not None and exitcode < 0 else None
+        self.chunk = chunk
+        self.store = store
+        how = ""
+        if self.signal is not None:
+            try:
+                how = f" (signal {self.signal}, {signal.Signals(self.signal).name})"
+            except ValueError:
+                how = f" (signal {self.signal})"
+        elif exitcode is not None:
+            how = f" (exit status {exitcode})"
+        where = f"chunk {chunk}" if chunk is not None else "a chunk"
+        resume = (f"; finished chunks are kept in {store}: run the same command again to resume" if store is not None
+                  else "; run it again")
+        super().__init__(f"{what} died{how} while running {where}{resume}")
+
+    def with_store(self, store: Path | None) -> WorkerDied:
+        return WorkerDied(self.exitcode, self.chunk, store)
+
+
 # ----------------------------------------------------------------------------- store
+def _content_hash(kinds_line: str, body: str) -> str:
+    """SHA-256 of a chunk's column kinds and rows (the part of the file after its first line)."""
+    return hashlib.sha256(f"{kinds_line}\n{body}".encode()).hexdigest()
+
+
 class ChunkStore:
     """Finished chunks on disk (``DIR/chunk_00012.csv``), each tagged with its task hash."""
 
@@ -176,10 +294,15 @@ class ChunkStore:
                 head = fh.readline().rstrip("\n")
                 kinds_line = fh.readline().rstrip("\n")
                 rest = fh.readlines()
-        except (FileNotFoundError, NotADirectoryError, UnicodeDecodeError):
+        except (OSError, UnicodeDecodeError):
             return None
-        if head != f"{CHUNK_MAGIC} {task.digest}" or not kinds_line.startswith("# kinds "):
+        parts = head.split(" ")
+        if len(parts) != 5 or " ".join(parts[:3]) != CHUNK_MAGIC or parts[3] != task.digest:
             return None
+        if not kinds_line.startswith("# kinds "):
+            return None
+        if parts[4] != "sha256=" + _content_hash(kinds_line, "".join(rest)):
+            return None  # edited (or damaged) after it was written: recompute it
         try:
             kinds = json.loads(kinds_line[len("# kinds ") :])
             table = BatchTable.from_lines(rest, kinds, None)
@@ -195,8 +318,10 @@ class ChunkStore:
         """Store a *complete* chunk atomically (a partial one is refused: it would be resumed as done)."""
         if len(table) != len(task.indices) or "index" not in table or table["index"].tolist() != list(task.indices):
             raise ValueError(f"chunk {task.chunk} is incomplete; refusing to store it")
-        header = f"{CHUNK_MAGIC} {task.digest}\n# kinds {json.dumps(table.kinds())}\n"
-        write_files_atomically(self.directory, {self.name(task.chunk): header + table.csv_text()})
+        kinds_line = f"# kinds {json.dumps(table.kinds())}"
+        body = table.csv_text()
+        header = f"{CHUNK_MAGIC} {task.digest} sha256={_content_hash(kinds_line, body)}\n{kinds_line}\n"
+        write_files_atomically(self.directory, {self.name(task.chunk): header + body})
 
     def write_manifest(self, text: str) -> None:
         write_files_atomically(self.directory, {"manifest.json": text})
@@ -299,63 +424,367 @@ class LocalExecutor:
             method = "fork" if single and "fork" in multiprocessing.get_all_start_methods() else "spawn"
         ctx = multiprocessing.get_context(method)
         warm = None if method == "fork" else self.warm
+        n_workers = min(self.workers, len(tasks))
+        slots = ctx.Array("q", [-1] * (2 * n_workers), lock=False)  # (pid, chunk) per worker
+        counter = ctx.Value("i", 0)
         pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=min(self.workers, len(tasks)), mp_context=ctx, initializer=_worker_init, initargs=(warm,)
+            max_workers=n_workers, mp_context=ctx, initializer=_worker_init,
+            initargs=(warm, os.getpid(), slots, counter),
         )
         futures: list[concurrent.futures.Future[ChunkOutput]] = []
+        processes: dict[int, Any] = {}
         try:
-            futures = [pool.submit(fn, t) for t in tasks]
+            futures = [pool.submit(_run_tracked, fn, t) for t in tasks]
+            processes = dict(getattr(pool, "_processes", None) or {})
             for fut in concurrent.futures.as_completed(futures):
-                yield fut.result()
+                try:
+                    result = fut.result()
+                except concurrent.futures.process.BrokenProcessPool:
+                    raise _dead_worker(processes, slots) from None
+                yield result
         except BaseException:  # Ctrl-C, a closed generator, a failed chunk: stop now, do not wait
             _abort_pool(pool, futures)
             raise
         pool.shutdown(wait=True)
 
 
+def _dead_worker(processes: dict[int, Any], slots: Any) -> WorkerDied:
+    """The :class:`WorkerDied` of a broken pool: which worker died, how, and in which chunk.
+
+    The pool's manager thread reaps the dead worker and then terminates (SIGTERM) the
+    others, concurrently with this: exit codes are polled until all are known (at most
+    a second), and one that is not the manager's SIGTERM is the cause.
+    """
+    running = {int(slots[2 * i]): int(slots[2 * i + 1]) for i in range(len(slots) // 2)}
+    deadline = time.monotonic() + 1.0
+    codes: dict[int, int] = {}
+    while True:
+        for pid, proc in processes.items():
+            with contextlib.suppress(Exception):
+                if pid not in codes and not proc.is_alive() and proc.exitcode is not None:
+                    codes[pid] = proc.exitcode
+        if len(codes) == len(processes) or time.monotonic() > deadline:
+            break
+        time.sleep(0.01)
+    dead = [(pid, code) for pid, code in codes.items() if code != 0]
+    if not dead:
+        return WorkerDied(None, None)
+    pid, code = min(dead, key=lambda d: d[1] == -signal.SIGTERM)  # the cause, not the manager's clean-up
+    chunk = running.get(pid, -1)
+    return WorkerDied(code, chunk if chunk >= 0 else None)
+
+
 @dataclasses.dataclass
 class DaskExecutor:
     """Chunks on a Dask ``distributed`` cluster: ``client.map`` over chunks, results as they complete.
 
-    ``address`` is a scheduler address (``tcp://host:port``) or an existing ``Client``.
+    ``address`` is a scheduler address (``tcp://host:port``, ``local[:N]``) or an existing
+    ``Client`` (see :func:`dask_client`, which connects before anything is written).
     The scheduler reschedules the chunk of a worker that dies; a chunk is only lost if
-    it kills workers repeatedly (Dask's ``allowed-failures``, default 3).
+    it kills workers repeatedly (Dask's ``allowed-failures``, default 3): then
+    :class:`WorkerDied`.
     """
 
     address: Any
 
     def map_chunks(self, fn: ChunkFn, tasks: Sequence[ChunkTask]) -> Generator[ChunkOutput, None, None]:
-        try:
-            from distributed import Client, as_completed
-        except ImportError:
-            raise ConfigError("--dask", "needs the distributed package: pip install 'ehservo[dask]'") from None
-        own = not isinstance(self.address, Client)
-        if own:
+        with dask_client(self.address) as client:
+            yield from _dask_map(client, fn, tasks)
+
+
+def _dask_map(client: Any, fn: ChunkFn, tasks: Sequence[ChunkTask]) -> Generator[ChunkOutput, None, None]:
+    from distributed import as_completed
+
+    futures: list[Any] = []
+    if not tasks:
+        return
+    try:
+        # keys from the task hash: unique per chunk content, so retries and repeated
+        # submissions of identical work are recognised by the scheduler
+        keys = [f"ehservo-chunk-{t.chunk:05d}-{t.digest[:16]}" for t in tasks]
+        chunk_of = dict(zip(keys, (t.chunk for t in tasks)))
+        futures = client.map(fn, list(tasks), key=keys, pure=False)
+        for fut in as_completed(futures):
             try:
-                client = Client(self.address, timeout=CONNECT_TIMEOUT)
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise ConfigError("--dask", f"cannot connect to the scheduler at {self.address!r}: {exc}") from None
-        else:
-            client = self.address
-        futures: list[Any] = []
-        try:
-            if not tasks:
-                return
-            # keys from the task hash: unique per chunk content, so retries and repeated
-            # submissions of identical work are recognised by the scheduler
-            keys = [f"ehservo-chunk-{t.chunk:05d}-{t.digest[:16]}" for t in tasks]
-            futures = client.map(fn, list(tasks), key=keys, pure=False)
-            for fut in as_completed(futures):
                 result = fut.result()
-                fut.release()
-                yield result
-        except BaseException:
-            with contextlib.suppress(Exception):
-                client.cancel(futures)
-            raise
+            except Exception as exc:
+                raise _dask_failure(exc, chunk_of.get(str(fut.key)), client) from None
+            fut.release()
+            yield result
+    except BaseException:
+        with contextlib.suppress(Exception):
+            client.cancel(futures)
+        raise
+
+
+def _dask_failure(exc: Exception, chunk: int | None, client: Any) -> Exception:
+    """What a chunk that failed on Dask means for the user (one line), or ``exc`` itself if it is a bug."""
+    name = type(exc).__name__
+    if name == "KilledWorker":
+        return WorkerDied(None, chunk, what="a Dask worker (repeatedly)")
+    if name in ("CommClosedError", "CancelledError", "FutureCancelledError") or isinstance(exc, OSError | TimeoutError):
+        address = getattr(getattr(client, "scheduler", None), "address", "?")
+        where = f"chunk {chunk}" if chunk is not None else "a chunk"
+        return SimulationError(f"lost the Dask scheduler at {address} while running {where} ({name})")
+    return exc
+
+
+# ----------------------------------------------------------------------------- Dask connection
+def parse_dask_address(text: str) -> tuple[str, int | None]:
+    """``("local", N)`` for ``local`` / ``local:N``, else ``(address, None)`` (checked for form)."""
+    if not isinstance(text, str) or not text.strip():
+        raise ConfigError("--dask", f"must be a scheduler address (tcp://host:port) or local[:N], got {text!r}")
+    text = text.strip()
+    if text == "local" or text.startswith("local:"):
+        if text == "local":
+            return "local", None
+        raw = text[len("local:"):]
+        try:
+            n = int(raw)
+        except ValueError:
+            raise ConfigError("--dask", f"local:N needs a worker count N, got {raw!r}") from None
+        if not 1 <= n <= max_workers():
+            raise ConfigError("--dask", f"local:N needs 1 <= N <= {max_workers()} ({MAX_WORKERS_PER_CPU} per CPU), "
+                              f"got {n}")
+        return "local", n
+    return text, None
+
+
+def _host_port(address: str) -> tuple[str, int] | None:
+    """(host, port) of a TCP scheduler address, or None for other protocols (tls://, inproc://, ...)."""
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "tcp", address
+    if scheme != "tcp":
+        return None
+    host, _, port = rest.rpartition(":")
+    host = host.strip("[]")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ConfigError("--dask", f"a TCP scheduler address looks like tcp://host:port, got {address!r}")
+    return host, int(port)
+
+
+def _recv_exactly(sock: socket.socket, n: int, deadline: float) -> bytes:
+    buf = bytearray()
+    while len(buf) < n:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise TimeoutError
+        sock.settimeout(remaining)
+        chunk = sock.recv(min(n - len(buf), 65536))
+        if not chunk:
+            raise ConnectionResetError("the connection was closed")
+        buf += chunk
+    return bytes(buf)
+
+
+def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+    """Check that a TCP endpoint greets like a Dask scheduler, within ``timeout`` seconds.
+
+    A scheduler sends its handshake as soon as a connection is accepted: an 8-byte
+    length, then that many bytes of frames (a frame count and the frames' lengths first).
+    Reading it here, with a deadline and a size limit, turns an endpoint that accepts and
+    says nothing (Dask would wait forever) and one that sends anything else (Dask would
+    allocate whatever length its first 8 bytes say) into one line. Other protocols
+    (``tls://``, ...) are left to Dask.
+
+    Raises
+    ------
+    ConfigError
+        Keyed ``--dask``: cannot connect, no handshake in time, or not a Dask handshake.
+    """
+    hp = _host_port(address)
+    if hp is None:
+        return
+    deadline = time.monotonic() + timeout
+    try:
+        sock = socket.create_connection(hp, timeout=timeout)
+    except OSError as exc:
+        raise ConfigError("--dask", f"cannot connect to the scheduler at {address}: {exc.strerror or exc}") from None
+    try:
+        try:
+            (total,) = struct.unpack("<Q", _recv_exactly(sock, 8, deadline))
+            if not 16 <= total <= MAX_HANDSHAKE_BYTES:
+                raise ValueError(f"its first message announces {total:,} bytes")
+            body = _recv_exactly(sock, total, deadline)
+            (n_frames,) = struct.unpack_from("<Q", body)
+            if not 1 <= n_frames <= MAX_HANDSHAKE_FRAMES or 8 * (n_frames + 1) > total:
+                raise ValueError(f"its first message has {n_frames:,} frames")
+            lengths = struct.unpack_from(f"<{n_frames}Q", body, 8)
+            if sum(lengths) != total - 8 * (n_frames + 1):
+                raise ValueError("its first message is not a framed Dask message")
+        except TimeoutError:
+            raise ConfigError(
+                "--dask", f"{address} accepted the connection but sent no Dask handshake within {timeout:g} s: "
+                "is it a Dask scheduler (not a worker, dashboard or other service)?"
+            ) from None
+        except ValueError as exc:
+            raise ConfigError("--dask", f"{address} is not a Dask scheduler: {exc}") from None
+        except OSError as exc:
+            raise ConfigError("--dask", f"{address} is not a Dask scheduler: {exc.strerror or exc} during the "
+                              "handshake") from None
+    finally:
+        sock.close()
+
+
+@contextlib.contextmanager
+def dask_client(address: Any) -> Iterator[Any]:
+    """A connected ``distributed.Client`` for ``address``, closed afterwards (a Client given is used as is).
+
+    ``local`` or ``local:N`` starts a ``LocalCluster`` of N worker processes (default: the
+    CPU count), one thread each, on the loopback interface, and closes it afterwards.
+    Anything else is a scheduler address: :func:`probe_scheduler` checks it first, then
+    the client connects with a :data:`CONNECT_TIMEOUT_S` timeout. Every failure to get a
+    working client is a :class:`ConfigError` keyed ``--dask``.
+    """
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ConfigError("--dask", "needs the distributed package: pip install 'ehservo[dask]'") from None
+    if isinstance(address, Client):
+        yield address
+        return
+    target, n_local = parse_dask_address(address)
+    cluster = None
+    try:
+        if target == "local":
+            n = n_local or cpu_count()
+            try:
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       dashboard_address=None)
+                client = Client(cluster, timeout=CONNECT_TIMEOUT)
+            except (OSError, RuntimeError, TimeoutError, ValueError) as exc:
+                raise ConfigError("--dask", f"cannot start a local Dask cluster of {n} workers: {exc}") from None
+        else:
+            probe_scheduler(target)
+            try:
+                client = Client(target, timeout=CONNECT_TIMEOUT)
+            except Exception as exc:  # anything Dask raises here is a failure to connect
+                raise ConfigError("--dask", f"cannot connect to the scheduler at {target}: "
+                                  f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from None
+        try:
+            yield client
         finally:
-            if own:
+            with contextlib.suppress(Exception):
                 client.close()
+    finally:
+        if cluster is not None:
+            with contextlib.suppress(Exception):
+                cluster.close()
+
+
+# ----------------------------------------------------------------------------- locking
+class StudyLock:
+    """An exclusive lock on a study's output directory (``OUT/.ehservo.lock``), held while writing.
+
+    ``fcntl.flock`` on the lock file: the kernel releases it when the holder exits, however
+    (a SIGKILL included), so a lock is never stale; the file holds the holder's pid for the
+    message. Re-entrant within a process (the CLI locks OUT around the study and its
+    outputs, :func:`~ehservo.study.runner.run_batch` locks it again). Where ``fcntl`` is
+    missing (Windows) no lock is taken.
+    """
+
+    _held: ClassVar[dict[str, tuple[int, int]]] = {}  # realpath -> (fd, depth)
+    _guard: ClassVar[threading.Lock] = threading.Lock()
+
+    def __init__(self, directory: str | Path, key: str = "--out") -> None:
+        self.directory = Path(directory)
+        self.key = key
+        self._real = ""
+
+    def __enter__(self) -> StudyLock:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - Windows
+            return self
+        self._real = os.path.realpath(self.directory)
+        with self._guard:
+            held = self._held.get(self._real)
+            if held is not None:
+                self._held[self._real] = (held[0], held[1] + 1)
+                return self
+            path = self.directory / LOCK_NAME
+            try:
+                fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+            except OSError as exc:
+                raise ConfigError(self.key, f"cannot create the lock file {path}: {exc.strerror}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = os.read(fd, 64).decode("ascii", "replace").strip() or "?"
+                os.close(fd)
+                raise ConfigError(
+                    self.key, f"{self.directory} is in use by another ehservo study (pid {holder}); wait for it to "
+                    "finish or give another --out"
+                ) from None
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+            self._held[self._real] = (fd, 1)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if not self._real:
+            return
+        with self._guard:
+            fd, depth = self._held[self._real]
+            if depth > 1:
+                self._held[self._real] = (fd, depth - 1)
+                return
+            del self._held[self._real]
+            os.close(fd)  # releases the flock; the file stays (unlinking it would race a waiting process)
+
+
+# ----------------------------------------------------------------------------- output directory
+@contextlib.contextmanager
+def output_directory(path: str | os.PathLike[str], key: str = "--out") -> Iterator[Path]:
+    """:func:`~ehservo.outputs.check_output_dir`, undone if the block fails before writing anything.
+
+    ``check_output_dir`` creates the directory (the only complete test that it can be
+    created); if the block then raises (bad input found late, a full disk, Ctrl-C), the
+    directories it created are removed again while they are empty, so a failed command
+    leaves the file system as it found it. Directories with contents (a study's finished
+    chunks, kept for resuming) are never removed.
+    """
+    from ehservo.outputs import check_output_dir
+
+    created: list[Path] = []
+    with contextlib.suppress(OSError, ValueError):
+        candidate = Path(os.fspath(path)).absolute() if os.fspath(path) else None
+        while candidate is not None and not os.path.lexists(candidate):
+            created.append(candidate)
+            candidate = candidate.parent if candidate.parent != candidate else None
+    out = check_output_dir(path, key=key)
+    try:
+        yield out
+    except BaseException:
+        for directory in created:  # deepest first
+            try:
+                os.rmdir(directory)
+            except OSError:
+                break
+        raise
+
+
+# ----------------------------------------------------------------------------- signals
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM (``kill``, a batch system's time limit) is Ctrl-C: KeyboardInterrupt.
+
+    So a terminated study stops its workers and writes nothing half-done, and exits with
+    the interrupt status. Only in the main thread (signal handlers cannot be set elsewhere).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 # ----------------------------------------------------------------------------- progress
@@ -406,5 +835,8 @@ def add_execution_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=None,
                    help=f"local worker processes (default: CPU count; at most {MAX_WORKERS_PER_CPU} per CPU)")
     p.add_argument("--chunk-size", type=int, default=None, help="runs per chunk (default: ~N/32, at most 50)")
-    p.add_argument("--dask", metavar="ADDRESS", default=None, help="run on a Dask cluster, e.g. tcp://host:8786")
+    p.add_argument("--dask", metavar="ADDRESS", default=None,
+                   help="run on a Dask cluster: a scheduler address (tcp://host:8786; connecting fails after "
+                   f"{CONNECT_TIMEOUT_S:g} s), or local[:N] to start a local cluster of N worker processes for this "
+                   "study (default N: CPU count)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")

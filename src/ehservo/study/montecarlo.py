@@ -41,6 +41,7 @@ import dataclasses
 import datetime
 import json
 import math
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -57,6 +58,7 @@ from ehservo.sim.result import Result
 from ehservo.study.execution import Progress
 from ehservo.study.runner import (
     RunOptions,
+    check_base,
     check_keys,
     check_rows,
     replay_variant,
@@ -98,6 +100,9 @@ COEFFICIENTS = ("a1", "a2", "a3", "b")
 REALISED = ("k", "beta_e", "C_tp", "k_v")
 MAX_SEED = 2**63 - 1
 DISTRIBUTION_FORMS = "uniform:LO:HI, normal:MEAN:STD, lognormal:MEDIAN:SIGMA, choice:A,B,C"
+#: Largest summary.json read back (``--replay``): a summary is a few KiB.
+SUMMARY_MAX_BYTES = 16 * 1024 * 1024
+_REQUIRED = object()
 #: Files of an earlier study in the same --out that a new one replaces or removes.
 STALE_PATTERNS = ("*.png", "table.csv", "table.parquet", "summary.json")
 
@@ -186,6 +191,8 @@ def parse_distribution(key: str, text: str) -> Distribution:
 
     Errors are :class:`ConfigError` naming ``key`` and listing the allowed forms.
     """
+    if not isinstance(text, str):
+        raise ConfigError(str(key), f"a distribution must be a text ({DISTRIBUTION_FORMS}), got {text!r}")
     name, sep, rest = text.strip().partition(":")
     if not sep:
         raise ConfigError(key, f"{text!r} is not a distribution; allowed forms: {DISTRIBUTION_FORMS}")
@@ -216,6 +223,8 @@ def parse_distribution(key: str, text: str) -> Distribution:
 
 def parse_vary(text: str) -> tuple[str, Distribution]:
     """Parse one ``--vary KEY=DIST`` argument."""
+    if not isinstance(text, str):
+        raise ConfigError("--vary", f"must be a text KEY=DIST ({DISTRIBUTION_FORMS}), got {text!r}")
     if "=" not in text:
         raise ConfigError(
             text, f"--vary must look like KEY=DIST, e.g. plant.k_v=uniform:2.5e-5:1e-4 ({DISTRIBUTION_FORMS})"
@@ -351,6 +360,12 @@ class MonteCarloConfig:
     options: RunOptions = dataclasses.field(default_factory=lambda: RunOptions(auto_step=True))
 
     def __post_init__(self) -> None:
+        if isinstance(self.scenario, os.PathLike):
+            object.__setattr__(self, "scenario", os.fspath(self.scenario))
+        if not isinstance(self.scenario, str):
+            raise ConfigError("scenario", f"must be a built-in scenario name or a file path, got {self.scenario!r}")
+        if not isinstance(self.options, RunOptions):
+            raise ConfigError("options", f"must be a RunOptions, got {type(self.options).__name__}")
         if isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 1:
             raise ConfigError("--n", f"must be an integer >= 1, got {self.n!r}")
         check_rows(self.n, "--n")
@@ -372,8 +387,11 @@ class MonteCarloConfig:
         sc = load_scenario(self.scenario, list(self.sets))
         if self.mode == "coefficients":
             _check_realisable(sc.plant_model, sc.plant, self.uncertainty)
+            varied = [f"plant.{k}" for k in REALISED]
         else:
             check_keys(sc, self.draw(0, sc)[1])
+            varied = [k for k, _ in self.vary]
+        check_base(sc, self.options, varied)  # e.g. an unreadable open-loop CSV: one line, not N error rows
         return sc
 
     def draw(self, index: int, base: Scenario) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -403,15 +421,40 @@ class MonteCarloConfig:
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> MonteCarloConfig:
-        """Inverse of :meth:`to_config` (e.g. from ``summary.json``)."""
+        """Inverse of :meth:`to_config` (e.g. from ``summary.json``); a wrong entry is a :class:`ConfigError`."""
+        if not isinstance(cfg, Mapping):
+            raise ConfigError("montecarlo", f"the configuration must be a table, got {type(cfg).__name__}")
+
+        def entry(name: str, kind: type, default: Any = _REQUIRED) -> Any:
+            if name not in cfg:
+                if default is _REQUIRED:
+                    raise ConfigError(f"montecarlo.{name}", "missing")
+                return default
+            value = cfg[name]
+            ok = isinstance(value, kind) and not (isinstance(value, bool) and kind is not bool)
+            if kind is float and isinstance(value, int) and not isinstance(value, bool):
+                ok = True
+            if not ok:
+                raise ConfigError(f"montecarlo.{name}", f"must be {kind.__name__}, got {value!r}")
+            return value
+
+        sets = entry("sets", list, [])
+        vary = entry("vary", dict, {})
+        options = entry("options", dict, {})
+        if not all(isinstance(x, str) for x in sets):
+            raise ConfigError("montecarlo.sets", f"must be a list of 'key=value' texts, got {sets!r}")
+        try:
+            run_options = RunOptions.from_config(options, default_auto_step=True)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError("montecarlo.options", f"not valid run options ({type(exc).__name__})") from None
         return cls(
-            scenario=str(cfg["scenario"]),
-            n=int(cfg["n"]),
-            seed=int(cfg["seed"]),
-            sets=tuple(cfg.get("sets", ())),
-            vary=tuple((k, parse_distribution(k, v)) for k, v in cfg.get("vary", {}).items()),
-            uncertainty=float(cfg.get("uncertainty", PAPER_UNCERTAINTY)),
-            options=RunOptions.from_config(cfg.get("options", {}), default_auto_step=True),
+            scenario=entry("scenario", str),
+            n=entry("n", int),
+            seed=entry("seed", int),
+            sets=tuple(sets),
+            vary=tuple((str(k), parse_distribution(str(k), v)) for k, v in vary.items()),
+            uncertainty=float(entry("uncertainty", float, PAPER_UNCERTAINTY)),
+            options=run_options,
         )
 
 
@@ -506,8 +549,11 @@ def replay(table: BatchTable, index: int) -> Result:
     Raises :class:`ConfigError` if the recomputed draws differ from the row's recorded
     values (the table was made with another configuration or version).
     """
-    if not 0 <= index < len(table):
-        raise ConfigError("--replay", f"row {index} does not exist: the table has {len(table)} rows")
+    if isinstance(index, bool) or not isinstance(index, int | np.integer) or not 0 <= index < len(table):
+        raise ConfigError("--replay", f"row {index!r} does not exist: the table has {len(table)} rows")
+    if "montecarlo" not in table.meta or "spawn_key" not in table:
+        raise ConfigError("--replay", "the table is not a Monte Carlo table (no configuration or spawn_key column)")
+    index = int(index)
     row = table.row(index)
     config = MonteCarloConfig.from_config(table.meta["montecarlo"])
     result, inputs, overrides = replay_index(config, int(row["spawn_key"]))
@@ -519,13 +565,32 @@ def replay(table: BatchTable, index: int) -> Result:
 
 
 def load_config(out_dir: str | Path) -> MonteCarloConfig:
-    """The configuration recorded in ``out_dir/summary.json`` by a previous run."""
+    """The configuration recorded in ``out_dir/summary.json`` by a previous run.
+
+    The file is read safely (:func:`ehservo.config.files.read_text`: a regular file of at
+    most :data:`SUMMARY_MAX_BYTES`); anything wrong with it is one :class:`ConfigError`
+    naming the file and what is wrong, never its contents.
+    """
+    from ehservo.config.files import read_text, show_path
+
     path = Path(out_dir) / "summary.json"
+    shown = show_path(path)
+    text = read_text(path, "--replay", what="Monte Carlo summary", max_bytes=SUMMARY_MAX_BYTES)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        return MonteCarloConfig.from_config(data["configuration"]["montecarlo"])
-    except (OSError, KeyError, TypeError, ValueError) as exc:
-        raise ConfigError(str(path), f"no Monte Carlo configuration there ({type(exc).__name__}: {exc})") from None
+        data = json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        where = f" (line {exc.lineno})" if isinstance(exc, json.JSONDecodeError) else ""
+        raise ConfigError("--replay", f"{shown} is not valid JSON{where}; it is not the summary of a "
+                          "Monte Carlo run") from None
+    configuration = data.get("configuration") if isinstance(data, dict) else None
+    cfg = configuration.get("montecarlo") if isinstance(configuration, dict) else None
+    if cfg is None:
+        raise ConfigError("--replay", f"{shown} has no configuration.montecarlo table: it is not the summary "
+                          "of a Monte Carlo run")
+    try:
+        return MonteCarloConfig.from_config(cfg)
+    except ConfigError as exc:
+        raise ConfigError("--replay", f"{shown}: configuration.{exc.key or 'montecarlo'}: {exc.message}") from None
 
 
 # ----------------------------------------------------------------------------- outputs

@@ -80,9 +80,12 @@ from ehservo.study.execution import (
     Executor,
     LocalExecutor,
     Progress,
+    StudyLock,
+    WorkerDied,
     check_chunk_size,
     check_workers,
     cpu_count,
+    dask_client,
     default_chunk_size,
     single_threaded_blas,
     warm_up,
@@ -99,6 +102,7 @@ __all__ = [
     "BatchStats",
     "PassCriteria",
     "RunOptions",
+    "check_base",
     "check_keys",
     "check_rows",
     "metric_columns",
@@ -332,6 +336,48 @@ def check_keys(base: Scenario, samples: Mapping[str, Any]) -> None:
                 raise
 
 
+#: An error of the base scenario under these keys may be caused by (and fixed by) a variant
+#: that changes any key starting with one of the prefixes: the numerics depend on the plant.
+_CROSS_KEYS: dict[str, tuple[str, ...]] = {
+    "sim.h": ("sim.", "plant.", "controller.Ts"),
+    "controller.Ts": ("sim.", "controller.Ts"),
+    "sim.t_end": ("sim.", "controller.Ts"),
+    "sim.log_every": ("sim.", "controller.Ts"),
+}
+
+
+def _related(error_key: str, varied: Iterable[str]) -> bool:
+    """Whether a variant changing one of ``varied`` could fix an error keyed ``error_key``."""
+    cross = _CROSS_KEYS.get(error_key, ())
+    for key in varied:
+        if key == error_key or key.startswith(error_key + ".") or error_key.startswith(key + "."):
+            return True
+        if key.startswith(cross):
+            return True
+    return False
+
+
+def check_base(base: Scenario, options: RunOptions | None = None, varied: Iterable[str] = ()) -> None:
+    """Refuse, before any run, a base scenario that no variant can run (ConfigError naming the key).
+
+    The base is prepared as every variant will be (``snap_ts``/``auto_step`` applied, the
+    step checked, inputs tabulated, the laws compiled: an open-loop CSV file is read
+    here), so an error every row would have costs one line instead of N error rows. An
+    error that a varied key may cause or cure (``varied``, e.g. ``controller.Ts`` of a
+    sweep over it, or ``sim.h`` when plant parameters vary) is left to the rows.
+    """
+    varied = list(varied)
+    try:
+        sc, _ = _adjusted(base, options or RunOptions())
+        prepare(sc)
+    except Exception as exc:
+        if _caused_by_interrupt(exc):
+            raise KeyboardInterrupt from exc
+        if isinstance(exc, ConfigError) and not _related(exc.key, varied):
+            raise
+        # anything else (a bug, an error a variant may cure): the rows say what it is
+
+
 # ----------------------------------------------------------------------------- one run
 def _adjusted(sc: Scenario, options: RunOptions) -> tuple[Scenario, list[str]]:
     """Apply ``snap_ts`` and ``auto_step`` to a variant (through with_overrides); notes say what changed."""
@@ -453,7 +499,7 @@ def run_variant(base: Scenario, overrides: Mapping[str, Any], options: RunOption
         message = "; ".join([raw.message, *notes])
         if raw.status is not Status.COMPLETED:
             return _failed_row(raw.status.value, message, sc)
-        result = build_result(raw, run, sc)
+        result = build_result(raw, run, sc, record_config=False)  # judged here, never saved
         row: dict[str, Any] = {"h": sc.sim.h, "Ts": sc.controller.Ts, "status": STATUS_COMPLETED, "message": message}
         row.update(metric_row(result, options.criteria))
         return row
@@ -632,9 +678,16 @@ def run_batch(
         the next run, nothing else is.
     """
     t0 = time.perf_counter()
+    if isinstance(variants, Mapping | str | bytes) or not isinstance(variants, Sequence):
+        raise ConfigError("variants", f"must be a sequence of override mappings, got {type(variants).__name__}")
+    for i, variant in enumerate(variants):
+        if not isinstance(variant, Mapping):
+            raise ConfigError(f"variants[{i}]", f"must be a mapping of dotted key -> value, got {variant!r}")
     spec = _spec(base, sets)
     sc = spec.scenario()
     options = options or RunOptions()
+    if not isinstance(options, RunOptions):
+        raise ConfigError("options", f"must be a RunOptions, got {type(options).__name__}")
     n = len(variants)
     if n == 0:
         raise ConfigError("--n", "a batch needs at least one run")
@@ -667,8 +720,33 @@ def run_batch(
         digest = _digest({**common, "rows": rows_in, "overrides": list(overrides)})
         tasks.append(ChunkTask(number, idx, digest, _Payload(spec, overrides, options, names)))
 
+    # an error every row would have costs one line, before anything is written
+    check_base(sc, options, {k for v in variants for k in v})
+    with contextlib.ExitStack() as stack:
+        # connect (or start a local cluster) before anything is written: a wrong address costs one line
+        client = stack.enter_context(dask_client(dask)) if dask is not None else None
+        store = None
+        if out_dir is not None:
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
+            stack.enter_context(StudyLock(out_dir))  # one study at a time in one directory
+            store = ChunkStore(Path(out_dir) / "chunks")
+        try:
+            return _execute(spec, sc, tasks, in_cols, out_cols, units, common, size, store, client, workers,
+                            start_method, progress, meta, options, t0)
+        except WorkerDied as exc:
+            raise exc.with_store(store.directory if store is not None else None) from None
+
+
+def _execute(
+    spec: BaseSpec, sc: Scenario, tasks: list[ChunkTask], in_cols: dict[str, np.ndarray], out_cols: tuple[Column, ...],
+    units: dict[str, str], common: dict[str, Any], size: int, store: ChunkStore | None, client: Any,
+    workers: int | None, start_method: str | None, progress: bool | Progress, meta: Mapping[str, Any] | None,
+    options: RunOptions, t0: float,
+) -> BatchTable:
+    """Run the chunks not already stored, store each as it finishes, and assemble the table."""
+    n = sum(len(t) for t in tasks)
+    names = tuple(c.name for c in out_cols)
     all_names = [*in_cols, *names]
-    store = ChunkStore(Path(out_dir) / "chunks") if out_dir is not None else None
     if store is not None:
         # for people, not for resuming (each chunk carries its own hash): what these chunks are
         manifest = {**common, "source": spec.source, "n": n, "chunk_size": size,
@@ -687,11 +765,11 @@ def run_batch(
     bar.update(sum(len(t) for t in parts.values()))
     n_workers = workers or cpu_count()
     executor: Executor
-    if dask is not None:
-        executor = DaskExecutor(dask)
+    if client is not None:
+        executor = DaskExecutor(client)
     else:
         executor = LocalExecutor(n_workers, start_method, warm=functools.partial(_warm_base, spec))
-    if todo and (dask is not None or (n_workers > 1 and len(todo) > 1)):
+    if todo and (client is not None or (n_workers > 1 and len(todo) > 1)):
         warm_up(sc)  # compile or load the kernels here, so workers find them in the on-disk cache
     by_chunk = {t.chunk: t for t in tasks}
     try:
