@@ -15,7 +15,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 
 from ehservo import __version__
@@ -55,14 +57,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt  # SIGTERM stops a command like Ctrl-C: nothing half-written, exit 130
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Handler = args.func
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         return func(args)
     except EhservoError as exc:
-        print(f"ehservo: error: {exc}", file=sys.stderr)
+        one_line = str(exc).replace("\r", "\\r").replace("\n", "\\n")  # one line, whatever a value contained
+        print(f"ehservo: error: {one_line}", file=sys.stderr)
         return codes.USAGE
     except KeyboardInterrupt:
         print("ehservo: interrupted; nothing was written for the unfinished part", file=sys.stderr)

@@ -54,8 +54,8 @@ INTERRUPT_POLL = 0.05
 #: runs shorter than this many right-hand-side evaluations (~0.2 s) run in the calling thread: they end
 #: well within the promised second after Ctrl-C, and a thread costs ~0.3 ms (5 % of a paper run)
 THREAD_MIN_EVALUATIONS = 4_000_000
-#: refuse runs whose log would exceed this many values (a silent multi-GB CSV otherwise)
-MAX_LOG_VALUES = 200_000_000
+#: refuse runs whose log would exceed this many values (160 MB in memory; a silent multi-GB CSV otherwise)
+MAX_LOG_VALUES = 20_000_000
 
 
 @dataclasses.dataclass(frozen=True)
