@@ -52,7 +52,7 @@ def _key_numba_cache_by_package() -> None:
         return
 
     def locator(base: Any) -> Any:
-        class PackageKeyed(base):  # type: ignore[misc, valid-type]
+        class PackageKeyed(base):
             def get_source_stamp(self) -> Any:
                 return package_source_hash()
 

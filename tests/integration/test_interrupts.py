@@ -35,7 +35,7 @@ def _warm(tmp_path: Path) -> None:
 def test_ctrl_c_during_a_run_exits_130_and_writes_nothing(tmp_path: Path) -> None:
     _warm(tmp_path)
     out = tmp_path / "run-out"
-    proc = _start(["run", "paper-nominal", "--out", str(out), *sum((["--set", s] for s in LONG_RUN), [])], tmp_path)
+    proc = _start(["run", "paper-nominal", "--out", str(out), *[a for s in LONG_RUN for a in ("--set", s)]], tmp_path)
     time.sleep(3.0)  # imports, kernel load, well into the loop
     assert proc.poll() is None, proc.communicate()
     t0 = time.perf_counter()

@@ -92,7 +92,8 @@ def test_layers(package: str) -> None:
     bad = [
         (a, b)
         for a, b in g.edges
-        if (a == package or a.startswith(package + ".")) and any(b == f or b.startswith(f + ".") for f in FORBIDDEN[package])
+        if (a == package or a.startswith(package + "."))
+        and any(b == f or b.startswith(f + ".") for f in FORBIDDEN[package])
     ]
     assert not bad, f"{package} imports an upper layer: {bad}"
 

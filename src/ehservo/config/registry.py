@@ -118,4 +118,4 @@ class Registry(Generic[T]):
                 obj = getattr(obj, part)
             except AttributeError:
                 raise ConfigError(key, f"module {module_name!r} has no {attr!r} (for {self.kind} {path!r})") from None
-        return obj  # type: ignore[no-any-return]
+        return obj

@@ -105,7 +105,8 @@ class ControllerSpec:
                 raise ConfigError(f"{prefix}.laws", f"law {law.name!r} appears twice")
             used.add(law.name)
             sub = table.get(law.name, {})
-            config = from_mapping(law.Config, _table(sub, f"{prefix}.{law.name}"), f"{prefix}.{law.name}", base_dir)
+            where = f"{prefix}.{law.name}"
+            config: Any = from_mapping(law.Config, _table(sub, where), where, base_dir)
             law_specs.append(LawSpec(law, ref, config))
         sampling_keys = {i.key for i in fields_of(SamplingConfig)}
         sampling = from_mapping(SamplingConfig, {k: v for k, v in table.items() if k in sampling_keys}, prefix)

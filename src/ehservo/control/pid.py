@@ -13,7 +13,7 @@ A/(k_v·C_d·w·√(P_s/ρ)) of the design model, which is what a rig engineer s
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -104,7 +104,7 @@ class PID(Law):
                Signal("u_d", "V", "derivative part"))
     n_state = 3
     step = step
-    tunable = {"Kp": (50.0, 2000.0, True), "Ki": (100.0, 50000.0, True)}
+    tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {"Kp": (50.0, 2000.0, True), "Ki": (100.0, 50000.0, True)}
 
     @classmethod
     def compile(cls, config: PIDConfig, ctx: CompileContext) -> PIDParams:

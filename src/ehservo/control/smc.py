@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -131,7 +131,9 @@ class SMC(Law):
         Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
     )
     step = step
-    tunable = {"K": (500.0, 20000.0, True), "lambda": (20.0, 300.0, True), "phi": (0.5, 50.0, True)}
+    tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {
+        "K": (500.0, 20000.0, True), "lambda": (20.0, 300.0, True), "phi": (0.5, 50.0, True),
+    }
 
     @classmethod
     def compile(cls, config: SMCConfig, ctx: CompileContext) -> SMCParams:

@@ -24,7 +24,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import sys
-import tomllib
 from collections.abc import Iterator, Mapping
 from importlib import resources
 from pathlib import Path
@@ -131,7 +130,7 @@ class ParameterSet:
         raise AttributeError(name)
 
     def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and self.to_flat() == other.to_flat()  # type: ignore[attr-defined]
+        return isinstance(other, ParameterSet) and type(other) is type(self) and self.to_flat() == other.to_flat()
 
     def __hash__(self) -> int:
         return hash((type(self).__name__, tuple(self.to_flat().items())))

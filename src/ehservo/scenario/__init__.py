@@ -218,9 +218,9 @@ def _params_from(
         path = Path(pfile)
         if base_dir is not None and not path.is_absolute():
             path = base_dir / path
-        base = _file_params(model, str(path))
+        base = _file_params(model, str(path))  # type: ignore[arg-type]  # classes are hashable
     else:
-        base = _default_params(model)
+        base = _default_params(model)  # type: ignore[arg-type]
     overrides = {k: v for k, v in section.items() if k not in meta}
     return model, base.with_overrides(overrides, prefix=prefix), pfile
 

@@ -275,7 +275,8 @@ def kernel_for(model: type[PlantModel], laws: tuple[type[Law], ...], tab: Butche
         if mod is not None:
             return mod
         text = generate_source(model, laws, tab)
-        deps = tuple(f for part in (model, *laws) for f in part.source_files())
+        parts: tuple[Any, ...] = (model, *laws)
+        deps = tuple(f for part in parts for f in part.source_files())
         pkg_root = str(Path(__file__).resolve().parent.parent)
         outside = tuple(f for f in deps if not f.startswith(pkg_root))
         digest = hashlib.sha256(
