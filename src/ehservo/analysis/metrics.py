@@ -2,7 +2,7 @@
 
 All errors are e1 = x − x_ref [m] (the paper's sign). Rest windows are the spans where
 the reference is at rest (ẋ_d = ẍ_d = 0), moves the spans between them; the metrics of
-paper-notes §5 are defined on those windows.
+docs/design-notes.md §5 are defined on those windows.
 
 Scalar metrics live in one registry, :data:`METRICS`. Adding one is one decorated
 function in this file::
@@ -78,7 +78,7 @@ REST_TOL = 1e-12  # |ẋ_d|, |ẍ_d| below this count as "reference at rest" (ex
 SETTLE_FRACTION = 0.5  # steady state = the last half of each rest window
 RECOVERY_FLOOR = 1e-6  # m: recovery threshold never below 1 µm (a fine encoder count)
 PRE_STEP_WINDOW = 0.1  # s: the pre-step error level is the max |e1| over this long before the step
-#: Claim 1 threshold [m]: SMC alone leaves ≈ 0.13 mm of steady-state error (paper-notes §5,
+#: Claim 1 threshold [m]: SMC alone leaves ≈ 0.13 mm of steady-state error (docs/design-notes.md §5,
 #: φ·atanh(5.10·F_f/K)/λ²) and the paper claims the fuzzy PI divides it by more than 4. A run
 #: whose |e1| before a disturbance exceeds this is "not settled": its recovery cannot be judged.
 #: It is defined here (the recovery metric needs it) for the claims module to import, so the

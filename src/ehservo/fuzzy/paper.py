@@ -1,7 +1,7 @@
 """The paper's fuzzy PI block (section 5) and its input-output table (Fig. 4).
 
 The paper prints the rules and the scalings but not the membership functions (its
-Fig. 3 is missing from the text), so the sets are a reconstruction (paper-notes §3):
+Fig. 3 is missing from the text), so the sets are a reconstruction (docs/design-notes.md §3.4):
 inputs E and CE on [-1, 1] with complementary ramps N and P, output Δu on [-1, 1] with
 triangles NB, N, P, PB centred at -1, -1/3, 1/3, 1 and half-width 2/3 (NB and PB are
 truncated by the universe). Every choice is a parameter of :func:`paper_fuzzy_pi`.
@@ -43,9 +43,9 @@ N_DU = 0.008
 
 #: Output set names, from most negative to most positive.
 OUTPUT_TERMS = ("NB", "N", "P", "PB")
-#: Output set centres (paper-notes §3 reconstruction).
+#: Output set centres (docs/design-notes.md §3.4 reconstruction).
 OUTPUT_CENTRES = (-1.0, -1.0 / 3.0, 1.0 / 3.0, 1.0)
-#: Half-width of the output triangles (paper-notes §3 reconstruction).
+#: Half-width of the output triangles (docs/design-notes.md §3.4 reconstruction).
 OUTPUT_HALF_WIDTH = 2.0 / 3.0
 #: Normalised universe of E, CE and Δu.
 UNIVERSE = (-1.0, 1.0)

@@ -598,7 +598,7 @@ class BatchStats:
     chunks: int
     computed: int
     reused: int
-    wall_time: float
+    batch_wall_time_s: float  # the batch alone; summaries also record the command's wall_time_s
 
 
 def _spec(base: Scenario | BaseSpec | str | Path, sets: Iterable[str]) -> BaseSpec:
