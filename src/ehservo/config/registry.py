@@ -1,5 +1,8 @@
 """One registry mechanism for every pluggable part: laws, plant models, references, disturbances, integrators.
 
+(``control.base.LAWS``, ``plant.base.PLANTS``, ``inputs.reference.REFERENCES``,
+``inputs.disturbance.DISTURBANCES``, ``sim.integrators.INTEGRATORS``.)
+
 A :class:`Registry` maps a name to a class (or object). A component is added with the
 :meth:`Registry.register` decorator inside its own module, so adding a part touches one
 file. A user's own part needs no registration at all: anywhere a name is accepted, an

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ehservo.config import param, to_mapping, unknown_key_error, validate
+from ehservo.config.registry import Registry
 from ehservo.errors import ConfigError
 from ehservo.inputs.reference import _as_times, choose_type, load_csv_path, load_fields, require_table
 
@@ -282,14 +283,12 @@ class SumForce:
         return {"type": self._type, "parts": [p.to_config() for p in self.parts]}
 
 
-_DISTURBANCE_TYPES: dict[str, type] = {
-    "none": NoForce,
-    "step": StepForce,
-    "ramp": RampForce,
-    "sine": SineForce,
-    "csv": CsvForce,
-    "sum": SumForce,
-}
+#: Force profiles by ``disturbance.type`` (the project's one registry mechanism); a user's own class is
+#: named by import path "pkg.mod:Class".
+DISTURBANCES: Registry[type] = Registry("disturbance type")
+for _name, _cls in (("none", NoForce), ("step", StepForce), ("ramp", RampForce), ("sine", SineForce),
+                    ("csv", CsvForce), ("sum", SumForce)):
+    DISTURBANCES.register(_name)(_cls)
 
 
 def disturbance_from_config(
@@ -322,7 +321,10 @@ def disturbance_from_config(
         infinite or out-of-range value, t1 <= t0, unreadable CSV file.
     """
     table = require_table(table, prefix)
-    kind = choose_type(table, prefix, tuple(_DISTURBANCE_TYPES))
+    if isinstance(table.get("type"), str) and ":" in table["type"]:  # a user's own force profile
+        user: Disturbance = load_fields(DISTURBANCES.get(table["type"], f"{prefix}.type"), table, prefix)
+        return user
+    kind = choose_type(table, prefix, tuple(DISTURBANCES.names()))
     if kind == "sum":
         for key in table:
             if key not in ("type", "parts"):
@@ -337,7 +339,7 @@ def disturbance_from_config(
         return SumForce(parts=parts)
     if kind == "csv" and base_dir is not None and isinstance(table.get("path"), str):
         table = {**table, "path": os.path.join(os.fspath(base_dir), table["path"])}
-    dist: Disturbance = load_fields(_DISTURBANCE_TYPES[kind], table, prefix)
+    dist: Disturbance = load_fields(DISTURBANCES.get(kind, f"{prefix}.type"), table, prefix)
     return dist
 
 

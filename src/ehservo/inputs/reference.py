@@ -52,6 +52,7 @@ import numpy.polynomial.polynomial as npoly
 from numpy.typing import ArrayLike, NDArray
 
 from ehservo.config import check_value, fields_of, param, to_mapping, unknown_key_error, validate
+from ehservo.config.registry import Registry
 from ehservo.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
@@ -970,15 +971,12 @@ def _sequence_from_config(table: Mapping[str, Any], prefix: str) -> Sequence:
     return load_fields(Sequence, table, prefix, ignore=("type", "moves"), extra={"moves": moves})
 
 
-_REFERENCE_TYPES: dict[str, type] = {
-    "quintic": Quintic,
-    "septic": Septic,
-    "scurve": SCurve,
-    "sequence": Sequence,
-    "sine": Sine,
-    "constant": Constant,
-    "csv": CsvReference,
-}
+#: Reference types by ``reference.type`` (the project's one registry mechanism); a user's own class
+#: (with ``evaluate(t) -> (4, n)``, ``to_config()`` and param fields) is named by import path "pkg.mod:Class".
+REFERENCES: Registry[type] = Registry("reference type")
+for _name, _cls in (("quintic", Quintic), ("septic", Septic), ("scurve", SCurve), ("sequence", Sequence),
+                    ("sine", Sine), ("constant", Constant), ("csv", CsvReference)):
+    REFERENCES.register(_name)(_cls)
 
 
 def reference_from_config(
@@ -1011,12 +1009,15 @@ def reference_from_config(
         infinite or out-of-range value, overlapping moves, unreadable CSV file.
     """
     table = require_table(table, prefix)
-    kind = choose_type(table, prefix, tuple(_REFERENCE_TYPES))
+    if isinstance(table.get("type"), str) and ":" in table["type"]:  # a user's own reference class
+        user: Reference = load_fields(REFERENCES.get(table["type"], f"{prefix}.type"), table, prefix)
+        return user
+    kind = choose_type(table, prefix, tuple(REFERENCES.names()))
     if kind == "sequence":
         return _sequence_from_config(table, prefix)
     if kind == "csv" and base_dir is not None and isinstance(table.get("path"), str):
         table = {**table, "path": os.path.join(os.fspath(base_dir), table["path"])}
-    ref: Reference = load_fields(_REFERENCE_TYPES[kind], table, prefix)
+    ref: Reference = load_fields(REFERENCES.get(kind, f"{prefix}.type"), table, prefix)
     return ref
 
 

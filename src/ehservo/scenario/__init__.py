@@ -115,7 +115,11 @@ class Scenario:
             if top not in TABLES:
                 raise unknown_key_error("", top, TABLES)
             if "." not in key:
-                raise ConfigError(key, f"is a table; set one of its keys, e.g. {top}.<name>")
+                if not isinstance(value, Mapping):  # a whole table may be replaced, e.g. {"reference": {...}}
+                    raise ConfigError(key, f"is a table; set one of its keys, e.g. {top}.<name>, or give a table")
+                table[top] = copy.deepcopy(dict(value))
+                touched.add(top)
+                continue
             set_dotted(table, key, value)
             if key in _SYNONYMS and isinstance(table.get("controller"), dict):
                 table["controller"].pop(_SYNONYMS[key], None)  # type and laws name the same thing: the later wins
