@@ -15,14 +15,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
-import signal
 import sys
-import threading
 from collections.abc import Callable, Sequence
 
 from ehservo import __version__
 from ehservo.cli import codes
-from ehservo.errors import EhservoError
+from ehservo.errors import EhservoError, SimulationError
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -57,21 +55,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _terminate(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt  # SIGTERM stops a command like Ctrl-C: nothing half-written, exit 130
+def _one_line(exc: BaseException) -> str:
+    """The message on one line, whatever a value in it contained."""
+    return str(exc).replace("\r", "\\r").replace("\n", "\\n")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Handler = args.func
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _terminate)
+    from ehservo.study.execution import sigterm_as_interrupt
+
     try:
-        return func(args)
+        with sigterm_as_interrupt():  # `kill` stops every command like Ctrl-C: exit 130, nothing half-written
+            return func(args)
+    except SimulationError as exc:  # the work failed (a worker died, the scheduler was lost): not bad input
+        print(f"ehservo: error: {_one_line(exc)}", file=sys.stderr)
+        return codes.FAILED
     except EhservoError as exc:
-        one_line = str(exc).replace("\r", "\\r").replace("\n", "\\n")  # one line, whatever a value contained
-        print(f"ehservo: error: {one_line}", file=sys.stderr)
+        print(f"ehservo: error: {_one_line(exc)}", file=sys.stderr)
         return codes.USAGE
     except KeyboardInterrupt:
         print("ehservo: interrupted; nothing was written for the unfinished part", file=sys.stderr)

@@ -26,7 +26,6 @@ from ehservo.cli import codes
 from ehservo.errors import ConfigError
 from ehservo.study.execution import (
     StudyLock,
-    WorkerDied,
     add_execution_arguments,
     check_chunk_size,
     check_workers,
@@ -34,7 +33,6 @@ from ehservo.study.execution import (
     dask_client,
     output_directory,
     parse_dask_address,
-    sigterm_as_interrupt,
 )
 from ehservo.study.montecarlo import (
     DISTRIBUTION_FORMS,
@@ -96,15 +94,6 @@ def _config_from_args(args: argparse.Namespace) -> MonteCarloConfig:
 
 
 def run(args: argparse.Namespace) -> int:
-    with sigterm_as_interrupt():  # a terminated study stops like an interrupted one: nothing half-written
-        try:
-            return _run(args)
-        except WorkerDied as exc:  # not bad input, but one line all the same
-            print(f"ehservo: error: {exc}", file=sys.stderr)
-            return codes.FAILED
-
-
-def _run(args: argparse.Namespace) -> int:
     check_workers(args.workers)
     check_chunk_size(args.chunk_size, MAX_ROWS)
     if args.dask is not None:

@@ -116,13 +116,6 @@ def stroke_warning(sc: Any, prepared: Any) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ehservo.study.execution import sigterm_as_interrupt
-
-    with sigterm_as_interrupt():  # `kill` stops the run like Ctrl-C: exit 130, nothing written
-        return _run(args)
-
-
-def _run(args: argparse.Namespace) -> int:
     from ehservo.analysis.diagnostics import WARNING, diagnose
     from ehservo.analysis.metrics import summary
     from ehservo.scenario import load_scenario

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import sys
 import time
 from typing import Any
 
@@ -18,14 +17,12 @@ from ehservo.errors import ConfigError
 from ehservo.scenario import load_scenario
 from ehservo.study.execution import (
     StudyLock,
-    WorkerDied,
     add_execution_arguments,
     check_chunk_size,
     check_workers,
     dask_client,
     output_directory,
     parse_dask_address,
-    sigterm_as_interrupt,
 )
 from ehservo.study.runner import MAX_ROWS, RunOptions, check_base
 from ehservo.study.sweep import (
@@ -67,15 +64,6 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    with sigterm_as_interrupt():  # a terminated sweep stops like an interrupted one: nothing half-written
-        try:
-            return _run(args)
-        except WorkerDied as exc:  # not bad input, but one line all the same
-            print(f"ehservo: error: {exc}", file=sys.stderr)
-            return codes.FAILED
-
-
-def _run(args: argparse.Namespace) -> int:
     check_workers(args.workers)
     check_chunk_size(args.chunk_size, MAX_ROWS)
     if args.dask is not None:
