@@ -15,6 +15,7 @@ Every threshold is a named constant below with the reason for its value. A clean
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Iterable
 from typing import TYPE_CHECKING, Any
@@ -392,11 +393,11 @@ def _oscillation(y: FloatArray, dt: float) -> _Osc | None:
     if n < LC_MIN_SAMPLES or dt <= 0 or not np.all(np.isfinite(y)):  # a diverged run's last rows may be inf/NaN
         return None
     tau = np.arange(n) * dt
-    d = y - np.polyval(np.polyfit(tau, y, 1), tau)
+    d = _detrended(tau, y)
     var = float(np.mean(d**2))
     if not var > 0:
         return None
-    power = np.abs(np.fft.rfft(d * np.hanning(n))) ** 2
+    power = np.abs(np.fft.rfft(d * _hann(n))) ** 2
     if power.size <= LC_MIN_CYCLES:
         return None
     k = LC_MIN_CYCLES + int(np.argmax(power[LC_MIN_CYCLES:]))
@@ -408,12 +409,12 @@ def _oscillation(y: FloatArray, dt: float) -> _Osc | None:
     # the last bin holds a period-2 oscillation (sign change every sample, discrete chattering); for an
     # odd n it lies half a bin below the Nyquist frequency 1/(2·dt), where that oscillation really is
     freq = 0.5 / dt if k == power.size - 1 else (k + shift) / (n * dt)
+    phase = 2 * np.pi * freq * tau
+    sin, cos = np.sin(phase), np.cos(phase)
 
     def amplitude(lo: int, hi: int) -> tuple[float, FloatArray]:
-        basis = np.column_stack((np.sin(2 * np.pi * freq * tau[lo:hi]), np.cos(2 * np.pi * freq * tau[lo:hi])))
-        # rcond: at the Nyquist frequency the sine column vanishes; drop it instead of fitting rounding noise
-        coef = np.linalg.lstsq(basis, d[lo:hi], rcond=LSTSQ_RCOND)[0]
-        return float(np.hypot(coef[0], coef[1])), basis @ coef
+        a, b = _sine_fit(sin[lo:hi], cos[lo:hi], d[lo:hi])
+        return float(np.hypot(a, b)), a * sin[lo:hi] + b * cos[lo:hi]
 
     amp, fitted = amplitude(0, n)
     share = float(np.mean(fitted**2)) / var
@@ -421,6 +422,39 @@ def _oscillation(y: FloatArray, dt: float) -> _Osc | None:
     second, _ = amplitude(n // 2, n)
     sustain = second / first if first > 0 else 0.0
     return freq, amp, share, sustain
+
+
+def _detrended(tau: FloatArray, y: FloatArray) -> FloatArray:
+    """``y`` minus its least-squares line in ``tau`` (closed form: a Monte Carlo calls this per rest window)."""
+    tc = tau - tau.mean()
+    slope = float(np.dot(tc, y - y.mean()) / np.dot(tc, tc))
+    return (y - y.mean()) - slope * tc
+
+
+@functools.lru_cache(maxsize=16)
+def _hann(n: int) -> FloatArray:
+    return np.hanning(n)
+
+
+def _sine_fit(s: FloatArray, c: FloatArray, d: FloatArray) -> tuple[float, float]:
+    """Least-squares (a, b) of d ≈ a·s + b·c, in closed form on the 2×2 normal equations.
+
+    A column with less than :data:`LSTSQ_RCOND` of the other's norm is dropped instead of
+    fitted to rounding noise (at the Nyquist frequency the sine column vanishes), as a
+    truncated SVD with that rcond would; sine and cosine of one frequency over several
+    periods are nearly orthogonal, so the normal equations lose no accuracy here.
+    """
+    ss, cc, sc = float(np.dot(s, s)), float(np.dot(c, c)), float(np.dot(s, c))
+    sd, cd = float(np.dot(s, d)), float(np.dot(c, d))
+    big = max(ss, cc)
+    if big == 0.0:
+        return 0.0, 0.0
+    if ss < (LSTSQ_RCOND**2) * big:
+        return 0.0, cd / cc
+    if cc < (LSTSQ_RCOND**2) * big:
+        return sd / ss, 0.0
+    det = ss * cc - sc * sc
+    return (sd * cc - cd * sc) / det, (cd * ss - sd * sc) / det
 
 
 @dataclasses.dataclass(frozen=True)

@@ -214,8 +214,27 @@ def _samples(duration: float, t: FloatArray) -> int:
     return max(1, round(duration / dt)) if dt > 0 else 1
 
 
+def _derived(r: Result, key: Any, compute: Callable[[], Any]) -> Any:
+    """``compute()``, once per result (``Result.derived_cache``; recomputed for objects without one)."""
+    cache = getattr(r, "derived_cache", None)
+    if cache is None:
+        return compute()
+    if key not in cache:
+        cache[key] = compute()
+    return cache[key]
+
+
+def _readonly(a: FloatArray) -> FloatArray:
+    a.flags.writeable = False  # shared by every metric of the run: none may change it
+    return a
+
+
 def _e1(r: Result) -> FloatArray:
-    return np.asarray(r["x"] - r["x_ref"], dtype=float)
+    return _derived(r, "e1", lambda: _readonly(np.asarray(r["x"] - r["x_ref"], dtype=float)))  # type: ignore[no-any-return]
+
+
+def _abs_e1(r: Result) -> FloatArray:
+    return _derived(r, "abs_e1", lambda: _readonly(np.abs(_e1(r))))  # type: ignore[no-any-return]
 
 
 def _spans(mask: npt.NDArray[np.bool_], t: FloatArray) -> list[Window]:
@@ -227,7 +246,8 @@ def _spans(mask: npt.NDArray[np.bool_], t: FloatArray) -> list[Window]:
 
 
 def _at_rest(r: Result) -> npt.NDArray[np.bool_]:
-    return np.asarray((np.abs(r["v_ref"]) <= REST_TOL) & (np.abs(r["a_ref"]) <= REST_TOL))
+    return _derived(r, "at_rest", lambda: _readonly(  # type: ignore[no-any-return]
+        np.asarray((np.abs(r["v_ref"]) <= REST_TOL) & (np.abs(r["a_ref"]) <= REST_TOL))))
 
 
 def rest_windows(r: Result, min_duration: float = MIN_REST_DURATION) -> list[Window]:
@@ -236,13 +256,16 @@ def rest_windows(r: Result, min_duration: float = MIN_REST_DURATION) -> list[Win
     The duration t1 − t0 of a window is compared within :data:`TIME_TOL_FRACTION` of a
     sample step, so a window of exactly ``min_duration`` on a ``k·h`` grid is kept.
     """
-    tol = TIME_TOL_FRACTION * sample_step(r.t)
-    return [w for w in _spans(_at_rest(r), r.t) if w.t1 - w.t0 >= min_duration - tol]
+    def compute() -> tuple[Window, ...]:
+        tol = TIME_TOL_FRACTION * sample_step(r.t)
+        return tuple(w for w in _spans(_at_rest(r), r.t) if w.t1 - w.t0 >= min_duration - tol)
+
+    return list(_derived(r, ("rest_windows", min_duration), compute))
 
 
 def moves(r: Result) -> list[Window]:
     """Spans where the reference moves."""
-    return _spans(~_at_rest(r), r.t)
+    return list(_derived(r, "moves", lambda: tuple(_spans(~_at_rest(r), r.t))))
 
 
 def settled_span(w: Window) -> tuple[int, int]:
@@ -260,12 +283,12 @@ def rms_error(r: Result) -> float:
 
 def max_abs_error(r: Result) -> float:
     """max |e1| [m]."""
-    return float(np.max(np.abs(_e1(r))))
+    return float(np.max(_abs_e1(r)))
 
 
 def steady_state_errors(r: Result) -> list[dict[str, float]]:
     """Per rest window: mean and max |e1| [m] over its last half (after settling)."""
-    e = np.abs(_e1(r))
+    e = _abs_e1(r)
     out = []
     for w in rest_windows(r):
         i0, i1 = settled_span(w)
@@ -312,9 +335,13 @@ def disturbance_onset_index(r: Result) -> int | None:
     """First sample index at which the external force F_ext departs from its initial value, or None."""
     if "F_ext" not in r or r.t.size == 0:
         return None
-    F = r["F_ext"]
-    idx = np.flatnonzero(np.abs(F - F[0]) > 0)
-    return int(idx[0]) if idx.size else None
+
+    def compute() -> int | None:
+        F = r["F_ext"]
+        idx = np.flatnonzero(np.abs(F - F[0]) > 0)
+        return int(idx[0]) if idx.size else None
+
+    return _derived(r, "disturbance_onset_index", compute)  # type: ignore[no-any-return]
 
 
 def disturbance_onset(r: Result) -> float | None:
@@ -377,11 +404,16 @@ def recovery_time(
     was back below the level for good, however large the level), ``settled`` and
     ``recovered`` (bool) and ``reason`` (str).
     """
+    found = _derived(r, ("recovery_time", floor, settle_limit), lambda: _compute_recovery(r, floor, settle_limit))
+    return dict(found) if found is not None else None
+
+
+def _compute_recovery(r: Result, floor: float, settle_limit: float) -> dict[str, Any] | None:
     i_d = disturbance_onset_index(r)
     if i_d is None:
         return None
     t = r.t
-    e = np.abs(_e1(r))
+    e = _abs_e1(r)
     n_pre = _samples(PRE_STEP_WINDOW, t)
     pre = e[max(i_d - n_pre, 0) : i_d]
     level = max(float(pre.max()) if pre.size else 0.0, floor)
@@ -422,12 +454,12 @@ def control_stats(r: Result) -> dict[str, float]:
 
 def iae(r: Result) -> float:
     """∫|e1| dt [m·s]."""
-    return float(np.trapezoid(np.abs(_e1(r)), r.t))
+    return float(np.trapezoid(_abs_e1(r), r.t))
 
 
 def itae(r: Result) -> float:
     """∫t·|e1| dt [m·s²]."""
-    return float(np.trapezoid(r.t * np.abs(_e1(r)), r.t))
+    return float(np.trapezoid(r.t * _abs_e1(r), r.t))
 
 
 def _sat_signal(r: Result) -> FloatArray:

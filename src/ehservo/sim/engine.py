@@ -26,6 +26,7 @@ run never becomes a result.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import signal
 import threading
@@ -54,6 +55,8 @@ INTERRUPT_POLL = 0.05
 #: runs shorter than this many right-hand-side evaluations (~0.2 s) run in the calling thread: they end
 #: well within the promised second after Ctrl-C, and a thread costs ~0.3 ms (5 % of a paper run)
 THREAD_MIN_EVALUATIONS = 4_000_000
+#: lanes per compiled call: their logs are allocated together (16 paper runs: 8 MB)
+LANES_PER_CALL = 16
 #: refuse runs whose log would exceed this many values (160 MB in memory; a silent multi-GB CSV otherwise)
 MAX_LOG_VALUES = 20_000_000
 
@@ -127,22 +130,35 @@ def max_stable_step(model: type[PlantModel], p: Any, tab: ButcherTableau) -> tup
 
 def unstable_mode(model: type[PlantModel], p: Any, h: float, tab: ButcherTableau) -> str | None:
     """Name of the first mode on which ``tab`` is unstable at step h, or None (cheap)."""
+    try:
+        return _unstable_mode_cached(model, p, h, tab)
+    except TypeError:  # an unhashable parameter vector (a user's plant): not cached
+        return _unstable_mode(model, p, h, tab)
+
+
+def _unstable_mode(model: type[PlantModel], p: Any, h: float, tab: ButcherTableau) -> str | None:
     for name, lam in model.modes(p).items():
         if not _stable(lam, h, tab):
             return name
     return None
 
 
+#: a batch checks each variant's step twice (auto step, then the run itself): the modes are
+#: a pure function of the parameter values, so the second check is a lookup
+_unstable_mode_cached = functools.lru_cache(maxsize=1024)(_unstable_mode)
+
+
 def check_step(model: type[PlantModel], p: Any, h: float, tab: ButcherTableau) -> None:
     """Raise :class:`ConfigError` (key ``sim.h``) if the integrator is unstable at step h on a mode."""
-    for name, lam in model.modes(p).items():
-        if not _stable(lam, h, tab):
-            h_max, _ = max_stable_step(model, p, tab)
-            raise ConfigError(
-                "sim.h",
-                f"step {h:g} s is too large for {tab.name}: the {name} mode (|λ| = {np.max(np.abs(lam)):.4g} 1/s) "
-                f"is unstable; use sim.h <= {h_max:.3g} s",
-            )
+    name = unstable_mode(model, p, h, tab)
+    if name is not None:
+        lam = model.modes(p)[name]
+        h_max, _ = max_stable_step(model, p, tab)
+        raise ConfigError(
+            "sim.h",
+            f"step {h:g} s is too large for {tab.name}: the {name} mode (|λ| = {np.max(np.abs(lam)):.4g} 1/s) "
+            f"is unstable; use sim.h <= {h_max:.3g} s",
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -240,13 +256,55 @@ def _call(run: PreparedRun, log: np.ndarray, sig: np.ndarray, abort: np.ndarray)
     return tuple(run.module.run(*run.args(), log, sig, abort))
 
 
-def _interruptible(run: PreparedRun) -> bool:
+def _interruptible(evaluations: int) -> bool:
     """Run in a helper thread (so Ctrl-C is seen within a sample) when long and in the main thread."""
     return (
-        run.n_samples * run.n_sub * run.stages >= THREAD_MIN_EVALUATIONS
+        evaluations >= THREAD_MIN_EVALUATIONS
         and threading.current_thread() is threading.main_thread()
         and signal.getsignal(signal.SIGINT) is signal.default_int_handler
     )
+
+
+def _evaluations(run: PreparedRun) -> int:
+    return run.n_samples * run.n_sub * run.stages
+
+
+def _run_abortable(call: Any, evaluations: int, abort: np.ndarray) -> Any:
+    """``call()``, in a helper thread polled for Ctrl-C when it is long (it sets ``abort``, the kernel stops)."""
+    if not _interruptible(evaluations):
+        return call()
+    box: list[Any] = []
+
+    def target() -> None:
+        try:
+            box.append(call())
+        except BaseException as exc:  # re-raised in the caller's thread
+            box.append(exc)
+
+    worker = threading.Thread(target=target, name="ehservo-kernel", daemon=True)
+    worker.start()
+    try:
+        while worker.is_alive():
+            worker.join(INTERRUPT_POLL)
+    except KeyboardInterrupt:
+        abort[0] = 1
+        worker.join()
+        raise
+    out = box[0]
+    if isinstance(out, BaseException):
+        raise out
+    return out
+
+
+def _raw(run: PreparedRun, log: np.ndarray, n_log: int, fail_step: int, status: int, y: np.ndarray,
+         limits: np.ndarray | None = None) -> RawRun:
+    log = log[:n_log]
+    if status == kernel.ABORTED:
+        raise KeyboardInterrupt
+    if status == kernel.COMPLETED:
+        return RawRun(log, Status.COMPLETED, "completed", y)
+    t = fail_step * run.h
+    return RawRun(log, Status.DIVERGED, divergence_message(run, t, y, limits), y, t_fail=t)
 
 
 def run_prepared(run: PreparedRun) -> RawRun:
@@ -254,45 +312,96 @@ def run_prepared(run: PreparedRun) -> RawRun:
     log = np.full((run.n_rows, len(run.columns)), np.nan)
     sig = np.zeros(run.n_signals)
     abort = np.zeros(1, dtype=np.int64)
-    if _interruptible(run):
-        box: list[Any] = []
-
-        def target() -> None:
-            try:
-                box.append(_call(run, log, sig, abort))
-            except BaseException as exc:  # re-raised in the caller's thread
-                box.append(exc)
-
-        worker = threading.Thread(target=target, name="ehservo-kernel", daemon=True)
-        worker.start()
-        try:
-            while worker.is_alive():
-                worker.join(INTERRUPT_POLL)
-        except KeyboardInterrupt:
-            abort[0] = 1
-            worker.join()
-            raise
-        out = box[0]
-        if isinstance(out, BaseException):
-            raise out
-    else:
-        out = _call(run, log, sig, abort)
-    n_log, fail_step, status, y = out
-    log = log[:n_log]
-    if status == kernel.ABORTED:
-        raise KeyboardInterrupt
-    if status == kernel.COMPLETED:
-        return RawRun(log, Status.COMPLETED, "completed", y)
-    t = fail_step * run.h
-    return RawRun(log, Status.DIVERGED, divergence_message(run, t, y), y, t_fail=t)
+    n_log, fail_step, status, y = _run_abortable(lambda: _call(run, log, sig, abort), _evaluations(run), abort)
+    return _raw(run, log, n_log, fail_step, status, y)
 
 
-def divergence_message(run: PreparedRun, t: float, y: np.ndarray) -> str:
-    bad = next((j for j in range(y.size) if not abs(y[j]) <= run.limits[j]), 0)
+@dataclasses.dataclass(frozen=True)
+class Lane:
+    """What one lane of :func:`run_lanes` has of its own: the plant's values, initial state and limits."""
+
+    p: Any
+    y0: np.ndarray
+    u_max: float
+    limits: np.ndarray
+
+
+def lane_of(run: PreparedRun, sc: Scenario) -> Lane:
+    """The lane of ``sc`` on the prepared run of a scenario that differs from it only in plant values.
+
+    The caller guarantees that (same plant model, grid, integrator, reference, disturbance and
+    compiled controller: :func:`ehservo.study.runner` groups variants by exactly that); here the
+    variant's own step check runs, as :func:`prepare` would run it.
+    """
+    model = sc.plant_model
+    p = sc.plant.vector()
+    check_step(model, p, sc.sim.h, sc.sim.tableau)
+    return Lane(
+        p=p,
+        y0=np.asarray(model.initial_state(sc.plant, sc.sim.x0), float),
+        u_max=model.operating_limits(sc.plant).u_max,
+        limits=np.asarray(model.divergence_limits(p), float),
+    )
+
+
+def lanes_supported(run: PreparedRun) -> bool:
+    """Whether the plant's compiled vector is all floats (the lanes kernel passes it as a float matrix)."""
+    return all(type(v) is float for v in run.p)
+
+
+def run_lanes(run: PreparedRun, lanes: list[Lane]) -> list[RawRun]:
+    """Many runs in one compiled call: ``run`` with each lane's plant values, state copies and log.
+
+    A structure of arrays (one row per lane) feeds the generated ``run_lanes``, which calls the
+    same compiled loop as :func:`run_prepared` on each row, so every lane equals its single run
+    bit for bit (tested) and the result does not depend on how lanes are grouped. Lanes run one
+    after another in the call: a study parallelises over chunks of lanes on its process pool or
+    Dask, where the per-lane metrics (Python) run in parallel too. Ctrl-C stops the call within
+    one controller sample (:class:`KeyboardInterrupt`, no lane becomes a result).
+    """
+    if not lanes_supported(run):
+        raise TypeError("the lanes kernel needs an all-float plant vector; run these variants one by one")
+    out: list[RawRun] = []
+    for i in range(0, len(lanes), LANES_PER_CALL):
+        out += _run_lanes(run, lanes[i : i + LANES_PER_CALL])
+    return out
+
+
+def _run_lanes(run: PreparedRun, lanes: list[Lane]) -> list[RawRun]:
+    if not lanes:
+        return []
+    n = len(lanes)
+    Y0 = np.ascontiguousarray(np.stack([ln.y0 for ln in lanes]))
+    PV = np.array([tuple(ln.p) for ln in lanes], dtype=float)
+    UMAX = np.array([ln.u_max for ln in lanes], dtype=float)
+    LIM = np.ascontiguousarray(np.stack([ln.limits for ln in lanes]))
+    SS = np.repeat(run.sensor_state[None, :], n, axis=0)
+    law_args: list[Any] = []
+    for P, S in zip(run.law_params, run.law_states):
+        law_args += [P, np.repeat(np.asarray(S, float)[None, :], n, axis=0)]
+    LOG = np.full((n, run.n_rows, len(run.columns)), np.nan)
+    SIG = np.zeros((n, run.n_signals))
+    NLOG = np.zeros(n, dtype=np.int64)
+    FAIL = np.zeros(n, dtype=np.int64)
+    STATUS = np.zeros(n, dtype=np.int64)
+    YF = np.zeros_like(Y0)
+    abort = np.zeros(1, dtype=np.int64)
+
+    def call() -> None:
+        run.module.run_lanes(Y0, PV, UMAX, run.sensor, SS, *law_args, run.ref, run.f_ext, run.h, run.n_sub,
+                             run.n_samples, run.log_every, LIM, LOG, SIG, abort, NLOG, FAIL, STATUS, YF)
+
+    _run_abortable(call, n * _evaluations(run), abort)
+    return [_raw(run, LOG[i], int(NLOG[i]), int(FAIL[i]), int(STATUS[i]), YF[i].copy(), LIM[i]) for i in range(n)]
+
+
+def divergence_message(run: PreparedRun, t: float, y: np.ndarray, limits: np.ndarray | None = None) -> str:
+    limits = run.limits if limits is None else limits
+    bad = next((j for j in range(y.size) if not abs(y[j]) <= limits[j]), 0)
     state = ", ".join(f"{n}={v:.4g} {u}" for n, v, u in zip(run.state_names, y, run.state_units))
     what = run.state_names[bad]
     why = ("is not finite" if not np.isfinite(y[bad])
-           else f"left its range ±{run.limits[bad]:.3g} {run.state_units[bad]}")
+           else f"left its range ±{limits[bad]:.3g} {run.state_units[bad]}")
     return f"diverged at t = {t:.6g} s: state {what} {why}; state: {state}"
 
 
@@ -393,13 +502,17 @@ def simulate_reference(sc: Scenario, *, solver: str = "Radau", rtol: float = 1e-
 
 __all__ = [
     "GRID_RTOL",
+    "Lane",
     "PreparedRun",
     "SimConfig",
     "SimulationError",
     "build_result",
     "check_step",
+    "lane_of",
+    "lanes_supported",
     "max_stable_step",
     "prepare",
+    "run_lanes",
     "run_prepared",
     "simulate",
     "simulate_reference",

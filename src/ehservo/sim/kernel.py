@@ -23,6 +23,9 @@ Generated functions (all compiled with :mod:`ehservo._jit`):
 - ``ctrl_step(k, o, ref, u_prev, sp, ss, sig, P0, S0, ...)``: one controller sample
   (sensor stage, then each law; returns the summed command);
 - ``run(...)``: the whole run (see :func:`ehservo.sim.engine.run_prepared`);
+- ``run_lanes(...)``: many runs that differ only in the plant's parameter values (and so
+  in their initial state and limits), in one compiled call: each lane is a call of
+  ``run`` on its own rows of structure-of-arrays inputs (see :func:`ehservo.sim.engine.run_lanes`);
 - ``rhs(t, y, u, F, p)``, ``output_array(y, F, p)``: array forms for scipy's solvers.
 """
 
@@ -47,7 +50,7 @@ from ehservo.plant.base import MEASURED, PlantModel
 from ehservo.sim.integrators import ButcherTableau
 
 #: bump when the generated text changes shape
-KERNEL_FORMAT = 2
+KERNEL_FORMAT = 3
 #: environment variable naming the directory of generated kernels (default: the user cache)
 CACHE_ENV = "EHSERVO_CACHE_DIR"
 #: status codes returned by the generated run()
@@ -141,6 +144,8 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
     for i, law in enumerate(laws):
         lm, lq = _import_path(law)
         L.append(f"from {lm} import {lq.split('.')[0]} as _L{i}")
+    vec = model.Params.Vector
+    L.append(f"from {vec.__module__} import {vec.__name__} as _Vec")
     L.append("_f = _Plant" + "".join(f".{p}" for p in pq.split(".")[1:]) + ".derivatives")
     L.append("_out = _Plant" + "".join(f".{p}" for p in pq.split(".")[1:]) + ".output")
     if model.project is not None:
@@ -189,6 +194,8 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
     L += [f"    a[{q}] = y[{q}]" for q in range(n)]
     L += ["    return a", ""]
     ok = " and ".join(f"abs(y[{q}]) <= lim[{q}]" for q in range(n))
+    lane_law_args = "".join(f", P{i}, S{i}" for i in range(len(laws)))
+    lane_law_rows = "".join(f", P{i}, S{i}[lane]" for i in range(len(laws)))
     y0 = ", ".join(f"y0[{q}]" for q in range(n))
     L += [
         "", "@jit",
@@ -230,6 +237,23 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
         f"            if not ({ok}):",
         f"                return n_log, i + 1, {DIVERGED}, as_array(y)",
         f"    return n_log, -1, {COMPLETED}, as_array(y)",
+        "",
+        "",
+        "@jit",
+        f"def run_lanes(Y0, PV, UMAX, sp, SS{lane_law_args}, ref, f_ext, h, n_sub, n_samples, log_every, LIM, LOG,",
+        "              SIG, abort, NLOG, FAIL, STATUS, YF):",
+        "    # lane l: run() on row l of every per-lane array (its own plant vector, state copies and log);",
+        "    # the same compiled run() as a single run, so every lane equals that run bit for bit",
+        "    for lane in range(Y0.shape[0]):",
+        f"        p = _Vec({', '.join(f'PV[lane, {j}]' for j in range(len(vec._fields)))})",
+        f"        n_log, fail, status, y = run(Y0[lane], p, UMAX[lane], sp, SS[lane]{lane_law_rows}, ref, f_ext, h,",
+        "                                     n_sub, n_samples, log_every, LIM[lane], LOG[lane], SIG[lane], abort)",
+        "        NLOG[lane] = n_log",
+        "        FAIL[lane] = fail",
+        "        STATUS[lane] = status",
+        "        YF[lane, :] = y",
+        f"        if status == {ABORTED}:",
+        "            break",
         "",
         "",
         "@jit",

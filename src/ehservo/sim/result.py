@@ -56,6 +56,10 @@ class Result:
     units: Mapping[str, str]
     meta: Mapping[str, Any]
     scenario: Any = None
+    #: values the analysis derives from the signals (e1, rest windows, ...), computed once per
+    #: result: a batch row evaluates ~20 metrics and diagnostics that each need them. A result's
+    #: signals are not modified after it is created (every producer hands over fresh arrays).
+    derived_cache: dict[Any, Any] = dataclasses.field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.signals, Mapping) or not isinstance(self.units, Mapping):

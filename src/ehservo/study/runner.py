@@ -63,10 +63,16 @@ from ehservo.errors import ConfigError, EhservoError
 from ehservo.scenario import Scenario, load_scenario
 from ehservo.sim.engine import (
     GRID_RTOL,
+    Lane,
+    PreparedRun,
+    RawRun,
     SimConfig,
     build_result,
+    lane_of,
+    lanes_supported,
     max_stable_step,
     prepare,
+    run_lanes,
     run_prepared,
     ticks_per_sample,
     unstable_mode,
@@ -113,6 +119,7 @@ __all__ = [
     "run_batch",
     "run_chunk",
     "run_variant",
+    "run_variants",
     "summary_json",
 ]
 
@@ -127,6 +134,8 @@ STATUSES = (STATUS_COMPLETED, STATUS_DIVERGED, STATUS_ERROR, STATUS_EXCEPTION)
 #: at this size) and every row is a simulation of milliseconds to seconds, so more is
 #: a typo (``--n 1e9``) rather than a plan; split a larger study into several.
 MAX_ROWS = 10_000_000
+#: set to 1 to run every variant on its own prepared run (no lanes; for benchmarks and bisecting)
+NO_LANES_ENV = "EHSERVO_NO_LANES"
 #: auto step: try Ts/(n_sub+1), Ts/(n_sub+2), ... down to Ts/(this multiple of n_sub)
 MAX_STEP_REFINEMENT = 16
 
@@ -466,6 +475,31 @@ def _caused_by_interrupt(exc: BaseException) -> bool:
     return False
 
 
+def _guarded(sc: Scenario | None, work: Any) -> Any:
+    """``work()``, with a bad variant turned into its failed row (a Ctrl-C stays a KeyboardInterrupt)."""
+    try:
+        return work()
+    except EhservoError as exc:
+        if _caused_by_interrupt(exc):
+            raise KeyboardInterrupt from exc
+        return _failed_row(STATUS_ERROR, str(exc), sc)
+    except Exception as exc:  # a bug must not cost the other 9 999 runs; the row says what happened
+        if _caused_by_interrupt(exc):
+            raise KeyboardInterrupt from exc
+        return _failed_row(STATUS_EXCEPTION, f"{type(exc).__name__}: {exc}", sc)
+
+
+def _judged(raw: RawRun, run: PreparedRun, sc: Scenario, notes: list[str], options: RunOptions) -> dict[str, Any]:
+    """The row of a finished kernel run: status and message, then (if it completed) metrics, flags, diagnostics."""
+    message = "; ".join([raw.message, *notes])
+    if raw.status is not Status.COMPLETED:
+        return _failed_row(raw.status.value, message, sc)
+    result = build_result(raw, run, sc, record_config=False)  # judged here, never saved
+    row: dict[str, Any] = {"h": sc.sim.h, "Ts": sc.controller.Ts, "status": STATUS_COMPLETED, "message": message}
+    row.update(metric_row(result, options.criteria))
+    return row
+
+
 def run_variant(base: Scenario, overrides: Mapping[str, Any], options: RunOptions | None = None) -> dict[str, Any]:
     """Run one variant and return its output columns; never raises for a bad variant.
 
@@ -490,27 +524,105 @@ def run_variant(base: Scenario, overrides: Mapping[str, Any], options: RunOption
         On Ctrl-C (also when another exception was raised because of it): an interrupted
         run is never a row.
     """
-    options = options or RunOptions()
-    sc: Scenario | None = None
+    return run_variants(base, [overrides], options)[0]
+
+
+@dataclasses.dataclass
+class _Variant:
+    index: int
+    sc: Scenario
+    notes: list[str]
+
+
+def _lane_key(overrides: Mapping[str, Any], sc: Scenario) -> tuple[Any, ...] | None:
+    """What variants of one base must share to run as lanes of one prepared run (None: run alone).
+
+    Variants of the same base differ only where their overrides do; two whose overrides
+    outside ``plant.*`` are equal, whose step and sample time (after ``auto_step``) are
+    equal and whose controller is designed on the same numbers (``design.follows_plant``
+    makes the design move with the plant) differ only in the plant's values: its compiled
+    vector, initial state and limits, which is what a lane holds.
+    """
+    if os.environ.get(NO_LANES_ENV, "") not in ("", "0"):
+        return None
+    other = tuple((k, repr(v)) for k, v in sorted(overrides.items()) if not k.startswith("plant."))
     try:
-        sc, notes = _adjusted(base.with_overrides(overrides), options)
-        run = prepare(sc)
-        raw = run_prepared(run)
-        message = "; ".join([raw.message, *notes])
-        if raw.status is not Status.COMPLETED:
-            return _failed_row(raw.status.value, message, sc)
-        result = build_result(raw, run, sc, record_config=False)  # judged here, never saved
-        row: dict[str, Any] = {"h": sc.sim.h, "Ts": sc.controller.Ts, "status": STATUS_COMPLETED, "message": message}
-        row.update(metric_row(result, options.criteria))
-        return row
-    except EhservoError as exc:
-        if _caused_by_interrupt(exc):
-            raise KeyboardInterrupt from exc
-        return _failed_row(STATUS_ERROR, str(exc), sc)
-    except Exception as exc:  # a bug must not cost the other 9 999 runs; the row says what happened
-        if _caused_by_interrupt(exc):
-            raise KeyboardInterrupt from exc
-        return _failed_row(STATUS_EXCEPTION, f"{type(exc).__name__}: {exc}", sc)
+        key = (other, sc.plant_model, sc.sim, sc.controller.Ts, sc.design_model_numbers())
+        hash(key)
+    except (TypeError, EhservoError):
+        return None
+    return key
+
+
+def run_variants(
+    base: Scenario, overrides: Sequence[Mapping[str, Any]], options: RunOptions | None = None
+) -> list[dict[str, Any]]:
+    """The rows of many variants, each equal to what :func:`run_variant` returns for it alone.
+
+    Variants that differ from each other only in plant values (a Monte Carlo over the plant,
+    or the draws of one tuning candidate) are prepared once and run as lanes of one
+    compiled call (:func:`ehservo.sim.engine.run_lanes`): each lane is the single-run loop on
+    its own plant, so its row is bit-identical to running it alone (tested), while the
+    per-run preparation (inputs on the time grids, the compiled controller) is done once.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        On Ctrl-C: no row of the call is returned.
+    """
+    options = options or RunOptions()
+    rows: list[dict[str, Any] | None] = [None] * len(overrides)
+    groups: dict[Any, list[_Variant]] = {}
+    for i, ov in enumerate(overrides):
+
+        def build(ov: Mapping[str, Any] = ov, i: int = i) -> Any:
+            return _Variant(i, *_adjusted(base.with_overrides(ov), options))
+
+        out = _guarded(None, build)
+        if not isinstance(out, _Variant):
+            rows[i] = out
+            continue
+        key = _lane_key(ov, out.sc)
+        groups.setdefault(key if key is not None else ("alone", i), []).append(out)
+    for members in groups.values():
+        for i, row in _run_group(members, options).items():
+            rows[i] = row
+    assert all(r is not None for r in rows)
+    return rows  # type: ignore[return-value]
+
+
+def _run_group(members: list[_Variant], options: RunOptions) -> dict[int, dict[str, Any]]:
+    """Rows of variants that may share a prepared run (first member's), run as lanes."""
+    first = members[0]
+    run = _guarded(first.sc, lambda: prepare(first.sc))
+    if not isinstance(run, PreparedRun):  # the first one's own error; the others may still be fine alone
+        out = {first.index: run}
+        for v in members[1:]:
+            out.update(_run_group([v], options))
+        return out
+    if len(members) == 1 or not lanes_supported(run):
+        return {v.index: _alone(v, run, first, options) for v in members}
+    rows: dict[int, dict[str, Any]] = {}
+    lanes: list[Lane] = []
+    laned: list[_Variant] = []
+    for v in members:
+        lane = _guarded(v.sc, lambda v=v: lane_of(run, v.sc))
+        if isinstance(lane, Lane):
+            lanes.append(lane)
+            laned.append(v)
+        else:
+            rows[v.index] = lane
+    for v, raw in zip(laned, run_lanes(run, lanes)):
+        rows[v.index] = _guarded(v.sc, lambda v=v, raw=raw: _judged(raw, run, v.sc, v.notes, options))
+    return rows
+
+
+def _alone(v: _Variant, run: PreparedRun, first: _Variant, options: RunOptions) -> dict[str, Any]:
+    def work() -> dict[str, Any]:
+        own = run if v is first else prepare(v.sc)
+        return _judged(run_prepared(own), own, v.sc, v.notes, options)
+
+    return _guarded(v.sc, work)  # type: ignore[no-any-return]
 
 
 def replay_variant(base: Scenario, overrides: Mapping[str, Any], options: RunOptions | None = None) -> Result:
@@ -544,8 +656,7 @@ def run_chunk(task: ChunkTask) -> ChunkOutput:
     base = payload.base.scenario()
     out: dict[str, list[Any]] = {name: [] for name in payload.columns}
     with single_threaded_blas():
-        for ov in payload.overrides:
-            row = run_variant(base, ov, payload.options)
+        for row in run_variants(base, payload.overrides, payload.options):
             for name in payload.columns:
                 out[name].append(row[name])
     return task.chunk, out
