@@ -29,7 +29,6 @@ import resource
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 SCENARIO = "paper-disturbance"
@@ -41,16 +40,17 @@ _CHILD = r"""
 import json, os, resource, sys, time
 from ehservo.study.montecarlo import MonteCarloConfig, run_montecarlo
 n, workers, warm, seed = (int(a) for a in sys.argv[1:5])
+SCENARIO = sys.argv[5]
 def cpu():
     own = resource.getrusage(resource.RUSAGE_SELF); kids = resource.getrusage(resource.RUSAGE_CHILDREN)
     return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
-run_montecarlo(MonteCarloConfig("%s", n=warm, seed=seed + 1), workers=workers)
+run_montecarlo(MonteCarloConfig(SCENARIO, n=warm, seed=seed + 1), workers=workers)
 c0, t0 = cpu(), time.perf_counter()
-table = run_montecarlo(MonteCarloConfig("%s", n=n, seed=seed), workers=workers)
+table = run_montecarlo(MonteCarloConfig(SCENARIO, n=n, seed=seed), workers=workers)
 wall, used = time.perf_counter() - t0, cpu() - c0
 passed = float(sum(1 for x in table["pass"] if x == 1.0)) / n
 print(json.dumps({"wall": wall, "cpu": used, "pass_rate": passed}))
-""" % (SCENARIO, SCENARIO)
+"""
 
 
 def measure(n: int, workers: int, env: dict[str, str], pythonpath: str | None = None) -> dict[str, float]:
@@ -58,7 +58,7 @@ def measure(n: int, workers: int, env: dict[str, str], pythonpath: str | None = 
     env = {**os.environ, **env}
     if pythonpath is not None:
         env["PYTHONPATH"] = pythonpath
-    out = subprocess.run([sys.executable, "-c", _CHILD, str(n), str(workers), str(WARM_N), str(SEED)],
+    out = subprocess.run([sys.executable, "-c", _CHILD, str(n), str(workers), str(WARM_N), str(SEED), SCENARIO],
                          env=env, capture_output=True, text=True, check=False)
     if out.returncode != 0:
         raise SystemExit(f"benchmark child failed:\n{out.stderr[-2000:]}")
@@ -97,7 +97,8 @@ def main() -> None:
     cur = results["lanes (current)"]
     for name, r in results.items():
         if r is not cur:
-            print(f"  speed-up of lanes over {name}: wall x{r['wall'] / cur['wall']:.2f}, CPU x{r['cpu'] / cur['cpu']:.2f}")
+            print(f"  speed-up of lanes over {name}: wall x{r['wall'] / cur['wall']:.2f}, "
+                  f"CPU x{r['cpu'] / cur['cpu']:.2f}")
     rate = args.n / cur["wall"]
     print(f"  target {TARGET_RUNS_PER_S:.0f} runs/s: {'met' if rate >= TARGET_RUNS_PER_S else 'NOT met'} "
           f"({rate:.0f} runs/s; on an idle machine at most {args.workers * args.n / cur['cpu']:.0f} runs/s)")

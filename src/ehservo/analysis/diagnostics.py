@@ -392,7 +392,7 @@ def _oscillation(y: FloatArray, dt: float) -> _Osc | None:
     n = y.size
     if n < LC_MIN_SAMPLES or dt <= 0 or not np.all(np.isfinite(y)):  # a diverged run's last rows may be inf/NaN
         return None
-    tau = np.arange(n) * dt
+    tau = np.arange(n, dtype=float) * dt
     d = _detrended(tau, y)
     var = float(np.mean(d**2))
     if not var > 0:

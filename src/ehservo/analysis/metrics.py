@@ -230,11 +230,11 @@ def _readonly(a: FloatArray) -> FloatArray:
 
 
 def _e1(r: Result) -> FloatArray:
-    return _derived(r, "e1", lambda: _readonly(np.asarray(r["x"] - r["x_ref"], dtype=float)))  # type: ignore[no-any-return]
+    return _derived(r, "e1", lambda: _readonly(np.asarray(r["x"] - r["x_ref"], dtype=float)))
 
 
 def _abs_e1(r: Result) -> FloatArray:
-    return _derived(r, "abs_e1", lambda: _readonly(np.abs(_e1(r))))  # type: ignore[no-any-return]
+    return _derived(r, "abs_e1", lambda: _readonly(np.abs(_e1(r))))
 
 
 def _spans(mask: npt.NDArray[np.bool_], t: FloatArray) -> list[Window]:
@@ -246,7 +246,7 @@ def _spans(mask: npt.NDArray[np.bool_], t: FloatArray) -> list[Window]:
 
 
 def _at_rest(r: Result) -> npt.NDArray[np.bool_]:
-    return _derived(r, "at_rest", lambda: _readonly(  # type: ignore[no-any-return]
+    return _derived(r, "at_rest", lambda: _readonly(
         np.asarray((np.abs(r["v_ref"]) <= REST_TOL) & (np.abs(r["a_ref"]) <= REST_TOL))))
 
 
@@ -341,7 +341,7 @@ def disturbance_onset_index(r: Result) -> int | None:
         idx = np.flatnonzero(np.abs(F - F[0]) > 0)
         return int(idx[0]) if idx.size else None
 
-    return _derived(r, "disturbance_onset_index", compute)  # type: ignore[no-any-return]
+    return _derived(r, "disturbance_onset_index", compute)
 
 
 def disturbance_onset(r: Result) -> float | None:

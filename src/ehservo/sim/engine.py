@@ -131,7 +131,7 @@ def max_stable_step(model: type[PlantModel], p: Any, tab: ButcherTableau) -> tup
 def unstable_mode(model: type[PlantModel], p: Any, h: float, tab: ButcherTableau) -> str | None:
     """Name of the first mode on which ``tab`` is unstable at step h, or None (cheap)."""
     try:
-        return _unstable_mode_cached(model, p, h, tab)
+        return _unstable_mode_cached(model, p, h, tab)  # type: ignore[arg-type]
     except TypeError:  # an unhashable parameter vector (a user's plant): not cached
         return _unstable_mode(model, p, h, tab)
 

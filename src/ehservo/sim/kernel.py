@@ -144,7 +144,7 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
     for i, law in enumerate(laws):
         lm, lq = _import_path(law)
         L.append(f"from {lm} import {lq.split('.')[0]} as _L{i}")
-    vec = model.Params.Vector
+    vec: Any = model.Params.Vector
     L.append(f"from {vec.__module__} import {vec.__name__} as _Vec")
     L.append("_f = _Plant" + "".join(f".{p}" for p in pq.split(".")[1:]) + ".derivatives")
     L.append("_out = _Plant" + "".join(f".{p}" for p in pq.split(".")[1:]) + ".output")

@@ -622,7 +622,7 @@ def _alone(v: _Variant, run: PreparedRun, first: _Variant, options: RunOptions) 
         own = run if v is first else prepare(v.sc)
         return _judged(run_prepared(own), own, v.sc, v.notes, options)
 
-    return _guarded(v.sc, work)  # type: ignore[no-any-return]
+    return _guarded(v.sc, work)
 
 
 def replay_variant(base: Scenario, overrides: Mapping[str, Any], options: RunOptions | None = None) -> Result:
