@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import os
 import tomllib
@@ -118,8 +119,15 @@ class FieldInfo:
 
 def fields_of(cls_or_obj: Any) -> list[FieldInfo]:
     """The :class:`FieldInfo` of every :func:`param` field of a dataclass."""
+    cls = cls_or_obj if isinstance(cls_or_obj, type) else type(cls_or_obj)
+    return list(_fields_of_class(cls))
+
+
+@functools.cache
+def _fields_of_class(cls: type) -> tuple[FieldInfo, ...]:
+    # cached: every validation of a parameter group asks (a Monte Carlo variant validates ~10 groups)
     out = []
-    for f in dataclasses.fields(cls_or_obj):
+    for f in dataclasses.fields(cls):
         meta = f.metadata.get(_META)
         if meta is None:
             continue
@@ -141,35 +149,34 @@ def fields_of(cls_or_obj: Any) -> list[FieldInfo]:
                 path=meta.get("path", False),
             )
         )
-    return out
+    return tuple(out)
 
 
 def check_value(info: FieldInfo, value: Any, where: str) -> Any:
     """Check (and normalise) one value against its field; raise :class:`ConfigError`."""
-    expected = info.range_text()
     if info.kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(where, f"must be {expected}, got {value!r} ({type(value).__name__})")
+            raise ConfigError(where, f"must be {info.range_text()}, got {value!r} ({type(value).__name__})")
         value = float(value)
         if not math.isfinite(value):
-            raise ConfigError(where, f"must be {expected}, got {value!r}")
+            raise ConfigError(where, f"must be {info.range_text()}, got {value!r}")
     elif info.kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
                 value = int(value)
             else:
-                raise ConfigError(where, f"must be {expected}, got {value!r}")
+                raise ConfigError(where, f"must be {info.range_text()}, got {value!r}")
     elif info.kind is bool:
         if not isinstance(value, bool):
-            raise ConfigError(where, f"must be {expected}, got {value!r}")
+            raise ConfigError(where, f"must be {info.range_text()}, got {value!r}")
         return value
     elif info.kind is str:
         if not isinstance(value, str):
-            raise ConfigError(where, f"must be {expected}, got {value!r}")
+            raise ConfigError(where, f"must be {info.range_text()}, got {value!r}")
         if info.choices is not None and value not in info.choices:
             hint = closest(value, info.choices)
             raise ConfigError(
-                where, f"must be {expected}, got {value!r}" + (f" (did you mean {hint!r}?)" if hint else "")
+                where, f"must be {info.range_text()}, got {value!r}" + (f" (did you mean {hint!r}?)" if hint else "")
             )
         return value
     # numeric range
@@ -180,7 +187,7 @@ def check_value(info: FieldInfo, value: Any, where: str) -> Any:
     )
     if bad:
         unit = "" if info.unit == "-" else f" {info.unit}"
-        raise ConfigError(where, f"must be {expected}{unit}, got {value!r}")
+        raise ConfigError(where, f"must be {info.range_text()}{unit}, got {value!r}")
     return value
 
 

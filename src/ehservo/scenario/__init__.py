@@ -105,7 +105,11 @@ class Scenario:
             raise ConfigError("overrides", f"must be a mapping of dotted key -> value, got {type(overrides).__name__}")
         if not overrides:
             return self
-        table = copy.deepcopy(dict(self.table))
+        # copy-on-write per top-level table: only a table a key goes into is copied (a deep copy of
+        # the whole scenario was the largest cost of a Monte Carlo variant); the others are shared
+        # with this scenario, which never changes its table
+        table = dict(self.table)
+        copied: set[str] = set()
         touched: set[str] = set()
         for key, value in overrides.items():
             if not isinstance(key, str) or not key or any(not p for p in key.split(".")) or not key.isprintable():
@@ -118,8 +122,13 @@ class Scenario:
                 if not isinstance(value, Mapping):  # a whole table may be replaced, e.g. {"reference": {...}}
                     raise ConfigError(key, f"is a table; set one of its keys, e.g. {top}.<name>, or give a table")
                 table[top] = copy.deepcopy(dict(value))
+                copied.add(top)
                 touched.add(top)
                 continue
+            if top not in copied:
+                if top in table:
+                    table[top] = copy.deepcopy(table[top])
+                copied.add(top)
             set_dotted(table, key, value)
             if key in _SYNONYMS and isinstance(table.get("controller"), dict):
                 table["controller"].pop(_SYNONYMS[key], None)  # type and laws name the same thing: the later wins
