@@ -48,6 +48,7 @@ LAWS: Registry[type[Law]] = Registry(
         "ehservo.control.smc_integral",
         "ehservo.control.smc_fuzzy_pd",
         "ehservo.control.smc_fuzzy_tuning",
+        "ehservo.control.arc",
     ),
 )
 
