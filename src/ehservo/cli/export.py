@@ -1,7 +1,9 @@
-"""``ehservo export c --scenario S --out DIR``: the scenario's controller as portable C99.
+"""``ehservo export c|fmu --scenario S --out DIR``: the scenario's controller as C99, its plant as an FMU.
 
-Writes ``<prefix>.h``, ``<prefix>.c``, ``<prefix>_params.c``, ``example_main.c``,
+``c`` writes ``<prefix>.h``, ``<prefix>.c``, ``<prefix>_params.c``, ``example_main.c``,
 ``README.md`` and ``scenario.json`` into DIR (all or none). See docs/c-export.md.
+``fmu`` writes ``plant.fmu`` (and ``closed_loop.fmu`` with ``--closed-loop``), ``README.md``
+and ``scenario.json`` (all or none). See docs/fmu.md.
 """
 
 from __future__ import annotations
@@ -16,6 +18,14 @@ exit status:
   {codes.OK}    the files were written
   {codes.USAGE}    bad input (scenario, --set, --prefix, --out, a law without a C emitter): one line
        names it; nothing is written
+  {codes.INTERRUPTED}  interrupted (Ctrl-C); nothing is written
+"""
+
+FMU_EPILOG = f"""\
+exit status:
+  {codes.OK}    the files were written
+  {codes.USAGE}    bad input (scenario, --set, --out, --closed-loop with an open-loop law, pythonfmu missing): one
+       line names it; nothing is written
   {codes.INTERRUPTED}  interrupted (Ctrl-C); nothing is written
 """
 
@@ -44,6 +54,25 @@ def register(subparsers: Any) -> None:
     c.add_argument("--prefix", default=None, metavar="NAME",
                    help="prefix of every C name (default ehservo_ctrl); a C identifier")
     c.set_defaults(func=run)
+    f = formats.add_parser(
+        "fmu",
+        help="FMI 2.0 co-simulation FMU of the plant (and of the closed loop) for Simulink, OpenModelica, FMPy",
+        description="Write the scenario's simulated plant as an FMI 2.0 co-simulation FMU (plant.fmu: inputs u, "
+        "F_ext; outputs x, v, a, p_L, the other outputs and states), and with --closed-loop also the plant under the "
+        "scenario's controller (closed_loop.fmu), with README.md and scenario.json. Built with pythonfmu: the FMU "
+        "runs ehservo's compiled step in the Python that loads it, which needs ehservo installed (docs/fmu.md).",
+        epilog=FMU_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    f.add_argument("--scenario", required=True, metavar="S",
+                   help="built-in scenario name (see 'ehservo scenarios') or a scenario TOML file")
+    f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key, e.g. plant.m=30 or sim.h=5e-6; repeatable")
+    f.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    f.add_argument("--closed-loop", action="store_true",
+                   help="also export the plant under the scenario's controller (Ts, zero-order hold) as "
+                   "closed_loop.fmu")
+    f.set_defaults(func=run_fmu)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -60,4 +89,18 @@ def run(args: argparse.Namespace) -> int:
     print(f"{sc.name}: wrote the {laws} controller (Ts = {export.Ts:g} s) as C99 to {out}: "
           + ", ".join(export.files))
     print("needs the measurements: " + ", ".join(f"{n} ({why})" for n, why in export.needed.items()))
+    return codes.OK
+
+
+def run_fmu(args: argparse.Namespace) -> int:
+    from ehservo.export import fmu
+    from ehservo.scenario import load_scenario
+
+    sc = load_scenario(args.scenario, args.set)
+    export = fmu.generate(sc, closed_loop=args.closed_loop)  # validates everything before anything is created
+    paths = fmu.write(export, args.out, key="--out")
+    fmus = [p.name for p in paths if p.suffix == ".fmu"]
+    print(f"{sc.name}: wrote {' and '.join(fmus)} (FMI 2.0 co-simulation, sim.h = {sc.sim.h:g} s, "
+          f"Ts = {sc.controller.Ts:g} s) to {args.out}: " + ", ".join(p.name for p in paths))
+    print("the FMU runs ehservo in the Python that loads it: simulate it where ehservo is installed (README.md)")
     return codes.OK

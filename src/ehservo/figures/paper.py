@@ -667,8 +667,9 @@ def _zoom_inset(ax: Axes, runs: Sequence[Result], styles: Sequence[dict[str, Any
     curves = [(r.t, r["x"] * M_TO_MM) for r in runs] + [(ref.t, ref["x_ref"] * M_TO_MM)]
     inset = ax.inset_axes(_emptiest_place(ax, curves))
     for r, style in zip(runs, styles):
-        inset.plot(r.t, r["x"] * M_TO_MM, **(style | {"label": None}))
-    inset.plot(ref.t, ref["x_ref"] * M_TO_MM, **(REFERENCE_STYLE | {"label": None, "zorder": 3}))
+        inset.plot(r.t, r["x"] * M_TO_MM, **(style | {"label": None}))  # type: ignore[arg-type]
+    inset.plot(ref.t, ref["x_ref"] * M_TO_MM,
+               **(REFERENCE_STYLE | {"label": None, "zorder": 3}))  # type: ignore[arg-type]
     inset.axvline(t_d, color="tab:red", linestyle=":", linewidth=1.0)
     inset.set_xlim(t0, t1)
     inset.set_ylim(y0, y1)
