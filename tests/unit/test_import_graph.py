@@ -26,6 +26,7 @@ FORBIDDEN = {
     "ehservo.scenario": ("ehservo.study", "ehservo.cli", "ehservo.figures"),
     "ehservo.study": ("ehservo.cli",),
     "ehservo.fuzzy": ("ehservo.sim", "ehservo.scenario", "ehservo.study", "ehservo.cli"),
+    "ehservo.dashboard": ("ehservo.cli",),
 }
 #: simulation code never imports a plotting library at module level
 NO_MATPLOTLIB = ("ehservo.config", "ehservo.plant", "ehservo.control", "ehservo.sim", "ehservo.scenario",
@@ -106,3 +107,11 @@ def test_simulation_code_does_not_import_matplotlib() -> None:
             if any(i.split(".")[0] == "matplotlib" for i in _top_level_imports(path)):
                 bad.append(name)
     assert not bad, f"import matplotlib at module level: {bad}"
+
+
+def test_only_the_cli_imports_the_dashboard() -> None:
+    """The dashboard is a top layer beside the CLI (it needs the optional dash): nothing below imports it."""
+    g = _graph()
+    bad = [(a, b) for a, b in g.edges if b.startswith("ehservo.dashboard")
+           and not a.startswith(("ehservo.dashboard", "ehservo.cli"))]
+    assert not bad, f"a lower layer imports the dashboard: {bad}"

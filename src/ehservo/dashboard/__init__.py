@@ -1,0 +1,42 @@
+"""An interactive design dashboard in the browser (Dash): turn a gain, see the response move.
+
+``ehservo dashboard [SCENARIO]`` serves it on 127.0.0.1; in a notebook::
+
+    from ehservo.dashboard import app
+    app("paper-nominal").run(jupyter_mode="inline")
+
+Needs the ``dashboard`` extra (``pip install 'ehservo[dashboard]'``). The simulation-free
+logic (controls from the parameter metadata, page values to overrides, exports, the
+Monte Carlo job) is :mod:`ehservo.dashboard.model`, importable without dash; the page is
+:mod:`~ehservo.dashboard.layout`, its behaviour :mod:`~ehservo.dashboard.callbacks`.
+See docs/dashboard.md.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from ehservo.errors import EhservoError
+
+__all__ = ["app", "require_dash"]
+
+
+def require_dash() -> None:
+    """Raise a one-line error naming the extra to install when dash or tomli-w is missing."""
+    import importlib.util
+
+    missing = [m for m in ("dash", "tomli_w") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise EhservoError(f"the dashboard needs {', '.join(missing)}: pip install 'ehservo[dashboard]'")
+
+
+def app(scenario: str = "paper-nominal", sets: Sequence[str] = (), **kwargs: Any) -> Any:
+    """The dashboard as a Dash app for ``scenario`` (with ``--set``-style ``sets``); ``.run(...)`` serves it.
+
+    Keyword arguments go to :func:`ehservo.dashboard.application.create_app`.
+    """
+    require_dash()
+    from ehservo.dashboard.application import create_app
+
+    return create_app(scenario, sets, **kwargs)

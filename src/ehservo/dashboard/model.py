@@ -1,0 +1,687 @@
+"""The dashboard's model: controls from the parameter metadata, page values to overrides, runs, exports.
+
+Nothing here imports dash or plotly, so all of it is tested without a browser. Every value
+from the page becomes a ``key=value`` override read like ``--set`` (:func:`parse_page_value`)
+and goes through :meth:`Scenario.with_overrides`, the one variant builder: ``plant.*`` is the
+simulated plant, ``design.*`` the model the controller is designed on, exactly as on the
+command line. A bad value raises :class:`~ehservo.errors.ConfigError` naming the key and the
+allowed range; the callbacks show that message on the page.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import json
+import math
+import threading
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ehservo import __version__
+from ehservo.analysis.context import RunContext
+from ehservo.analysis.diagnostics import CODES, DIAGNOSTIC_COLUMNS, Diagnostic, diagnose
+from ehservo.analysis.metrics import scalar_metrics
+from ehservo.config.fields import FieldInfo, fields_of, parse_override
+from ehservo.control.base import LAWS, law_class
+from ehservo.control.composite import COMPOSITES, SENSOR_TABLE, SamplingConfig
+from ehservo.control.sensor import SensorConfig
+from ehservo.errors import ConfigError, EhservoError
+from ehservo.fuzzy.system import MamdaniSystem
+from ehservo.scenario import Scenario, builtin_names, load_scenario
+from ehservo.sim.result import Result
+from ehservo.study.execution import Progress
+from ehservo.study.montecarlo import DISTRIBUTION_FORMS, MAX_SEED, MonteCarloConfig, input_units, parse_vary
+from ehservo.study.runner import MAX_ROWS, run_batch
+from ehservo.study.summary import failed_mask, pass_rates, status_counts, wilson_interval
+from ehservo.study.table import BatchTable
+
+__all__ = [
+    "LOG_SPAN",
+    "MAX_MC_RUNS",
+    "MAX_PINS",
+    "SHOWN_SIGNALS",
+    "SLIDER_DIGITS",
+    "SLIDER_STEPS",
+    "Control",
+    "Model",
+    "MonteCarloJob",
+    "RunView",
+    "Settings",
+    "Slider",
+    "controller_choices",
+    "controls_for",
+    "fuzzy_systems",
+    "mc_summary",
+    "override_text",
+    "parse_page_value",
+    "scenario_toml",
+    "shown_signals_csv",
+]
+
+#: Positions along a slider: 200 steps over the two decades of a log slider are 2.3 % apart,
+#: finer than a gain is usually turned by hand; the text box beside it takes any value.
+SLIDER_STEPS = 200
+#: A log slider spans value/LOG_SPAN ... value·LOG_SPAN around the scenario's value (two decades).
+LOG_SPAN = 10.0
+#: Significant digits a slider position is rounded to (a typed value is used as typed).
+SLIDER_DIGITS = 4
+#: Tolerance [steps] of "this end is on the step grid already" (float round-off of log10)
+GRID_TOL = 1e-9
+#: Most integer values an integer slider offers (wider integer ranges get the text box only).
+MAX_INT_SLIDER = 1000
+#: Pinned runs drawn over the current one (each is a run kept in the cache).
+MAX_PINS = 6
+#: Runs kept in memory (~0.5 MB each for a paper scenario) for pins, exports and repeats.
+RUN_CACHE = 32
+#: Largest Monte Carlo the page starts: it runs in the server process on one core.
+MAX_MC_RUNS = 2000
+#: Signals the page plots and exports as CSV (those the run has, in this order).
+SHOWN_SIGNALS = ("t", "x_ref", "x", "e1", "u", "u_cmd", "S", "x_v", "p_L")
+
+#: The sections of the parameter panel, in page order.
+SECTION_GAINS = "gains"
+SECTION_CONTROLLER = "controller"
+SECTION_PLANT = "plant"
+SECTION_DESIGN = "design"
+
+
+# ----------------------------------------------------------------------------- controls
+@dataclasses.dataclass(frozen=True)
+class Slider:
+    """Where a slider sits for a numeric control: ``scale`` log (positions are log10 of the value) or linear.
+
+    The page turns a position into a value (``callbacks.SYNC_JS``): 10**position on a log
+    slider, rounded to :data:`SLIDER_DIGITS` significant digits (an integer slider: to an
+    integer); the text box then holds that value, and it is the value that runs.
+    """
+
+    scale: str
+    lo: float
+    hi: float
+    step: float
+    integer: bool = False
+
+    def to_position(self, value: float) -> float | None:
+        """The slider position of a value, or None if it is outside the slider (the text box still holds it)."""
+        if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
+            return None
+        if self.scale == "log":
+            if value <= 0:
+                return None
+            pos = math.log10(value)
+        else:
+            pos = float(value)
+        tol = 1e-9 * max(1.0, abs(self.hi - self.lo))
+        return pos if self.lo - tol <= pos <= self.hi + tol else None
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class Control:
+    """One input of the page: an override key with its metadata and the scenario's value."""
+
+    key: str
+    section: str
+    group: str
+    info: FieldInfo
+    value: Any
+    slider: Slider | None
+
+    @property
+    def kind(self) -> str:
+        """``float``, ``int``, ``bool``, ``choice`` or ``str``."""
+        if self.info.choices is not None:
+            return "choice"
+        return self.info.kind.__name__
+
+    @property
+    def label(self) -> str:
+        unit = "" if self.info.unit in ("-", "") else f" [{self.info.unit}]"
+        return f"{self.info.key}{unit}"
+
+    def text(self) -> str:
+        """The scenario's value as the text box shows it (repr: it parses back to the same number)."""
+        return value_text(self.value)
+
+
+def value_text(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _slider(info: FieldInfo, value: Any) -> Slider | None:
+    """A slider range from the field's range and the scenario's value; None where no sensible one exists."""
+    if info.kind is int and not isinstance(value, bool):
+        lo, hi = info.lo, info.hi
+        if lo is None or hi is None or hi - lo > MAX_INT_SLIDER:
+            return None
+        return Slider("linear", float(lo + info.lo_open), float(hi - info.hi_open), 1.0, integer=True)
+    if info.kind is not float or not isinstance(value, float) or not math.isfinite(value):
+        return None
+    lo = -math.inf if info.lo is None else info.lo
+    hi = math.inf if info.hi is None else info.hi
+    if math.isfinite(lo) and math.isfinite(hi) and (lo <= 0.0 or hi / lo <= LOG_SPAN**2):
+        step = (hi - lo) / SLIDER_STEPS
+        return Slider("linear", lo + step * info.lo_open, hi - step * info.hi_open, step)
+    if value <= 0.0:
+        return None  # a zero (ideal sensor, no leakage) has no scale to span: the text box only
+    a, b = max(value / LOG_SPAN, lo), min(value * LOG_SPAN, hi)
+    if not (a > 0.0 and b > a):
+        return None
+    step = 2.0 * math.log10(LOG_SPAN) / SLIDER_STEPS
+    # the ends on the grid of whole steps (sliders snap to it, counted from 0 or from min, by version),
+    # inward where an end is a bound of the field (an open bound one step further in)
+    ka = math.log10(a) / step
+    kb = math.log10(b) / step
+    ia = math.ceil(ka - GRID_TOL) + (info.lo_open and a == lo) if a == lo else math.floor(ka + GRID_TOL)
+    ib = math.floor(kb + GRID_TOL) - (info.hi_open and b == hi) if b == hi else math.ceil(kb - GRID_TOL)
+    if ib <= ia:
+        return None
+    return Slider("log", round(ia * step, 12), round(ib * step, 12), step)
+
+
+def _control(key: str, section: str, group: str, info: FieldInfo, value: Any) -> Control:
+    return Control(key, section, group, info, value, _slider(info, value))
+
+
+def _editable(info: FieldInfo) -> bool:
+    """Numbers, switches and choices; free text (file paths, recorded hashes) stays in the scenario file."""
+    return info.choices is not None or info.kind in (float, int, bool)
+
+
+def controls_for(sc: Scenario) -> list[Control]:
+    """Every control of the panel for a scenario: the laws' gains, the controller's own keys, plant, design."""
+    out: list[Control] = []
+    for spec in sc.controller.laws:
+        prefix = f"controller.{spec.law.name}"
+        for info in fields_of(spec.law.Config):
+            if _editable(info):
+                out.append(_control(f"{prefix}.{info.key}", SECTION_GAINS, prefix, info,
+                                    getattr(spec.config, info.name)))
+    for info in fields_of(SamplingConfig):
+        out.append(_control(f"controller.{info.key}", SECTION_CONTROLLER, "controller", info,
+                            getattr(sc.controller.sampling, info.name)))
+    for info in fields_of(SensorConfig):
+        if _editable(info):
+            out.append(_control(f"controller.{SENSOR_TABLE}.{info.key}", SECTION_CONTROLLER,
+                                f"controller.{SENSOR_TABLE}", info, getattr(sc.controller.sensor, info.name)))
+    for section, params in ((SECTION_PLANT, sc.plant), (SECTION_DESIGN, sc.design)):
+        for group, cls in type(params).GROUPS.items():
+            for info in fields_of(cls):
+                if _editable(info):
+                    out.append(_control(f"{section}.{info.key}", section, group, info, params[info.key]))
+    return out
+
+
+def controller_choices(sc: Scenario) -> list[tuple[str, str]]:
+    """(value, label) of the controller menu: the scenario's own controller, the composites, each law alone."""
+    own = sc.controller.type
+    out = [("", f"as in the scenario ({own})")]
+    out += [(name, f"{name} ({' + '.join(laws)})") for name, laws in COMPOSITES.items()]
+    out += [(name, f"{name} (law alone)") for name in LAWS.names() if name not in COMPOSITES]
+    return out
+
+
+def controller_override(choice: str | None) -> dict[str, Any]:
+    """The override that selects a controller choice ("" = the scenario's own: none)."""
+    if not choice:
+        return {}
+    if not isinstance(choice, str):
+        raise ConfigError("controller", f"must be a composite or law name, got {choice!r}")
+    if choice in COMPOSITES:
+        return {"controller.type": choice}
+    law_class(choice, "controller.laws")  # an unknown name: one line naming the valid ones
+    return {"controller.laws": [choice]}
+
+
+def parse_page_value(control: Control, raw: Any) -> Any:
+    """The value of one page input, read like ``--set`` (TOML: ``3e3``, ``true``; a bare word is text)."""
+    key = control.key
+    kind = control.kind
+    if kind == "bool":
+        if isinstance(raw, list):  # a checklist: ["on"] or []
+            return "on" in raw
+        if isinstance(raw, bool):
+            return raw
+        raise ConfigError(key, f"must be {control.info.range_text()}, got {raw!r}")
+    if kind == "choice":
+        if raw is None or raw == "":
+            raise ConfigError(key, f"is empty; must be {control.info.range_text()}")
+        return raw if isinstance(raw, str) else parse_override(f"{key}={raw}")[1]
+    if isinstance(raw, bool) or raw is None or (isinstance(raw, str) and not raw.strip()):
+        raise ConfigError(key, f"is empty; must be {control.info.range_text()}")
+    if isinstance(raw, int | float):
+        return raw
+    if not isinstance(raw, str):
+        raise ConfigError(key, f"must be {control.info.range_text()}, got {type(raw).__name__}")
+    return parse_override(f"{key}={raw}")[1]
+
+
+def override_text(key: str, value: Any) -> str:
+    """``key=value`` as ``--set`` reads it back to the same value (floats by repr: exact; a word bare)."""
+    if isinstance(value, str) and value and value.isprintable() and parse_override(f"{key}={value}")[1] == value:
+        return f"{key}={value}"  # controller.type=pid, as a person types it
+    return f"{key}={_toml_value(value)}"
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = repr(value)
+        if text in ("inf", "-inf", "nan"):
+            return text
+        return text if any(c in text for c in ".eE") else text + ".0"
+    if isinstance(value, str):
+        return json.dumps(value)  # a JSON string with the usual escapes is a TOML basic string
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise ConfigError("override", f"cannot write a value of type {type(value).__name__}")
+
+
+# ----------------------------------------------------------------------------- settings
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """What the page has set: a scenario, its start-up ``--set`` lines, and the page's overrides (in order)."""
+
+    scenario: str
+    sets: tuple[str, ...] = ()
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+    def set_lines(self) -> list[str]:
+        """Every override as ``--set`` text: the same scenario as :meth:`Model.scenario` builds (tested)."""
+        return [*self.sets, *(override_text(k, v) for k, v in self.overrides)]
+
+    def changes(self) -> str:
+        """A short label of what differs from the scenario (for pins and file headers)."""
+        def short(key: str) -> str:
+            return key.removeprefix("controller.") if key.count(".") > 1 else key
+
+        return ", ".join(f"{short(k)}={_toml_value(v)}" for k, v in self.overrides) or "as in the scenario"
+
+    def run_command(self, out: str = "out") -> str:
+        parts = ["ehservo", "run", _shell(self.scenario), "--out", _shell(out)]
+        for line in self.set_lines():
+            parts += ["--set", _shell(line)]
+        return " ".join(parts)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"scenario": self.scenario, "sets": list(self.sets), "overrides": [[k, v] for k, v in self.overrides]}
+
+    @classmethod
+    def from_json(cls, data: Any) -> Settings:
+        """Inverse of :meth:`to_json` (from the page's store); anything malformed is a ConfigError."""
+        try:
+            return cls(str(data["scenario"]), tuple(str(s) for s in data["sets"]),
+                       tuple((str(k), v) for k, v in data["overrides"]))
+        except (TypeError, KeyError, ValueError):
+            raise ConfigError("settings", "the page sent settings the server cannot read; reload the page") from None
+
+    def cache_key(self) -> str:
+        return json.dumps(self.to_json(), sort_keys=True)
+
+
+def _shell(text: str) -> str:
+    import shlex
+
+    return shlex.quote(text)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunView:
+    """One run as the page shows it: the result, its context, metrics, diagnostics, and what it cost."""
+
+    settings: Settings
+    scenario: Scenario
+    result: Result
+    context: RunContext
+    metrics: dict[str, float]
+    diagnostics: list[Diagnostic]
+    run_time: float
+
+    @property
+    def worst(self) -> str:
+        """``diverged``, ``warning``, ``info`` or ``clean``: how prominently the page flags this run."""
+        if not self.result.ok:
+            return "diverged"
+        severities = {d.severity for d in self.diagnostics}
+        return "warning" if "warning" in severities else "info" if severities else "clean"
+
+
+def shown_signals_csv(result: Result) -> str:
+    """The plotted signals (plus each law's parts of u) as CSV, in the format of ``ehservo run``'s signals.csv."""
+    names = [n for n in _shown_names(result)]
+    sub = Result({n: result[n] for n in names}, {n: result.units[n] for n in names}, {})
+    return sub.csv_text()
+
+
+def _shown_names(result: Result) -> list[str]:
+    parts = control_parts(result)
+    base = [n for n in SHOWN_SIGNALS if n in result]
+    i = base.index("u") + 1 if "u" in base else len(base)
+    return base[:i] + [p for p in parts if p not in base] + base[i:]
+
+
+def control_parts(result: Result) -> list[str]:
+    """The laws' contributions to u in the run (u_eq, u_sw, u_fb, ...): controller signals in volts."""
+    sc = result.scenario
+    if sc is None:
+        return []
+    names = []
+    for spec in sc.controller.laws:
+        names += [s.name for s in spec.law.signals if s.unit == "V" and s.name in result]
+    return names
+
+
+def scenario_toml(sc: Scenario, settings: Settings) -> str:
+    """The complete scenario as TOML (its resolved configuration): ``ehservo run FILE`` repeats the run exactly."""
+    import tomli_w
+
+    head = [
+        f"# exported by the ehservo {__version__} dashboard from scenario {settings.scenario!r}",
+        f"# changes: {settings.changes()}",
+        f"# same run: {settings.run_command()}",
+        "",
+    ]
+    return "\n".join(line.replace("\n", " ") if line else line for line in head) + tomli_w.dumps(
+        sc.resolved_config())
+
+
+# ----------------------------------------------------------------------------- fuzzy maps
+def fuzzy_systems(sc: Scenario) -> list[tuple[str, MamdaniSystem]]:
+    """The fuzzy systems the scenario's controller runs, as (law name, normalised system)."""
+    out: list[tuple[str, MamdaniSystem]] = []
+    for spec in sc.controller.laws:
+        cfg = spec.config
+        if hasattr(cfg, "named_system"):  # the fuzzy PI: the paper's system or one from a file
+            out.append((spec.law.name, cfg.named_system().system))
+        elif spec.law.name == "smc-fuzzy-pd":
+            from ehservo.control.smc_fuzzy_pd import fuzzy_pd_system
+
+            out.append((spec.law.name, fuzzy_pd_system(cfg.inference)))
+        elif spec.law.name == "smc-fuzzy-tuning":
+            from ehservo.control.smc_fuzzy_tuning import tuning_system
+
+            out.append((spec.law.name, tuning_system()))
+    return out
+
+
+# ----------------------------------------------------------------------------- Monte Carlo
+class _PageProgress(Progress):
+    """Counts finished runs for the page (prints nothing)."""
+
+    def __init__(self, total: int) -> None:
+        super().__init__(total, "montecarlo", enabled=False)
+        self.lock = threading.Lock()
+
+    def update(self, n: int) -> None:
+        with self.lock:
+            self.done += n
+
+
+class MonteCarloJob:
+    """A Monte Carlo study running in a thread of the server, polled by the page.
+
+    The table is :func:`ehservo.study.montecarlo.run_montecarlo`'s (the same draws
+    ``MonteCarloConfig.draw`` and the same :func:`run_batch`; a unit test checks the two
+    tables are equal); it runs in this process (one worker) so it needs no process pool.
+    """
+
+    def __init__(self, config: MonteCarloConfig, base: Scenario) -> None:
+        self.config = config
+        self.base = base
+        self.progress = _PageProgress(config.n)
+        self.table: BatchTable | None = None
+        self.error: str | None = None
+        self.t0 = time.perf_counter()
+        self.wall: float | None = None
+        self._thread = threading.Thread(target=self._run, name="ehservo-dashboard-mc", daemon=True)
+
+    def start(self) -> MonteCarloJob:
+        self._thread.start()
+        return self
+
+    def run_here(self) -> BatchTable:
+        """Run in the calling thread (tests, notebooks); returns the table or raises."""
+        self._run()
+        if self.table is None:
+            raise ConfigError("montecarlo", self.error or "the study did not finish")
+        return self.table
+
+    def _run(self) -> None:
+        try:
+            variants = []
+            inputs: dict[str, list[Any]] = {}
+            for i in range(self.config.n):
+                row, ov = self.config.draw(i, self.base)
+                for k, v in row.items():
+                    inputs.setdefault(k, []).append(v)
+                variants.append(ov)
+            self.table = run_batch(
+                self.base, variants, inputs=inputs, input_units=input_units(), options=self.config.options,
+                workers=1, progress=self.progress, meta={"montecarlo": self.config.to_config()},
+            )
+        except EhservoError as exc:
+            self.error = str(exc)
+        except Exception as exc:  # a bug: the page says so in one line, the server log has the traceback
+            import traceback
+
+            traceback.print_exc()
+            self.error = f"internal error ({type(exc).__name__}: {exc}); the server log has the details"
+        finally:
+            self.wall = time.perf_counter() - self.t0
+
+    @property
+    def running(self) -> bool:
+        return self.wall is None
+
+    def command(self) -> str:
+        """The ``ehservo montecarlo`` command that makes the same table."""
+        c = self.config
+        parts = ["ehservo", "montecarlo", _shell(c.scenario), "--out", "mc", "--n", str(c.n), "--seed", str(c.seed)]
+        if c.vary:
+            for key, dist in c.vary:
+                parts += ["--vary", _shell(f"{key}={dist.text()}")]
+        else:
+            parts += ["--uncertainty", repr(c.uncertainty)]
+        for line in c.sets:
+            parts += ["--set", _shell(line)]
+        return " ".join(parts)
+
+
+def mc_summary(table: BatchTable) -> dict[str, Any]:
+    """Pass count and rate with its 95 % Wilson interval, the status counts, each claim's pass count and
+    how many runs each diagnostic fired in (as ``ehservo montecarlo`` counts them)."""
+    n = len(table)
+    passed = int(n - np.sum(failed_mask(table)))
+    fired = {}
+    for name, _, _ in DIAGNOSTIC_COLUMNS:
+        if name in table:
+            code = next((c for c in CODES if name.startswith(c + "_")), name)
+            fired[code] = int(np.sum(~np.isnan(table[name])))
+    return {"n": n, "passed": passed, "pass_rate": passed / n if n else math.nan,
+            "pass_rate_ci95": wilson_interval(passed, n), "status_counts": status_counts(table),
+            "claims": {k: v for k, v in pass_rates(table).items() if k != "pass"}, "diagnostics": fired}
+
+
+def _integer(value: Any, key: str, lo: int, hi: int) -> int:
+    if isinstance(value, str):
+        try:
+            value = int(value.strip())
+        except ValueError:
+            raise ConfigError(key, f"must be an integer in [{lo}, {hi}], got {value!r}") from None
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise ConfigError(key, f"must be an integer in [{lo}, {hi}], got {value!r}")
+    return value
+
+
+def monte_carlo_config(settings: Settings, n: Any, seed: Any, uncertainty: Any, vary: Any) -> MonteCarloConfig:
+    """The study the page asks for, validated (a bad N, seed, δ or vary line: ConfigError naming it)."""
+    n_runs = _integer(n, "--n", 1, min(MAX_MC_RUNS, MAX_ROWS))
+    seed_value = _integer(seed, "--seed", 0, MAX_SEED)
+    delta = uncertainty
+    if isinstance(delta, str):
+        try:
+            delta = float(delta.strip())
+        except ValueError:
+            delta = None
+    if isinstance(delta, bool) or not isinstance(delta, int | float):
+        raise ConfigError("--uncertainty", f"must be a number in (0, 1), got {uncertainty!r}")
+    if vary is None:
+        vary = ""
+    if not isinstance(vary, str):
+        raise ConfigError("--vary", f"must be lines of KEY=DIST ({DISTRIBUTION_FORMS})")
+    lines = [v.strip() for v in vary.splitlines() if v.strip()]
+    return MonteCarloConfig(
+        scenario=settings.scenario, n=n_runs, seed=seed_value, sets=tuple(settings.set_lines()),
+        vary=tuple(parse_vary(v) for v in lines), uncertainty=float(delta),
+    )
+
+
+# ----------------------------------------------------------------------------- the model
+class Model:
+    """The server's state: scenario bases, a cache of recent runs, and the Monte Carlo jobs.
+
+    Parameters
+    ----------
+    scenario:
+        The scenario shown first (built-in name or TOML file).
+    sets:
+        ``--set`` lines applied to that scenario (the page's overrides come on top).
+    """
+
+    def __init__(self, scenario: str = "paper-nominal", sets: Sequence[str] = ()) -> None:
+        self.initial = str(scenario)
+        self.initial_sets = tuple(sets)
+        self._runs: collections.OrderedDict[str, RunView] = collections.OrderedDict()
+        self._lock = threading.Lock()
+        self._bases: dict[tuple[str, str], Scenario] = {}
+        self.jobs: dict[str, MonteCarloJob] = {}
+        names = builtin_names()
+        self.scenarios = names if self.initial in names else [self.initial, *names]
+        self.base(self.initial)  # a bad scenario or --set: one line before anything is served
+
+    def sets_for(self, scenario: str) -> tuple[str, ...]:
+        return self.initial_sets if scenario == self.initial else ()
+
+    def base(self, scenario: str, controller: str | None = "") -> Scenario:
+        """The scenario with its start-up ``--set`` lines and the controller choice (cached)."""
+        if not isinstance(scenario, str) or not scenario:
+            raise ConfigError("scenario", f"must be a scenario name, got {scenario!r}")
+        if scenario not in self.scenarios:
+            raise ConfigError("scenario", f"{scenario!r} is not offered by this dashboard; one of "
+                              + ", ".join(self.scenarios))
+        key = (scenario, controller or "")
+        with self._lock:
+            cached = self._bases.get(key)
+        if cached is not None:
+            return cached
+        sc = load_scenario(scenario, self.sets_for(scenario)).with_overrides(controller_override(controller))
+        with self._lock:
+            self._bases[key] = sc
+        return sc
+
+    def controls(self, scenario: str, controller: str | None = "") -> list[Control]:
+        return controls_for(self.base(scenario, controller))
+
+    def settings(self, scenario: str, controller: str | None, values: Mapping[str, Any]) -> Settings:
+        """The page's values as settings: each read like ``--set``, kept where it differs from the scenario.
+
+        Raises ConfigError (naming the key and its range) for a value the scenario rejects.
+        """
+        base = self.base(scenario, controller)
+        by_key = {c.key: c for c in controls_for(base)}
+        overrides: dict[str, Any] = dict(controller_override(controller))
+        for key, raw in values.items():
+            control = by_key.get(key)
+            if control is None:
+                raise ConfigError(str(key), "is not a control of this scenario and controller; reload the page")
+            value = parse_page_value(control, raw)
+            if not _same(value, control.value):
+                overrides[key] = value
+        settings = Settings(scenario, self.sets_for(scenario), tuple(overrides.items()))
+        self.scenario(settings)  # validate now: the message names the key
+        return settings
+
+    def scenario(self, settings: Settings) -> Scenario:
+        root = self.base(settings.scenario, "")
+        return root.with_overrides(dict(settings.overrides))
+
+    def is_cached(self, settings: Settings) -> bool:
+        with self._lock:
+            return settings.cache_key() in self._runs
+
+    def run(self, settings: Settings) -> RunView:
+        """The run of these settings (from the cache when it was run before)."""
+        key = settings.cache_key()
+        with self._lock:
+            hit = self._runs.get(key)
+            if hit is not None:
+                self._runs.move_to_end(key)
+                return hit
+        sc = self.scenario(settings)
+        t0 = time.perf_counter()
+        result = sc.run()
+        run_time = time.perf_counter() - t0
+        ctx = sc.context()
+        view = RunView(settings, sc, result, ctx, scalar_metrics(result, ctx), diagnose(result, ctx), run_time)
+        with self._lock:
+            self._runs[key] = view
+            while len(self._runs) > RUN_CACHE:
+                self._runs.popitem(last=False)
+        return view
+
+    def warm(self) -> float:
+        """Run the first scenario once (compiles or loads its kernel); returns the seconds it took."""
+        t0 = time.perf_counter()
+        self.run(Settings(self.initial, self.initial_sets))
+        return time.perf_counter() - t0
+
+    # -- Monte Carlo ----------------------------------------------------------------
+    def start_monte_carlo(self, settings: Settings, n: Any, seed: Any, uncertainty: Any, vary: Any) -> str:
+        """Start a study of the current settings in a thread; returns its id. One study at a time."""
+        with self._lock:
+            if any(j.running for j in self.jobs.values()):
+                raise ConfigError("montecarlo", "a Monte Carlo study is already running; wait for it to finish")
+        config = monte_carlo_config(settings, n, seed, uncertainty, vary)
+        base = config.base()  # checks the perturbation against the scenario: one line, before any run
+        job_id = f"mc{len(self.jobs) + 1}"
+        with self._lock:
+            self.jobs[job_id] = MonteCarloJob(config, base).start()
+        return job_id
+
+    def job(self, job_id: Any) -> MonteCarloJob:
+        job = self.jobs.get(job_id) if isinstance(job_id, str) else None
+        if job is None:
+            raise ConfigError("montecarlo", "no such study on this server (was it restarted?); start it again")
+        return job
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b
+    if isinstance(a, int | float) and isinstance(b, int | float):
+        return float(a) == float(b)
+    return bool(a == b)
+
+
+def check_values(values: Iterable[tuple[Any, Any]]) -> dict[str, Any]:
+    """Page ids and values as {override key: value} (the page writes a key's dots as slashes)."""
+    out: dict[str, Any] = {}
+    for ident, value in values:
+        key = ident.get("key") if isinstance(ident, Mapping) else None
+        if not isinstance(key, str):
+            raise ConfigError("page", "an input without a key; reload the page")
+        out[key.replace("/", ".")] = value
+    return out

@@ -1,0 +1,360 @@
+"""The dashboard in a real headless browser (Debian's chromium + chromedriver, driven by Selenium).
+
+The server is ``ehservo dashboard`` itself, started as a user starts it (a free port,
+127.0.0.1). The plotted data is read back from the page (the plotly div's ``data``: the
+float64 arrays the server sent) and checked against runs of the command line:
+
+- the page loads with no console errors;
+- moving a slider (keyboard on its thumb) changes the value beside it, and the plotted data
+  becomes exactly the run with that value;
+- the exported scenario TOML, run with ``ehservo run``, reproduces every plotted signal bit
+  for bit, and the exported CSV equals that run's signals.csv;
+- a Monte Carlo from the page gives the table of ``ehservo montecarlo`` with the same seed
+  (pass count and every histogram value);
+- a bad value shows the validation message in a visible alert, the page stays whole.
+
+Set ``EHSERVO_DASHBOARD_SCREENSHOTS=DIR`` to save screenshots of the views there (docs/img; all of them
+with ``-m "slow or not slow"``). Two checks beyond the issue's list are marked slow (CI runs them).
+Skips, saying why, where chromium, chromedriver, selenium or dash is missing.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import io
+import math
+import os
+import re
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
+if not (os.path.exists(CHROMIUM) and os.path.exists(CHROMEDRIVER)):
+    pytest.skip("chromium and chromium-driver are not installed (apt-get install chromium chromium-driver)",
+                allow_module_level=True)
+webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (pip install '.[test]')")
+pytest.importorskip("dash", reason="dash is not installed (pip install '.[dashboard]')")
+
+from selenium.webdriver.chrome.options import Options  # noqa: E402
+from selenium.webdriver.chrome.service import Service  # noqa: E402
+from selenium.webdriver.common.by import By  # noqa: E402
+from selenium.webdriver.common.keys import Keys  # noqa: E402
+from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
+
+from ehservo.cli import main as cli  # noqa: E402
+
+#: the first start compiles the scenario's kernel when the cache is cold (5-60 s on a busy 2-core machine)
+START_TIMEOUT_S = 300
+#: one page update (a run is ~10-30 ms, the page's round trip a little more)
+UPDATE_TIMEOUT_S = 30
+MC_TIMEOUT_S = 120
+SHOTS = os.environ.get("EHSERVO_DASHBOARD_SCREENSHOTS")
+
+#: the plotted traces as the server sent them: name, meta (signal, scale) and the y values
+READ_TRACES = """
+const gd = document.querySelector(arguments[0] + ' .js-plotly-plot');
+if (!gd || !gd.data) { return null; }
+const arr = a => (a && a.bdata !== undefined) ? {b64: a.bdata, dtype: a.dtype} : {list: Array.from(a || [])};
+return gd.data.map(t => ({name: t.name, meta: t.meta || null, x: arr(t.x), y: arr(t.y)}));
+"""
+
+
+def _values(a: dict[str, Any]) -> np.ndarray:
+    if "b64" in a:
+        assert a["dtype"] == "f8"
+        return np.frombuffer(base64.b64decode(a["b64"]), dtype="<f8")
+    return np.asarray(a["list"], dtype=float)
+
+
+@pytest.fixture(scope="module")
+def server() -> Iterator[str]:
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "ehservo", "dashboard", "paper-nominal", "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    url = None
+    lines = []
+    t0 = time.monotonic()
+    assert proc.stdout is not None
+    while time.monotonic() - t0 < START_TIMEOUT_S:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        m = re.search(r"at (http://127\.0\.0\.1:\d+/)", line)
+        if m:
+            url = m.group(1)
+            break
+    if url is None:
+        proc.kill()
+        pytest.fail("the dashboard did not start:\n" + "".join(lines))
+    yield url
+    proc.send_signal(signal.SIGTERM)
+    try:
+        out, _ = proc.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    assert proc.returncode == 0, out
+    assert "Traceback" not in out, out
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    downloads = tmp_path_factory.mktemp("downloads")
+    opts = Options()
+    opts.binary_location = CHROMIUM
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                "--window-size=1600,1150", "--disable-extensions", "--no-first-run"):
+        opts.add_argument(arg)
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    opts.add_experimental_option("prefs", {"download.default_directory": str(downloads),
+                                           "download.prompt_for_download": False})
+    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    driver.execute_cdp_cmd("Page.setDownloadBehavior", {"behavior": "allow", "downloadPath": str(downloads)})
+    driver.downloads = downloads  # type: ignore[attr-defined]
+    yield driver
+    driver.quit()
+
+
+def _load(browser: Any, url: str) -> None:
+    browser.get(url)
+    _wait(browser, lambda d: "completed" in d.find_element(By.ID, "status").text, START_TIMEOUT_S)
+    _wait(browser, lambda d: _traces(d) is not None)
+
+
+def _wait(browser: Any, cond: Any, timeout: float = UPDATE_TIMEOUT_S) -> Any:
+    return WebDriverWait(browser, timeout, poll_frequency=0.1).until(cond)
+
+
+def _traces(browser: Any, where: str = "#signals") -> list[dict[str, Any]] | None:
+    return browser.execute_script(READ_TRACES, where)
+
+
+def _current(traces: list[dict[str, Any]]) -> dict[str, tuple[np.ndarray, np.ndarray, float]]:
+    """signal -> (t, plotted values, display scale) of the current run."""
+    return {t["meta"]["signal"]: (_values(t["x"]), _values(t["y"]), t["meta"]["scale"])
+            for t in traces if t["meta"] and t["meta"].get("run") == "current"}
+
+
+def _errors(browser: Any) -> list[dict[str, Any]]:
+    return [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+
+
+def _control(browser: Any, key: str, kind: str = "value") -> Any:
+    # a pattern-matching id is a JSON text, which no CSS selector escapes cleanly
+    ident = f'{{"key":"{key.replace(".", "/")}","type":"{kind}"}}'
+    element = browser.execute_script("return document.getElementById(arguments[0])", ident)
+    assert element is not None, f"no {kind} control {key} on the page"
+    return element
+
+
+def _settled(browser: Any, read: Any, old: str, quiet_s: float = 1.0) -> str:
+    """A value once it has changed from ``old`` and then stayed the same for ``quiet_s``."""
+    _wait(browser, lambda d: read() != old)
+    last, since = read(), time.monotonic()
+    while time.monotonic() - since < quiet_s:
+        time.sleep(0.1)
+        now = read()
+        if now != last:
+            last, since = now, time.monotonic()
+    return str(last)
+
+
+def _type(box: Any, *keys: str) -> None:
+    """Replace a text box's content as a person does (React ignores a programmatic clear())."""
+    box.send_keys(Keys.CONTROL, "a")
+    box.send_keys(Keys.BACKSPACE, *keys)
+
+
+def _read_csv(text: str) -> dict[str, np.ndarray]:
+    rows = list(csv.reader(io.StringIO(text)))
+    names = [h.split(" [")[0] for h in rows[0]]
+    data = np.array([[float(v) for v in r] for r in rows[1:]])
+    return {n: data[:, i] for i, n in enumerate(names)}
+
+
+def _shot(browser: Any, name: str) -> None:
+    if SHOTS:
+        Path(SHOTS).mkdir(parents=True, exist_ok=True)
+        browser.save_screenshot(str(Path(SHOTS) / f"dashboard-{name}.png"))
+
+
+def _download(browser: Any, suffix: str, before: set[str]) -> Path:
+    folder: Path = browser.downloads
+
+    def ready(_: Any) -> Path | bool:
+        new = [p for p in folder.iterdir() if p.name not in before and p.suffix == suffix]
+        return new[0] if new else False
+
+    return _wait(browser, ready)
+
+
+def test_the_page_loads_without_console_errors(server: str, browser: Any) -> None:
+    _load(browser, server)
+    shown = _current(_traces(browser) or [])
+    assert {"x", "x_ref", "e1", "u", "u_eq", "u_sw", "u_fb", "S", "x_v", "p_L"} <= set(shown)
+    assert browser.find_element(By.ID, "status").text.startswith("completed: no diagnostics")
+    assert browser.find_element(By.ID, "alert").get_attribute("hidden") is not None
+    _shot(browser, "response")
+    assert _errors(browser) == []
+
+
+def test_moving_a_slider_changes_the_plotted_data(server: str, browser: Any, tmp_path: Path) -> None:
+    _load(browser, server)
+    before = _current(_traces(browser) or [])
+    box = _control(browser, "controller.smc.K")
+    assert box.get_attribute("value") == "3500.0"
+    thumb = _control(browser, "controller.smc.K", "slider").find_element(By.CSS_SELECTOR, "[role=slider]")
+    browser.execute_script("arguments[0].focus()", thumb)  # a click would also move it to the pointer
+    for _ in range(5):
+        thumb.send_keys(Keys.ARROW_RIGHT)
+    value = _settled(browser, lambda: box.get_attribute("value"), "3500.0")
+    # the box holds 10**p for a slider position p on the 0.01-decade grid, 4 significant digits
+    # (log10(3500) = 3.544 lies between positions: dash 4 goes 3.55 … 3.59 = 3890.0 in five steps)
+    p = round(math.log10(float(value)) / 0.01) * 0.01
+    assert float(value) == float(f"{10 ** p:.4g}") and 3.55 <= p <= 3.595, value
+    assert cli(["run", "paper-nominal", "--out", str(tmp_path / "k"), "--set", f"controller.smc.K={value}"]) == 0
+    ref = _read_csv((tmp_path / "k" / "signals.csv").read_text())
+    # the plotted run becomes exactly the command line's run with that gain
+    _wait(browser, lambda d: np.array_equal(_current(_traces(d) or [])["e1"][1], ref["e1"] * 1e6))
+    after = _current(_traces(browser) or [])
+    assert not np.array_equal(after["e1"][1], before["e1"][1])
+    for name, (t, y, scale) in after.items():
+        np.testing.assert_array_equal(t, ref["t"])
+        np.testing.assert_array_equal(y, ref[name] * scale, err_msg=name)
+    assert f"controller.smc.K={value}" in browser.find_element(By.ID, "command").text
+    assert _errors(browser) == []
+
+
+def test_the_exported_toml_reproduces_the_shown_signals(server: str, browser: Any, tmp_path: Path) -> None:
+    _load(browser, server)
+    browser.find_element(By.CSS_SELECTOR, "#section-plant summary").click()
+    old = _current(_traces(browser) or [])["x"][1]
+    box = _control(browser, "plant.m")
+    _type(box, "96", Keys.ENTER)  # four times the load the controller was designed for
+    _wait(browser, lambda d: not np.array_equal(_current(_traces(d) or [])["x"][1], old))
+    shown = _current(_traces(browser) or [])
+    seen = {p.name for p in browser.downloads.iterdir()}
+    browser.find_element(By.ID, "export-toml").click()
+    toml = _download(browser, ".toml", seen)
+    browser.find_element(By.ID, "export-csv").click()
+    csv_file = _download(browser, ".csv", seen)
+    text = toml.read_text()
+    assert "\nm = 96.0" in text.split("[design]")[0] and "\nm = 24.0" in text.split("[design]")[1]
+    assert cli(["run", str(toml), "--out", str(tmp_path / "run")]) == 0
+    ref = _read_csv((tmp_path / "run" / "signals.csv").read_text())
+    assert len(shown) >= 10
+    for name, (t, y, scale) in shown.items():
+        np.testing.assert_array_equal(t, ref["t"])
+        np.testing.assert_array_equal(y, ref[name] * scale, err_msg=name)
+    exported = _read_csv(csv_file.read_text())
+    assert set(shown) <= set(exported)
+    for name, values in exported.items():
+        np.testing.assert_array_equal(values, ref[name], err_msg=name)
+    browser.find_element(By.ID, "pin").click()
+    _wait(browser, lambda d: "#1 plant.m=96" in d.find_element(By.ID, "pin-list").text)
+    _type(box, "24", Keys.ENTER)  # back to the design's mass: the pinned heavy run stays, dotted
+    _wait(browser, lambda d: any(t["meta"] and t["meta"]["run"] == "pin1" for t in _traces(d) or [])
+          and np.array_equal(_current(_traces(d) or [])["x"][1], old))
+    pinned = [t for t in _traces(browser) or [] if t["meta"] and t["meta"]["run"] == "pin1"]
+    np.testing.assert_array_equal(_values(next(t for t in pinned if t["meta"]["signal"] == "x")["y"]),
+                                  ref["x"] * 1e3)
+    browser.execute_script("document.getElementById('section-plant').open = false")
+    _shot(browser, "pinned")
+    assert _errors(browser) == []
+
+
+def test_a_monte_carlo_from_the_page_matches_the_cli(server: str, browser: Any, tmp_path: Path) -> None:
+    _load(browser, server)
+    browser.find_element(By.XPATH, "//*[contains(@class,'tab') and normalize-space()='Monte Carlo']").click()
+    for ident, value in (("mc-n", "6"), ("mc-seed", "7")):
+        _type(browser.find_element(By.ID, ident), value)
+    browser.find_element(By.ID, "mc-start").click()
+    _wait(browser, lambda d: "pass rate" in d.find_element(By.ID, "mc-summary").text, MC_TIMEOUT_S)
+    _wait(browser, lambda d: _traces(d, "#mc-hist"))
+    _shot(browser, "montecarlo")
+    command = browser.find_element(By.ID, "mc-command").text
+    argv = shlex.split(command)
+    assert argv[argv.index("--n") + 1] == "6" and argv[argv.index("--seed") + 1] == "7", command
+    assert argv[:3] == ["ehservo", "montecarlo", "paper-nominal"] and "--seed" in argv and "7" in argv
+    out = tmp_path / "mc"
+    argv[argv.index("--out") + 1] = str(out)
+    assert cli([*argv[1:], "--workers", "1", "--no-progress"]) == 0
+    lines = [line for line in (out / "table.csv").read_text().splitlines() if not line.startswith("#")]
+    rows = list(csv.DictReader(lines))
+    table = {name.split(" [")[0]: np.array([float(r[name]) for r in rows]) for name in rows[0]
+             if name.split(" [")[0] in ("pass", "rms_e1", "max_abs_e1", "ss_abs_e1", "max_abs_S")}
+    status = [r[next(n for n in rows[0] if n.startswith("status"))] for r in rows]
+    n_pass = int(np.sum(table["pass"] == 1.0))
+    assert f"({n_pass} of 6 runs pass" in browser.find_element(By.ID, "mc-interval").text
+    counts = ", ".join(f"{s} {status.count(s)}" for s in dict.fromkeys(status))
+    assert browser.find_element(By.ID, "mc-status").text == f"status: {counts}"
+    for trace in _traces(browser, "#mc-hist") or []:
+        name, scale = trace["meta"]["metric"], trace["meta"]["scale"]
+        values = table[name][np.isfinite(table[name])]
+        np.testing.assert_array_equal(_values(trace["x"]), values * scale, err_msg=name)
+    assert _errors(browser) == []
+
+
+def test_a_bad_value_shows_a_visible_message(server: str, browser: Any) -> None:
+    _load(browser, server)
+    browser.find_element(By.CSS_SELECTOR, "#section-plant summary").click()
+    box = _control(browser, "plant.m")
+    alert = browser.find_element(By.ID, "alert")
+    for bad, expected in (("-5", "plant.m: must be a finite number in (0, inf) kg, got -5.0"),
+                          ("heavy", "plant.m: must be a finite number in (0, inf), got 'heavy' (str)")):
+        _type(box, bad, Keys.ENTER)
+        _wait(browser, lambda d, text=expected: alert.is_displayed() and text in alert.text)
+        assert "NOT RUN" in browser.find_element(By.ID, "status").text
+        assert _traces(browser) is not None  # the last valid plots stay
+    _shot(browser, "rejected")
+    _type(box, "24", Keys.ENTER)
+    _wait(browser, lambda d: not alert.is_displayed() and "completed" in d.find_element(By.ID, "status").text)
+    assert "Traceback" not in browser.page_source
+    assert _errors(browser) == []
+
+
+@pytest.mark.slow  # the status logic is tested without a browser too (test_dashboard_callbacks.py)
+def test_a_run_at_a_limit_is_flagged(server: str, browser: Any) -> None:
+    _load(browser, server)
+    browser.find_element(By.CSS_SELECTOR, "#section-plant summary").click()
+    _type(_control(browser, "plant.u_max"), "0.5", Keys.ENTER)  # an amplifier that saturates at 0.5 V
+    status = browser.find_element(By.ID, "status")
+    _wait(browser, lambda d: "WITH WARNINGS: saturation" in status.text)
+    assert "status warning" in (status.get_attribute("class") or "")
+    assert "saturat" in browser.find_element(By.ID, "diagnostics").text
+    names = {t["name"] for t in _traces(browser) or []}
+    assert "u_cmd (before saturation)" in names
+    browser.execute_script("document.getElementById('section-plant').open = false")
+    _shot(browser, "warning")
+    assert _errors(browser) == []
+
+
+@pytest.mark.slow
+def test_the_fuzzy_map_of_the_controller(server: str, browser: Any) -> None:
+    _load(browser, server)
+    browser.find_element(By.XPATH, "//*[contains(@class,'tab') and normalize-space()='Fuzzy map']").click()
+    _wait(browser, lambda d: _traces(d, "#fuzzy-surface-fuzzy-pi"))
+    surface = _traces(browser, "#fuzzy-surface-fuzzy-pi") or []
+    assert len(surface) == 1
+    sets = _traces(browser, "#fuzzy-sets-fuzzy-pi") or []
+    from ehservo.fuzzy.toml_form import load_system
+
+    paper = load_system("paper", "fuzzy").system
+    terms = {t for var in (*paper.input_list, paper.output) for t in var.term_names}
+    assert {t["name"] for t in sets} == terms
+    time.sleep(1.0)  # the 3-D surface draws in WebGL after the data arrives
+    _shot(browser, "fuzzy")
+    assert _errors(browser) == []
