@@ -104,7 +104,8 @@ class PID(Law):
                Signal("u_d", "V", "derivative part"))
     n_state = 3
     step = step
-    tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {"Kp": (50.0, 2000.0, True), "Ki": (100.0, 50000.0, True)}
+    # Ki up to 3e5: robust tunings pushed the old 5e4 bound; from Ki ≈ 2e5 the loop loses stability (Kp 180-500)
+    tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {"Kp": (50.0, 2000.0, True), "Ki": (100.0, 3e5, True)}
 
     @classmethod
     def compile(cls, config: PIDConfig, ctx: CompileContext) -> PIDParams:

@@ -33,7 +33,13 @@ uninterrupted run (tested), also with a larger ``maxiter`` than the interrupted 
 
 Validation: the tuned gains on *fresh* draws (another seed, default
 :data:`DEFAULT_VALIDATION_DRAWS`), with the 95 % Wilson interval of the pass rate: the
-number that counts, never the training draws.
+number that counts, never the training draws. :func:`failure_profile` says what the
+failing validation draws have in common (claims broken, diagnostics, factor ranges).
+
+Pareto front: of every evaluated candidate, the non-dominated ones in (mean nominal RMS
+e1, training failure rate) (:func:`pareto_indices`); :func:`validate_front` runs a few of
+them, spread along the front, on the same fresh draws (docs/compare-and-tune.md, "Pareto
+front").
 """
 
 from __future__ import annotations
@@ -51,35 +57,54 @@ from typing import Any
 import numpy as np
 
 from ehservo import __version__
+from ehservo.analysis.diagnostics import DIAGNOSTIC_COLUMNS
 from ehservo.config.fields import fields_of
 from ehservo.control.base import law_class
 from ehservo.errors import ConfigError
 from ehservo.outputs import write_files_atomically
 from ehservo.scenario import Scenario
 from ehservo.study.compare import LawChoice, parse_law
-from ehservo.study.montecarlo import MAX_SEED, PAPER_UNCERTAINTY, MonteCarloConfig
-from ehservo.study.runner import STATUS_COMPLETED, RunOptions, run_batch
+from ehservo.study.montecarlo import MAX_SEED, PAPER_UNCERTAINTY, CoefficientFactors, MonteCarloConfig
+from ehservo.study.runner import FLAG_COLUMNS, STATUS_COMPLETED, RunOptions, run_batch
 from ehservo.study.summary import failed_mask, wilson_interval
 from ehservo.study.table import BatchTable
 
 __all__ = [
+    "DEFAULT_FRONT_DRAWS",
+    "DEFAULT_FRONT_POINTS",
     "DEFAULT_VALIDATION_DRAWS",
+    "GOAL_PASS_RATE",
+    "PARETO",
     "RMS_REFERENCE",
     "U_REFERENCE",
+    "Evaluation",
     "Gain",
     "TuneConfig",
     "TuneResult",
+    "Validation",
     "Weights",
+    "check_fronts_comparable",
     "default_gains",
+    "failure_profile",
+    "front_picks",
+    "front_points",
     "gains_toml",
+    "load_front",
+    "pareto_csv",
+    "pareto_front",
+    "pareto_indices",
     "parse_gain",
     "parse_weights",
     "tune",
     "validate",
+    "validate_front",
 ]
 
 #: Normalisation of the nominal RMS e1 [m]: the paper's SMC+FB on paper-nominal (39.9 µm).
 RMS_REFERENCE = 40e-6
+#: The robustness goal of issue 10: every claim kept in at least this share of the ±50 % draws,
+#: with a nominal RMS e1 no worse than :data:`RMS_REFERENCE`.
+GOAL_PASS_RATE = 0.95
 #: Normalisation of u_rms [V]: u_max.
 U_REFERENCE = 10.0
 #: RMS term of a candidate whose nominal run did not complete (or is not finite).
@@ -259,6 +284,11 @@ def _digest(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=repr).encode()).hexdigest()
 
 
+def rms_column(scenario: str) -> str:
+    """Column of the nominal RMS e1 [m] on one scenario (``rms_e1@paper-nominal``)."""
+    return f"rms_e1@{scenario}"
+
+
 # ----------------------------------------------------------------------------- evaluation
 @dataclasses.dataclass(frozen=True)
 class Evaluation:
@@ -269,6 +299,7 @@ class Evaluation:
     n_runs: int
     rms_e1: float  # mean nominal RMS e1 over the scenarios [m] (NaN if a nominal run did not complete)
     u_rms: float  # mean nominal u_rms [V]
+    rms_each: tuple[float, ...] = ()  # nominal RMS e1 [m] per scenario, in the configuration's order
 
     @property
     def failure_rate(self) -> float:
@@ -315,7 +346,7 @@ def evaluate_many(
     for c, acc in zip(candidates, per):
         fails = np.concatenate(acc["fail"])
         out.append(Evaluation(tuple(float(v) for v in c.values()), int(np.sum(fails)), int(fails.size),
-                              float(np.mean(acc["rms"])), float(np.mean(acc["u"]))))
+                              float(np.mean(acc["rms"])), float(np.mean(acc["u"])), tuple(acc["rms"])))
     return out
 
 
@@ -327,6 +358,7 @@ class _Cache:
     def __init__(self, config: TuneConfig, path: Path | None, resume: bool) -> None:
         self.config_digest = _digest(config.evaluation_config())
         self.keys = [g.key for g in config.gains]
+        self.rms_keys = [rms_column(s) for s in config.scenarios]
         self.path = path
         self.items: dict[str, Evaluation] = {}
         if path is not None and resume and path.exists():
@@ -340,10 +372,16 @@ class _Cache:
         if not lines or lines[0] != f"{_MAGIC} {self.config_digest}":
             raise ConfigError("--resume", f"{path} holds evaluations of another tuning configuration; "
                               "use another --out or run without --resume")
-        for row in csv.DictReader(lines[1:]):
+        reader = csv.DictReader(lines[1:])
+        missing = [k for k in (*self.FIELDS, *self.rms_keys, *self.keys) if k not in (reader.fieldnames or ())]
+        if missing:
+            raise ConfigError("--resume", f"{path} has no column {missing[0]!r} (written by another ehservo "
+                              "version?); use another --out or run without --resume")
+        for row in reader:
             gains = tuple(float(row[k]) for k in self.keys)
             self.items[row["key"]] = Evaluation(gains, int(row["n_fail"]), int(row["n_runs"]),
-                                                float(row["rms_e1"]), float(row["u_rms"]))
+                                                float(row["rms_e1"]), float(row["u_rms"]),
+                                                tuple(float(row[k]) for k in self.rms_keys))
 
     def save(self) -> None:
         if self.path is None:
@@ -351,9 +389,10 @@ class _Cache:
         buf = io.StringIO()
         buf.write(f"{_MAGIC} {self.config_digest}\n")
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow([*self.FIELDS, *self.keys])
+        w.writerow([*self.FIELDS, *self.rms_keys, *self.keys])
         for k, e in self.items.items():
-            w.writerow([k, e.n_fail, e.n_runs, repr(e.rms_e1), repr(e.u_rms), *(repr(g) for g in e.gains)])
+            w.writerow([k, e.n_fail, e.n_runs, repr(e.rms_e1), repr(e.u_rms), *(repr(r) for r in e.rms_each),
+                        *(repr(g) for g in e.gains)])
         write_files_atomically(self.path.parent, {self.path.name: buf.getvalue()})
 
 
@@ -370,6 +409,12 @@ class TuneResult:
     evaluations: int
     computed: int
     message: str
+    candidates: tuple[Evaluation, ...] = ()  # every candidate in evaluations.csv (incl. earlier runs' on resume)
+
+    @property
+    def front(self) -> tuple[Evaluation, ...]:
+        """The non-dominated candidates (min nominal RMS e1, min training failure rate), by increasing RMS."""
+        return tuple(pareto_front(self.candidates))
 
     def summary(self) -> dict[str, Any]:
         t = self.training
@@ -462,7 +507,7 @@ def tune(
     best_values = decode(res.x)
     best = cache.items[cache.key(best_values)]
     return TuneResult(config, dict(zip((g.key for g in gains), best_values)), float(res.fun), best,
-                      tuple(history), len(cache.items), computed, str(res.message))
+                      tuple(history), len(cache.items), computed, str(res.message), tuple(cache.items.values()))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -474,6 +519,7 @@ class Validation:
     n_runs: int
     n_pass: int
     per_scenario: Mapping[str, Mapping[str, Any]]
+    tables: Mapping[str, BatchTable] = dataclasses.field(default_factory=dict, compare=False, repr=False)
 
     @property
     def pass_rate(self) -> float:
@@ -488,27 +534,85 @@ class Validation:
 def validate(
     config: TuneConfig, gains: Mapping[str, float], *, draws: int, seed: int, out_dir: str | Path | None = None,
     workers: int | None = None, dask: Any = None, chunk_size: int | None = None, progress: bool = False,
+    work: str = "validation",
 ) -> Validation:
-    """Run ``gains`` on ``draws`` fresh draws (seed ``seed``) of every training scenario; chunks resume."""
+    """Run ``gains`` on ``draws`` fresh draws (seed ``seed``) of every training scenario; chunks resume.
+
+    Chunks go to ``out_dir/<work>/<scenario>``. Each scenario's table (with the drawn
+    factors f_a1..f_b as input columns) is kept in ``tables``, and ``per_scenario`` holds
+    its :func:`failure_profile` under ``"limits"``.
+    """
     if draws < 1:
         raise ConfigError("--validate", f"needs at least 1 draw, got {draws}")
     if seed == config.seed:
         raise ConfigError("--validation-seed", "must differ from the training seed: fresh draws, not the same")
     per: dict[str, dict[str, Any]] = {}
+    tables: dict[str, BatchTable] = {}
     n_pass = n_runs = 0
     for scenario in config.scenarios:
         mc = MonteCarloConfig(scenario=scenario, n=draws, seed=seed, sets=config.sets, uncertainty=config.uncertainty)
         base = mc.base()
-        variants = [{**config.choice.overrides(), **dict(gains), **mc.draw(i, base)[1]} for i in range(draws)]
-        where = None if out_dir is None else Path(out_dir) / "validation" / Path(scenario).stem
-        table: BatchTable = run_batch(base, variants, options=RunOptions(auto_step=True), workers=workers, dask=dask,
-                                      chunk_size=chunk_size, out_dir=where, progress=progress)
+        variants: list[dict[str, Any]] = []
+        inputs: dict[str, list[Any]] = {}
+        for i in range(draws):
+            row_in, ov = mc.draw(i, base)
+            variants.append({**config.choice.overrides(), **dict(gains), **ov})
+            for k_in, v_in in row_in.items():
+                inputs.setdefault(k_in, []).append(v_in)
+        where = None if out_dir is None else Path(out_dir) / work / Path(scenario).stem
+        table: BatchTable = run_batch(base, variants, inputs=inputs, options=RunOptions(auto_step=True),
+                                      workers=workers, dask=dask, chunk_size=chunk_size, out_dir=where,
+                                      progress=progress, meta={"tune": config.to_config(), "gains": dict(gains)})
         k = int(len(table) - np.sum(failed_mask(table)))
         per[scenario] = {"runs": len(table), "pass": k, "pass_rate": k / len(table),
-                         "pass_rate_ci95": wilson_interval(k, len(table))}
+                         "pass_rate_ci95": wilson_interval(k, len(table)),
+                         "limits": failure_profile(table, config.uncertainty)}
+        tables[scenario] = table
         n_pass += k
         n_runs += len(table)
-    return Validation(seed, draws, n_runs, n_pass, per)
+    return Validation(seed, draws, n_runs, n_pass, per, tables)
+
+
+#: Bins of each coefficient factor's range in :func:`failure_profile` (quarters).
+FACTOR_BINS = 4
+
+
+def failure_profile(table: BatchTable, uncertainty: float = PAPER_UNCERTAINTY) -> dict[str, Any]:
+    """What the failing draws of a validation table have in common (the limits of a design).
+
+    ``claims_failed``: per claim flag, the draws where it is 0 (a draw may break several;
+    a draw that did not complete counts for every applicable one). ``diagnostics``: per
+    diagnostic column, the draws where it fired, among the failed and the passed ones.
+    ``by_factor``: per coefficient factor f_a1..f_b, its range [1 − δ, 1 + δ] cut into
+    :data:`FACTOR_BINS` equal bins with the runs and failures of each — a failure rate that
+    falls from the low bin to the high one is a design limited by that coefficient being small.
+    """
+    failed = failed_mask(table)
+    out: dict[str, Any] = {
+        "failed": int(np.sum(failed)),
+        "not_completed": int(np.sum(table["status"] != STATUS_COMPLETED)),
+        "claims_failed": {c.name: int(np.sum(table[c.name] == 0.0)) for c in FLAG_COLUMNS[:-1]},
+    }
+    diags: dict[str, dict[str, int]] = {}
+    for name, _, _ in DIAGNOSTIC_COLUMNS:
+        fired = np.nan_to_num(np.asarray(table[name], dtype=float), nan=0.0) > 0.0
+        diags[name] = {"failed": int(np.sum(fired & failed)), "passed": int(np.sum(fired & ~failed))}
+    out["diagnostics"] = diags
+    edges = np.linspace(1.0 - uncertainty, 1.0 + uncertainty, FACTOR_BINS + 1)
+    by: dict[str, list[dict[str, float]]] = {}
+    for name in factor_names():
+        if name not in table:
+            continue
+        which = np.clip(np.digitize(np.asarray(table[name], dtype=float), edges) - 1, 0, FACTOR_BINS - 1)
+        by[name] = [{"lo": float(edges[b]), "hi": float(edges[b + 1]), "runs": int(np.sum(which == b)),
+                     "failed": int(np.sum(failed & (which == b)))} for b in range(FACTOR_BINS)]
+    out["by_factor"] = by
+    return out
+
+
+def factor_names() -> tuple[str, ...]:
+    """The drawn coefficient factors' column names (``f_a1``, ``f_a2``, ``f_a3``, ``f_b``)."""
+    return tuple(f.name for f in dataclasses.fields(CoefficientFactors))
 
 
 def gains_toml(config: TuneConfig, gains: Mapping[str, float], comment: str = "") -> str:
@@ -526,3 +630,207 @@ def gains_toml(config: TuneConfig, gains: Mapping[str, float], comment: str = ""
     for table, items in by_table.items():
         lines += ["", f"[controller.{table}]"] + [f"{name} = {float(v)!r}" for name, v in items]
     return "\n".join(lines) + "\n"
+
+
+# ----------------------------------------------------------------------------- Pareto front
+#: Front points validated on fresh draws (spread along the front), unless told otherwise.
+DEFAULT_FRONT_POINTS = 4
+#: Fresh draws per scenario for each validated front point, unless told otherwise.
+DEFAULT_FRONT_DRAWS = 1000
+PARETO = "pareto.csv"
+#: Largest tune.json read back by :func:`load_front` (a front of a few hundred points is < 1 MiB).
+MAX_SUMMARY_BYTES = 8 * 2**20
+
+
+def pareto_indices(rms: Sequence[float], failure: Sequence[float]) -> list[int]:
+    """Indices of the non-dominated points (min RMS, min failure rate), by increasing RMS.
+
+    p dominates q if rms_p <= rms_q and failure_p <= failure_q with at least one strict.
+    A point with a non-finite value (its nominal run did not complete) is never on the
+    front; of several points with identical values the first is kept. O(n log n): sorted
+    by (RMS, failure), a point is on the front iff its failure rate is below that of every
+    point before it.
+    """
+    if len(rms) != len(failure):
+        raise ValueError(f"{len(rms)} RMS values but {len(failure)} failure rates")
+    finite = [i for i in range(len(rms)) if math.isfinite(rms[i]) and math.isfinite(failure[i])]
+    out: list[int] = []
+    lowest = math.inf
+    for i in sorted(finite, key=lambda j: (rms[j], failure[j], j)):
+        if failure[i] < lowest:
+            out.append(i)
+            lowest = failure[i]
+    return out
+
+
+def pareto_front(evaluations: Iterable[Evaluation]) -> list[Evaluation]:
+    """The non-dominated evaluations (min mean nominal RMS e1, min training failure rate), by increasing RMS."""
+    items = list(evaluations)
+    idx = pareto_indices([e.rms_e1 for e in items], [e.failure_rate for e in items])
+    return [items[i] for i in idx]
+
+
+def front_picks(n: int, k: int) -> list[int]:
+    """``k`` indices spread evenly over a front of ``n`` points, both ends included (all of them if k >= n)."""
+    if k <= 0 or n <= 0:
+        return []
+    if k >= n:
+        return list(range(n))
+    if k == 1:
+        return [n - 1]  # the most robust end
+    return sorted({math.floor(j * (n - 1) / (k - 1) + 0.5) for j in range(k)})
+
+
+def _validation_entry(v: Validation) -> dict[str, Any]:
+    return {"seed": v.seed, "draws_per_scenario": v.draws, "runs": v.n_runs, "pass": v.n_pass,
+            "pass_rate": v.pass_rate, "pass_rate_ci95": list(wilson_interval(v.n_pass, v.n_runs))}
+
+
+def front_points(
+    result: TuneResult, validations: Mapping[int, Validation] | None = None,
+) -> list[dict[str, Any]]:
+    """The front of ``result`` as JSON-ready rows (what ``tune.json["pareto"]`` and ``pareto.csv`` hold).
+
+    Each row: ``law``, ``tuned`` (the candidate DE returned), ``rms_e1`` (mean nominal RMS
+    e1 over the scenarios [m]) and ``rms_e1_by_scenario``, ``u_rms`` [V], the training
+    ``train_runs``, ``train_pass``, ``train_pass_rate``, ``train_pass_ci95`` (95 % Wilson),
+    ``validation`` (None, or the fresh-draw pass rate with its interval; ``validations``
+    maps a front index to it) and ``gains``.
+    """
+    config = result.config
+    keys = [g.key for g in config.gains]
+    tuned_gains = tuple(result.gains[k] for k in keys)
+    rows = []
+    for i, e in enumerate(result.front):
+        k = e.n_runs - e.n_fail
+        v = (validations or {}).get(i)
+        rows.append({
+            "law": config.choice.name, "tuned": e.gains == tuned_gains, "rms_e1": e.rms_e1,
+            "rms_e1_by_scenario": dict(zip(config.scenarios, e.rms_each)), "u_rms": e.u_rms,
+            "train_runs": e.n_runs, "train_pass": k, "train_pass_rate": k / e.n_runs,
+            "train_pass_ci95": list(wilson_interval(k, e.n_runs)),
+            "validation": None if v is None else _validation_entry(v),
+            "gains": dict(zip(keys, e.gains)),
+        })
+    return rows
+
+
+def validate_front(
+    result: TuneResult, *, points: int, draws: int, seed: int, tuned: Validation | None = None,
+    out_dir: str | Path | None = None, workers: int | None = None, dask: Any = None,
+    chunk_size: int | None = None, progress: bool = False,
+) -> dict[int, Validation]:
+    """Validate ``points`` front points (:func:`front_picks`) on ``draws`` fresh draws per scenario.
+
+    All points see the same draws (seed ``seed``, the tuned gains' validation seed: common
+    random numbers along the front). The tuned candidate, when on the front, is given its
+    own validation ``tuned`` (more draws) instead of being run again. Chunks go to
+    ``out_dir/front/<candidate hash>/<scenario>``, so an interrupted run resumes.
+    """
+    front = result.front
+    keys = [g.key for g in result.config.gains]
+    tuned_gains = tuple(result.gains[k] for k in keys)
+    out: dict[int, Validation] = {}
+    for i in front_picks(len(front), points):
+        e = front[i]
+        if e.gains == tuned_gains and tuned is not None:
+            continue
+        work = "front/" + _digest([repr(g) for g in e.gains])[:16]
+        out[i] = validate(result.config, dict(zip(keys, e.gains)), draws=draws, seed=seed, out_dir=out_dir,
+                          workers=workers, dask=dask, chunk_size=chunk_size, progress=progress, work=work)
+    if tuned is not None:
+        for i, e in enumerate(front):
+            if e.gains == tuned_gains:
+                out[i] = tuned
+    return dict(sorted(out.items()))
+
+
+def pareto_csv(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The front rows (:func:`front_points`, possibly of several laws) as CSV, SI units, exact floats.
+
+    Columns: ``law``, ``tuned`` (1/0), ``rms_e1`` [m], one ``rms_e1@<scenario>`` [m] per
+    scenario, ``u_rms`` [V], ``train_runs``, ``train_pass``, ``train_pass_rate``,
+    ``train_pass_lo``/``_hi``, ``val_runs``, ``val_pass``, ``val_pass_rate``,
+    ``val_pass_lo``/``_hi`` (empty where not validated), then the gains (``controller.<law>.<key>``;
+    empty for a law that does not have it).
+    """
+    scen = list(dict.fromkeys(s for r in rows for s in r["rms_e1_by_scenario"]))
+    gain_keys = list(dict.fromkeys(k for r in rows for k in r["gains"]))
+    head = ["law", "tuned", "rms_e1", *(rms_column(s) for s in scen), "u_rms", "train_runs", "train_pass",
+            "train_pass_rate", "train_pass_lo", "train_pass_hi", "val_runs", "val_pass", "val_pass_rate",
+            "val_pass_lo", "val_pass_hi", *gain_keys]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(head)
+    for r in rows:
+        v = r["validation"]
+        val = ["", "", "", "", ""] if v is None else [
+            v["runs"], v["pass"], repr(float(v["pass_rate"])), *(repr(float(x)) for x in v["pass_rate_ci95"])]
+        w.writerow([r["law"], int(bool(r["tuned"])), repr(float(r["rms_e1"])),
+                    *(repr(float(r["rms_e1_by_scenario"][s])) if s in r["rms_e1_by_scenario"] else "" for s in scen),
+                    repr(float(r["u_rms"])), r["train_runs"], r["train_pass"], repr(float(r["train_pass_rate"])),
+                    *(repr(float(x)) for x in r["train_pass_ci95"]), *val,
+                    *(repr(float(r["gains"][k])) if k in r["gains"] else "" for k in gain_keys)])
+    return buf.getvalue()
+
+
+def _num(x: Any) -> float:
+    return math.nan if x is None else float(x)  # JSON null is how a NaN was saved
+
+
+def _front_point(p: Mapping[str, Any]) -> dict[str, Any]:
+    """One saved front row, type-checked (a KeyError/TypeError/ValueError if malformed)."""
+    v = p["validation"]
+    return {
+        "law": str(p["law"]), "tuned": bool(p["tuned"]), "rms_e1": _num(p["rms_e1"]),
+        "rms_e1_by_scenario": {str(s): _num(x) for s, x in dict(p["rms_e1_by_scenario"]).items()},
+        "u_rms": _num(p["u_rms"]), "train_runs": int(p["train_runs"]), "train_pass": int(p["train_pass"]),
+        "train_pass_rate": float(p["train_pass_rate"]),
+        "train_pass_ci95": [float(x) for x in p["train_pass_ci95"]],
+        "validation": None if v is None else {
+            "seed": int(v["seed"]), "draws_per_scenario": int(v["draws_per_scenario"]), "runs": int(v["runs"]),
+            "pass": int(v["pass"]), "pass_rate": float(v["pass_rate"]),
+            "pass_rate_ci95": [float(x) for x in v["pass_rate_ci95"]]},
+        "gains": {str(k): float(x) for k, x in dict(p["gains"]).items()},
+    }
+
+
+def load_front(directory: str | Path, key: str = "--front-of") -> dict[str, Any]:
+    """The front saved by an earlier ``ehservo tune --out DIR`` (its ``tune.json``).
+
+    Returns ``{"label", "law", "directory", "scenarios", "uncertainty", "configuration",
+    "validation_seed", "points"}`` (points as :func:`front_points` makes them); a directory
+    without a front is one :class:`ConfigError` naming ``key``.
+    """
+    from ehservo.config.files import read_text
+
+    path = Path(directory) / "tune.json"
+    if not path.exists():
+        raise ConfigError(key, f"{directory}: no tune.json; give the --out directory of an 'ehservo tune' run")
+    try:
+        record = json.loads(read_text(path, key, what="tune summary", max_bytes=MAX_SUMMARY_BYTES))
+    except json.JSONDecodeError as exc:
+        raise ConfigError(key, f"{path} is not valid JSON (line {exc.lineno})") from None
+    pareto = record.get("pareto") if isinstance(record, dict) else None
+    cfg = record.get("configuration") if isinstance(record, dict) else None
+    if not isinstance(pareto, dict) or not isinstance(pareto.get("points"), list) or not isinstance(cfg, dict):
+        raise ConfigError(key, f"{path} holds no Pareto front (written by an older ehservo tune); "
+                          "run that tuning again")
+    try:
+        points = [_front_point(p) for p in pareto["points"]]
+        law, scenarios = str(cfg["law"]), [str(s) for s in cfg["scenarios"]]
+        uncertainty = float(cfg["uncertainty"])
+    except (KeyError, TypeError, ValueError):
+        raise ConfigError(key, f"{path}: its Pareto front is incomplete or malformed") from None
+    return {"label": law, "law": law, "directory": str(directory), "scenarios": scenarios,
+            "uncertainty": uncertainty, "configuration": cfg, "validation_seed": pareto.get("validation_seed"),
+            "points": points}
+
+
+def check_fronts_comparable(fronts: Sequence[Mapping[str, Any]], key: str = "--front-of") -> None:
+    """Refuse to put fronts of other scenarios or another uncertainty on one figure (their pass rates differ)."""
+    for f in fronts[1:]:
+        for what in ("scenarios", "uncertainty"):
+            if f[what] != fronts[0][what]:
+                raise ConfigError(key, f"{f['directory']} was tuned with {what} {f[what]!r}, {fronts[0]['directory']} "
+                                  f"with {fronts[0][what]!r}: their pass rates are not comparable")
