@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ehservo import __version__
 from ehservo.cli import codes, main
 from ehservo.errors import ConfigError
 from ehservo.study.summary import wilson_interval
@@ -176,6 +177,7 @@ def test_small_tune_front_is_the_front_of_its_evaluations(small_tune: Path) -> N
         assert (float(f["train_pass_lo"]), float(f["train_pass_hi"])) == (lo, hi)
     # the tuned gains minimise the objective (rms weight 0.1, effort 0) over every candidate: on the front
     record = json.loads((small_tune / "tune.json").read_text())
+    assert record["version"] == __version__
     tuned = [f for f in front if f["tuned"] == "1"]
     assert len(tuned) == 1
     assert float(tuned[0]["controller.pid.Kp"]) == record["gains"]["controller.pid.Kp"]

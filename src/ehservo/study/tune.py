@@ -420,6 +420,7 @@ class TuneResult:
         t = self.training
         k = t.n_runs - t.n_fail
         return {
+            "version": __version__,
             "configuration": self.config.to_config(),
             "gains": dict(self.gains),
             "objective": self.objective,
