@@ -30,6 +30,15 @@ exit status:
 """
 
 
+def _scenario_arguments(parser: argparse.ArgumentParser, example: str) -> None:
+    """--scenario, --set and --out, which every export format takes."""
+    parser.add_argument("--scenario", required=True, metavar="S",
+                        help="built-in scenario name (see 'ehservo scenarios') or a scenario TOML file")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help=f"override a scenario key, e.g. {example}; repeatable")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+
+
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "export",
@@ -46,11 +55,7 @@ def register(subparsers: Any) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    c.add_argument("--scenario", required=True, metavar="S",
-                   help="built-in scenario name (see 'ehservo scenarios') or a scenario TOML file")
-    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key, e.g. controller.smc.K=3000 or controller.type=smc; repeatable")
-    c.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    _scenario_arguments(c, "controller.smc.K=3000 or controller.type=smc")
     c.add_argument("--prefix", default=None, metavar="NAME",
                    help="prefix of every C name (default ehservo_ctrl); a C identifier")
     c.set_defaults(func=run)
@@ -64,11 +69,7 @@ def register(subparsers: Any) -> None:
         epilog=FMU_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    f.add_argument("--scenario", required=True, metavar="S",
-                   help="built-in scenario name (see 'ehservo scenarios') or a scenario TOML file")
-    f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key, e.g. plant.m=30 or sim.h=5e-6; repeatable")
-    f.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    _scenario_arguments(f, "plant.m=30 or sim.h=5e-6")
     f.add_argument("--closed-loop", action="store_true",
                    help="also export the plant under the scenario's controller (Ts, zero-order hold) as "
                    "closed_loop.fmu")
