@@ -59,6 +59,25 @@ DEFAULT_NOISE: dict[str, float] = {"x": 1e-6, "p_A": 5e3, "p_B": 5e3, "p_L": 5e3
 SIGNAL_UNITS: dict[str, str] = {"x": "m", "p_A": "Pa", "p_B": "Pa", "p_L": "Pa"}
 #: the columns an experiment needs
 REQUIRED_COLUMNS = ("t", "u", "x")
+#: bracketed header units understood per column (value in SI = value × factor); a unit
+#: outside these is refused: data in ms read as seconds once replayed 1000x too long
+_LENGTH = {"m": 1.0, "mm": 1e-3, "um": 1e-6, "µm": 1e-6}
+_PRESSURE = {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "bar": 1e5}
+COLUMN_UNITS: dict[str, dict[str, float]] = {
+    "t": {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6},
+    "u": {"V": 1.0, "mV": 1e-3},
+    "x": _LENGTH,
+    "p_A": _PRESSURE,
+    "p_B": _PRESSURE,
+    "p_L": _PRESSURE,
+}
+#: a sample time above this [s] is not a servo-valve recording (a time column in ms read
+#: as seconds is the usual cause): the replay would hold each voltage that long
+MAX_SAMPLE_TIME = 0.1
+#: integration steps of one replay of all experiments: every optimiser evaluation replays
+#: them (and the sensitivities more), so more than this is hours of work (data in ms read
+#: as seconds ran 120 s without a word; with --h 1e-8 it asked for 745 GiB)
+MAX_REPLAY_STEPS = 20_000_000
 #: two-sided 95 % quantile of the normal distribution
 Z95 = 1.959963984540054
 #: |correlation| above which a pair of estimates is reported as not separable
@@ -121,10 +140,16 @@ class Experiment:
 
 def column_name(header: str) -> str:
     """``"x [m]"`` → ``"x"``: a header without its bracketed unit (as ``ehservo run`` writes them)."""
+    return _split_header(header)[0]
+
+
+def _split_header(header: str) -> tuple[str, str]:
+    """``"x [mm]"`` → ``("x", "mm")``; no bracketed unit → ``(name, "")``."""
     name = header.strip()
     if name.endswith("]") and "[" in name:
-        name = name[: name.rindex("[")].rstrip()
-    return name
+        i = name.rindex("[")
+        return name[:i].rstrip(), name[i + 1 : -1].strip()
+    return name, ""
 
 
 def _experiment_name(path: Path) -> str:
@@ -152,6 +177,7 @@ def read_experiment(path: str | os.PathLike[str], columns: Mapping[str, str] | N
     if not rows:
         raise ConfigError(where, "the file is empty; expected a header line naming t, u, x")
     header = [column_name(c) for c in rows[0]]
+    units = [_split_header(c)[1] for c in rows[0]]
     if all(_is_number(c) for c in header):
         raise ConfigError(where, "no header line: the first line must name the columns (t, u, x, ...)")
     mapping = dict(columns or {})
@@ -171,6 +197,13 @@ def read_experiment(path: str | os.PathLike[str], columns: Mapping[str, str] | N
     data = rows[1:]
     if len(data) < 3:
         raise ConfigError(where, f"has {len(data)} data rows; at least 3 are needed")
+    scale: dict[str, float] = {}
+    for sig, j in index.items():
+        accepted = COLUMN_UNITS[sig]
+        if units[j] and units[j] not in accepted:
+            raise ConfigError(where, f"column {rows[0][j].strip()!r}: unit {units[j]!r} is not understood for {sig}; "
+                              f"one of {', '.join(accepted)} (or no unit: SI)")
+        scale[sig] = accepted.get(units[j], 1.0)
     values: dict[str, np.ndarray] = {}
     for sig, j in index.items():
         arr = np.empty(len(data))
@@ -182,7 +215,7 @@ def read_experiment(path: str | os.PathLike[str], columns: Mapping[str, str] | N
                 raise ConfigError(where, f"line {i + 2}: column {header[j]!r} is not a number: {got!r}") from None
             if not math.isfinite(arr[i]):
                 raise ConfigError(where, f"line {i + 2}: column {header[j]!r} must be finite, got {row[j]!r}")
-        values[sig] = arr
+        values[sig] = arr * scale[sig] if scale[sig] != 1.0 else arr
     t = values.pop("t")
     dt = np.diff(t)
     if np.any(dt <= 0.0):
@@ -195,6 +228,9 @@ def read_experiment(path: str | os.PathLike[str], columns: Mapping[str, str] | N
     if worst > SAMPLING_RTOL * Ts:
         raise ConfigError(where, f"the sampling is not uniform (a sample is {worst:.3g} s off the {Ts:.6g} s grid); "
                           "resample it to a fixed rate (the replay holds u from sample to sample)")
+    if Ts > MAX_SAMPLE_TIME:
+        raise ConfigError(where, f"the sample time is {Ts:.6g} s (at most {MAX_SAMPLE_TIME:g} s for a servo-valve "
+                          "recording): is the time column in milliseconds? Name it 't [ms]' (or 't [us]')")
     u = values.pop("u")
     return Experiment(name=_experiment_name(p), source=str(p), t=Ts * np.arange(t.size), u=u, measured=values,
                       Ts=float(Ts), t0=float(t[0]))
@@ -479,6 +515,13 @@ class Problem:
             if s not in SIGNAL_UNITS:
                 raise ConfigError("--offsets", f"unknown signal {s!r}; one of {', '.join(SIGNAL_UNITS)}")
         self.h_max = DEFAULT_MAX_STEP if h is None else float(h)
+        steps = sum((e.n - 1) * round(e.Ts / _step(e.Ts, self.h_max)) for e in self.experiments)
+        if steps > MAX_REPLAY_STEPS:
+            span = sum(e.Ts * (e.n - 1) for e in self.experiments)
+            raise ConfigError("--h" if h is not None else "DATA",
+                              f"replaying {span:.6g} s of data at h <= {self.h_max:g} s takes {steps:.3g} integration "
+                              f"steps per evaluation (at most {MAX_REPLAY_STEPS:,}; a fit needs hundreds of "
+                              "evaluations): use a larger --h, or shorter records")
         self.method = method
         self.initial_pressure = initial_pressure
         self._replay: list[str] = []

@@ -61,13 +61,15 @@ def _one_line(exc: BaseException) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    func: Handler = args.func
-    from ehservo.study.execution import sigterm_as_interrupt
+    from ehservo.cli._signals import sigterm_as_interrupt
 
     try:
+        # from the first moment: building the parser imports every command (~1.5 s), and a
+        # `kill` then must end like one later on (exit 130, one line), not by SIGTERM's default
         with sigterm_as_interrupt():  # `kill` stops every command like Ctrl-C: exit 130, nothing half-written
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            func: Handler = args.func
             return func(args)
     except SimulationError as exc:  # the work failed (a worker died, the scheduler was lost): not bad input
         print(f"ehservo: error: {_one_line(exc)}", file=sys.stderr)
@@ -83,6 +85,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return codes.OK
+    except Exception as exc:
+        from ehservo.study.execution import compile_error
+
+        error = compile_error(exc)  # a user law numba cannot compile is bad input, named in one line
+        if error is None:
+            raise
+        print(f"ehservo: error: {_one_line(error)}", file=sys.stderr)
+        return codes.USAGE
 
 
 if __name__ == "__main__":  # pragma: no cover

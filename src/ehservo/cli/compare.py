@@ -9,11 +9,12 @@ configuration), ``OUT/responses_<scenario>.png`` (overlaid nominal responses) an
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 from typing import Any
 
 from ehservo.cli import codes
-from ehservo.outputs import check_output_dir, write_files_atomically
+from ehservo.outputs import write_files_atomically
 from ehservo.study.compare import (
     DEFAULT_SCENARIOS,
     CompareConfig,
@@ -22,7 +23,17 @@ from ehservo.study.compare import (
     parse_law,
     run_compare,
 )
-from ehservo.study.execution import add_execution_arguments, check_chunk_size, check_workers
+from ehservo.study.execution import (
+    add_execution_arguments,
+    check_chunk_size,
+    check_workers,
+    dask_client,
+    directory_names,
+    interrupts_deferred,
+    output_directory,
+    parse_dask_address,
+    warm_up,
+)
 from ehservo.study.montecarlo import PAPER_UNCERTAINTY
 from ehservo.study.runner import MAX_ROWS, parse_count, summary_json
 
@@ -56,37 +67,40 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     check_workers(args.workers)
     check_chunk_size(args.chunk_size, MAX_ROWS)
+    if args.dask is not None:
+        parse_dask_address(args.dask)
     laws = tuple(args.laws) if args.laws else default_laws()
     for name in laws:
         parse_law(name)  # a bad name: one line before anything runs
     config = CompareConfig(laws=laws, scenarios=tuple(args.scenarios), mc=parse_count(args.mc, "--mc", minimum=0),
                            seed=args.seed, sets=tuple(args.set), uncertainty=args.uncertainty)
-    for scenario in config.scenarios:
-        if config.mc:
-            config.montecarlo(scenario).base()
-        else:
-            from ehservo.scenario import load_scenario
+    from ehservo.scenario import load_scenario
 
-            load_scenario(scenario, list(config.sets))
-    out = check_output_dir(args.out)
-    t0 = time.perf_counter()
-    result = run_compare(config, workers=args.workers, dask=args.dask, chunk_size=args.chunk_size, out_dir=out,
-                         progress=not args.no_progress)
-    wall = time.perf_counter() - t0
-    md = markdown_table(result.table)
-    files: dict[str, str | bytes] = {
-        "table.csv": result.table.csv_text(),
-        "table.md": md,
-        "compare.json": summary_json({"configuration": config.to_config(), "wall_time_s": wall,
-                                      "units": dict(result.table.units)}),
-    }
-    for scenario, table in result.runs.items():
-        files[f"runs/{_stem(scenario)}.csv"] = table.csv_text()
-    if not args.no_figures:
-        files.update(_figures(config, result))
-    runs_files = {k[len("runs/"):]: v for k, v in files.items() if k.startswith("runs/")}
-    write_files_atomically(out / "runs", runs_files)
-    write_files_atomically(out, {k: v for k, v in files.items() if not k.startswith("runs/")})
+    for scenario in config.scenarios:
+        base = config.montecarlo(scenario).base() if config.mc else load_scenario(scenario, list(config.sets))
+        for choice in config.choices():
+            warm_up(base.with_overrides(choice.overrides()))  # a law that does not compile: one line, up front
+    names = directory_names(config.scenarios)
+    # connect before the output directory is created, and hold the one study lock of --out
+    # while writing (a montecarlo and a compare into one --out no longer replace each other's table)
+    with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client, \
+            output_directory(args.out, lock=True) as out:
+        t0 = time.perf_counter()
+        result = run_compare(config, workers=args.workers, dask=client, chunk_size=args.chunk_size, out_dir=out,
+                             progress=not args.no_progress)
+        wall = time.perf_counter() - t0
+        md = markdown_table(result.table)
+        files: dict[str, str | bytes] = {
+            "table.csv": result.table.csv_text(),
+            "table.md": md,
+            "compare.json": summary_json({"configuration": config.to_config(), "wall_time_s": wall,
+                                          "units": dict(result.table.units)}),
+        }
+        runs_files = {f"{names[scenario]}.csv": table.csv_text() for scenario, table in result.runs.items()}
+        if not args.no_figures:
+            files.update(_figures(config, result, names))
+        write_files_atomically(out / "runs", runs_files)
+        write_files_atomically(out, files)
     print(md, end="")
     n_runs = sum(len(t) for t in result.runs.values())
     print(f"{NAME}: {len(config.laws)} laws x {len(config.scenarios)} scenarios, {n_runs} runs in {wall:.1f} s; "
@@ -95,15 +109,10 @@ def run(args: argparse.Namespace) -> int:
     return codes.FAILED if failed else codes.OK
 
 
-def _stem(scenario: str) -> str:
-    from pathlib import Path
-
-    return Path(scenario).stem if scenario.endswith(".toml") else scenario
-
-
-def _figures(config: CompareConfig, result: Any) -> dict[str, str | bytes]:
-    from ehservo.figures.compare import plot_pass_rates, plot_responses
-    from ehservo.figures.study import png_bytes
+def _figures(config: CompareConfig, result: Any, names: dict[str, str]) -> dict[str, str | bytes]:
+    with interrupts_deferred():  # a Ctrl-C halfway through importing matplotlib aborted the interpreter
+        from ehservo.figures.compare import plot_pass_rates, plot_responses
+        from ehservo.figures.study import png_bytes
     from ehservo.scenario import load_scenario
 
     files: dict[str, str | bytes] = {}
@@ -117,7 +126,7 @@ def _figures(config: CompareConfig, result: Any) -> dict[str, str | bytes]:
                 labels.append(choice.name if r.ok else f"{choice.name} ({r.status.value})")
         if runs:
             fig = plot_responses(runs, labels, f"{base.name}: nominal plant")
-            files[f"responses_{_stem(scenario)}.png"] = png_bytes(fig)
+            files[f"responses_{names[scenario]}.png"] = png_bytes(fig)
     if config.mc:
         files["pass_rates.png"] = png_bytes(plot_pass_rates(result.table))
     return files

@@ -151,7 +151,8 @@ def safe_name(name: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ehservo.analysis import identify as ident
-    from ehservo.outputs import check_output_dir, write_files_atomically
+    from ehservo.outputs import write_files_atomically
+    from ehservo.study.execution import interrupts_deferred, output_directory
 
     fit = _list(args.fit)
     noise = {k: _number(v, "--noise", k) for k, v in _pairs([args.noise], "--noise").items()}
@@ -169,23 +170,24 @@ def run(args: argparse.Namespace) -> int:
         signals=_list(args.signals) or None, h=args.h, method=args.method, offsets=_list(args.offsets),
         estimate_x0=not args.no_x0, bounds=_bounds(args.bounds), initial_pressure=args.initial_pressure,
     )
-    out = check_output_dir(args.out, key="--out")
-    for e in problem.experiments:
-        print(f"{e.name}: {e.n} samples at {e.Ts * 1e3:.6g} ms from {e.source}; fitting "
-              f"{', '.join(problem.signals[e.name])}")
-    print(f"fitting {', '.join(fit)} of plant model {args.model!r} ...", flush=True)
-    result = ident.identify(problem, max_nfev=args.max_nfev)
-    from ehservo.figures.identify import fit_pngs
-
-    files: dict[str, str | bytes] = {
-        "fitted.toml": result.fitted_toml(),
-        "params.toml": result.params_toml(),
-        "report.json": json.dumps(result.report(), indent=2) + "\n",
-    }
-    for t in result.traces:
-        files[f"fit-{t.name}.csv"] = result.traces_csv(t)
-    files.update(fit_pngs(result))
-    write_files_atomically(out, files, key="--out", stale_patterns=STALE)
+    with interrupts_deferred():  # a Ctrl-C halfway through importing matplotlib aborted the interpreter
+        from ehservo.figures.identify import fit_pngs
+    # created only now that the inputs are valid, and removed again if the fit fails or is interrupted
+    with output_directory(args.out, key="--out") as out:
+        for e in problem.experiments:
+            print(f"{e.name}: {e.n} samples at {e.Ts * 1e3:.6g} ms from {e.source}; fitting "
+                  f"{', '.join(problem.signals[e.name])}")
+        print(f"fitting {', '.join(fit)} of plant model {args.model!r} ...", flush=True)
+        result = ident.identify(problem, max_nfev=args.max_nfev)
+        files: dict[str, str | bytes] = {
+            "fitted.toml": result.fitted_toml(),
+            "params.toml": result.params_toml(),
+            "report.json": json.dumps(result.report(), indent=2) + "\n",
+        }
+        for t in result.traces:
+            files[f"fit-{t.name}.csv"] = result.traces_csv(t)
+        files.update(fit_pngs(result))
+        write_files_atomically(out, files, key="--out", stale_patterns=STALE)
     print(result.table())
     print(f"reduced chi2 {result.s2:.4g} ({result.n_residuals} residuals, {result.dof} degrees of freedom); "
           f"{result.nfev} optimiser evaluations, {problem.n_evaluations} replays of each experiment in all; "

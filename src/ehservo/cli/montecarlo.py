@@ -25,7 +25,6 @@ import numpy as np
 from ehservo.cli import codes
 from ehservo.errors import ConfigError
 from ehservo.study.execution import (
-    StudyLock,
     add_execution_arguments,
     check_chunk_size,
     check_workers,
@@ -33,6 +32,7 @@ from ehservo.study.execution import (
     dask_client,
     output_directory,
     parse_dask_address,
+    warm_up,
 )
 from ehservo.study.montecarlo import (
     DISTRIBUTION_FORMS,
@@ -102,9 +102,10 @@ def run(args: argparse.Namespace) -> int:
         return _replay(args)
     config = _config_from_args(args)
     base = config.base()  # a bad scenario, key or uncertainty: one line, before anything is written
+    warm_up(base)  # and a law that does not compile (not 10,000 rows that each say so)
     # connect before the output directory is created: a wrong --dask address writes nothing
     with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client, \
-            output_directory(args.out) as out, StudyLock(out):
+            output_directory(args.out, lock=True) as out:
         print(f"{NAME}: {base.design_rule()}")
         if args.seed is None:
             print(f"{NAME}: seed {config.seed} (drawn at random; pass --seed {config.seed} to repeat)")

@@ -16,13 +16,13 @@ from ehservo.cli import codes
 from ehservo.errors import ConfigError
 from ehservo.scenario import load_scenario
 from ehservo.study.execution import (
-    StudyLock,
     add_execution_arguments,
     check_chunk_size,
     check_workers,
     dask_client,
     output_directory,
     parse_dask_address,
+    warm_up,
 )
 from ehservo.study.runner import MAX_ROWS, RunOptions, check_base
 from ehservo.study.sweep import (
@@ -77,8 +77,9 @@ def run(args: argparse.Namespace) -> int:
     options = RunOptions(auto_step=args.auto_step, snap_ts=args.snap_ts)
     check_base(base, options, [a.key for a in axes])  # an error every point would have: one line
     # connect before the output directory is created: a wrong --dask address writes nothing
+    warm_up(base)  # a law that does not compile: one line, not a table of rows that each say so
     with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client, \
-            output_directory(args.out) as out, StudyLock(out):
+            output_directory(args.out, lock=True) as out:
         print(f"{NAME}: {base.design_rule()}")
         t0 = time.perf_counter()
         table = run_sweep(

@@ -17,15 +17,24 @@ LAW they are added to that run's ``pareto.png``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 from pathlib import Path
 from typing import Any
 
 from ehservo.cli import codes
 from ehservo.errors import ConfigError
-from ehservo.outputs import check_output_dir, write_files_atomically
+from ehservo.outputs import write_files_atomically
 from ehservo.study.compare import parse_law
-from ehservo.study.execution import add_execution_arguments, check_chunk_size, check_workers
+from ehservo.study.execution import (
+    add_execution_arguments,
+    check_chunk_size,
+    check_workers,
+    dask_client,
+    interrupts_deferred,
+    output_directory,
+    parse_dask_address,
+)
 from ehservo.study.montecarlo import PAPER_UNCERTAINTY
 from ehservo.study.runner import MAX_ROWS, parse_count, summary_json
 from ehservo.study.tune import (
@@ -36,6 +45,7 @@ from ehservo.study.tune import (
     VALIDATION_SEED_OFFSET,
     TuneConfig,
     Validation,
+    check_config,
     check_fronts_comparable,
     front_points,
     gains_toml,
@@ -108,16 +118,22 @@ def _fronts(dirs: list[str]) -> list[dict[str, Any]]:
 
 def _draw_saved_fronts(args: argparse.Namespace) -> int:
     """``ehservo tune --front-of DIR... --out OUT`` without a law: one figure and one table of saved fronts."""
-    from ehservo import __version__
-    from ehservo.figures.pareto import plot_pareto
-    from ehservo.figures.study import png_bytes
-
     for option, given in (("--gain", bool(args.gain)), ("--resume", args.resume)):
         if given:
             raise ConfigError(option, "only applies when tuning a law; name the law first")
     fronts = _fronts(args.front_of)
     check_fronts_comparable(fronts)
-    out = check_output_dir(args.out)
+    with interrupts_deferred():  # a Ctrl-C halfway through importing matplotlib aborted the interpreter
+        from ehservo.figures.pareto import plot_pareto
+        from ehservo.figures.study import png_bytes
+    with output_directory(args.out) as out:
+        _write_saved_fronts(out, fronts, plot_pareto, png_bytes)
+    return codes.OK
+
+
+def _write_saved_fronts(out: Path, fronts: list[dict[str, Any]], plot_pareto: Any, png_bytes: Any) -> None:
+    from ehservo import __version__
+
     seeds = {f["validation_seed"] for f in fronts}
     if len(seeds) > 1:
         print(f"{NAME}: note: the fronts were validated on different draws (seeds {sorted(map(str, seeds))})")
@@ -133,7 +149,6 @@ def _draw_saved_fronts(args: argparse.Namespace) -> int:
     for f in fronts:
         print(f"{NAME}: {f['label']}: {len(f['points'])} front points from {f['directory']}")
     print(f"{NAME}: wrote {out / 'fronts.png'}, fronts.csv and fronts.json")
-    return codes.OK
 
 
 def _print_limits(v: Validation) -> None:
@@ -177,10 +192,20 @@ def run(args: argparse.Namespace) -> int:
     # the other fronts must be comparable with this one: checked before any simulation
     check_fronts_comparable([{"directory": "this run", "scenarios": list(config.scenarios),
                               "uncertainty": config.uncertainty}, *others])
-    out = check_output_dir(args.out)
+    check_config(config)  # a --set typo, an unrealisable --uncertainty, a law that does not compile: one line
+    if args.dask is not None:
+        parse_dask_address(args.dask)
+    # connect before the output directory is created; hold the one study lock of --out
+    with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client, \
+            output_directory(args.out, lock=True) as out:
+        return _tune(args, config, choice, others, n_val, n_front, val_seed, out, client)
+
+
+def _tune(args: argparse.Namespace, config: TuneConfig, choice: Any, others: list[dict[str, Any]], n_val: int,
+          n_front: int, val_seed: int, out: Path, client: Any) -> int:
     print(f"{NAME}: {choice.name} (laws {'+'.join(choice.laws)}), gains "
           + ", ".join(g.text() for g in config.gains))
-    execution = {"workers": args.workers, "dask": args.dask, "chunk_size": args.chunk_size,
+    execution = {"workers": args.workers, "dask": client, "chunk_size": args.chunk_size,
                  "progress": not args.no_progress}
     t0 = time.perf_counter()
     result = tune(config, out_dir=out, resume=args.resume, **execution)
@@ -219,9 +244,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {'tuned ' if row['tuned'] else 'front '} RMS e1 {row['rms_e1'] * 1e6:.1f} um ({by}); "
                   f"training {100 * row['train_pass_rate']:.1f} %, validated "
                   f"{_percent(val['pass_rate'], val['pass_rate_ci95'])} of {val['runs']}; {gains}")
-    from ehservo.figures.compare import plot_convergence
-    from ehservo.figures.pareto import plot_pareto
-    from ehservo.figures.study import plot_failure_vs_inputs, png_bytes
+    with interrupts_deferred():  # a Ctrl-C halfway through importing matplotlib aborted the interpreter
+        from ehservo.figures.compare import plot_convergence
+        from ehservo.figures.pareto import plot_pareto
+        from ehservo.figures.study import plot_failure_vs_inputs, png_bytes
     from ehservo.study.tune import factor_names
 
     title = f"ehservo tune {choice.name}: Pareto front ({', '.join(config.scenarios)}; ±{100 * config.uncertainty:g} %)"

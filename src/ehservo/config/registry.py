@@ -111,14 +111,54 @@ class Registry(Generic[T]):
 
     def _import(self, path: str, key: str) -> T:
         module_name, _, attr = path.partition(":")
+        form = f"an import path 'package.module:Name' (got {path!r})"
+        parts = [*module_name.split("."), *attr.split(".")]
+        if not module_name or not attr or not all(p.isidentifier() for p in parts):  # ":POnly", "a..b:X", "m:"
+            raise ConfigError(key, f"{self.kind} must be a registered name or {form}")
         try:
             module = importlib.import_module(module_name)
         except ImportError as exc:
             raise ConfigError(key, f"cannot import module {module_name!r} for {self.kind} {path!r}: {exc}") from None
+        except SyntaxError as exc:
+            where = f"{exc.filename} line {exc.lineno}" if exc.filename else module_name
+            raise ConfigError(key, f"module {module_name!r} for {self.kind} {path!r} has a syntax error "
+                              f"({where}): {exc.msg}") from None
+        except Exception as exc:  # the user's module raised while it was imported: its error, in one line
+            raise ConfigError(key, f"importing module {module_name!r} for {self.kind} {path!r} failed: "
+                              f"{type(exc).__name__}: {exc}") from None
         obj: Any = module
         for part in attr.split("."):
             try:
                 obj = getattr(obj, part)
             except AttributeError:
                 raise ConfigError(key, f"module {module_name!r} has no {attr!r} (for {self.kind} {path!r})") from None
+            except Exception as exc:  # a module __getattr__ that raises
+                raise ConfigError(key, f"{path!r}: reading {part!r} of module {module_name!r} failed: "
+                                  f"{type(exc).__name__}: {exc}") from None
+        self._check_kind(obj, path, key)
         return obj
+
+    def _check_kind(self, obj: Any, path: str, key: str) -> None:
+        """An imported object must be what the registered ones are: a class like theirs (``os:system`` is not a law).
+
+        The registered parts are classes sharing a base (``Law``, ``Disturbance``, ...): an
+        imported one must be a subclass of their closest common base. Registries of other
+        objects (instances) only need an object of a registered one's type.
+        """
+        items = list(self._items.values())
+        if not items:
+            return
+        if all(isinstance(i, type) for i in items):
+            first: type = items[0]  # type: ignore[assignment]
+            common = [c for c in first.__mro__ if c is not object and all(issubclass(i, c) for i in items)]  # type: ignore[arg-type]
+            if not isinstance(obj, type):
+                raise ConfigError(key, f"{path!r} is a {type(obj).__name__}, not a {self.kind} class"
+                                  + (f" (a subclass of {common[0].__name__})" if common else ""))
+            if common and not issubclass(obj, common[0]):
+                raise ConfigError(key, f"{path!r} is not a {self.kind}: a {self.kind} class derives from "
+                                  f"{common[0].__module__}.{common[0].__qualname__}")
+            return
+        kinds = {type(i) for i in items}
+        if isinstance(obj, type) or not any(isinstance(obj, k) for k in kinds):
+            raise ConfigError(key, f"{path!r} is a {type(obj).__name__}, not a {self.kind} "
+                              f"(one of the types {', '.join(sorted(k.__name__ for k in kinds))})")

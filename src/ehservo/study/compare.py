@@ -43,7 +43,7 @@ from ehservo.control.base import LAWS, law_class
 from ehservo.control.composite import COMPOSITES
 from ehservo.errors import ConfigError
 from ehservo.scenario import Scenario, load_scenario
-from ehservo.study.execution import Progress
+from ehservo.study.execution import Progress, directory_names
 from ehservo.study.montecarlo import PAPER_UNCERTAINTY, MonteCarloConfig
 from ehservo.study.runner import STATUS_COMPLETED, STATUS_DIVERGED, RunOptions, run_batch
 from ehservo.study.summary import failed_mask, wilson_interval
@@ -264,11 +264,12 @@ def run_compare(
     options = RunOptions(auto_step=True)  # as the Monte Carlo; a no-op on a plant the step suits
     records: list[dict[str, Any]] = []
     runs: dict[str, BatchTable] = {}
+    names = directory_names(config.scenarios)
     for scenario in config.scenarios:
         mc = config.montecarlo(scenario)
         base = mc.base() if config.mc else load_scenario(scenario, list(config.sets))
         variants, inputs = _scenario_rows(config, choices, base, mc)
-        where = None if out_dir is None else Path(out_dir) / "runs" / _safe_name(scenario)
+        where = None if out_dir is None else Path(out_dir) / "runs" / names[scenario]
         table = run_batch(
             base, variants, inputs=inputs, input_units={"law": "-", "draw": "-"}, options=options,
             workers=workers, dask=dask, chunk_size=chunk_size, out_dir=where,
@@ -283,10 +284,6 @@ def run_compare(
         cols[name] = as_column([r[name] for r in records], kind)
     units = {name: unit for name, unit, _ in COLUMNS}
     return CompareResult(BatchTable(cols, units, {"compare": config.to_config()}), runs)
-
-
-def _safe_name(scenario: str) -> str:
-    return Path(scenario).stem if scenario.endswith(".toml") else scenario
 
 
 # ----------------------------------------------------------------------------- markdown

@@ -42,6 +42,7 @@ import json
 import math
 import multiprocessing
 import os
+import re
 import signal
 import socket
 import struct
@@ -52,6 +53,7 @@ from collections.abc import Callable, Generator, Iterator, Sequence
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any, ClassVar, Protocol
 
+from ehservo.cli._signals import interrupts_deferred, sigterm_as_interrupt
 from ehservo.errors import ConfigError, SimulationError
 from ehservo.outputs import remove_stale, write_files_atomically
 from ehservo.study.table import BatchTable
@@ -76,8 +78,11 @@ __all__ = [
     "add_execution_arguments",
     "check_chunk_size",
     "check_workers",
+    "compile_error",
     "dask_client",
     "default_chunk_size",
+    "directory_names",
+    "interrupts_deferred",
     "max_workers",
     "output_directory",
     "parse_dask_address",
@@ -175,8 +180,44 @@ def warm_up(scenario: Scenario) -> None:
     parameter values, so one tiny run warms it for every variant of the scenario. A
     scenario that cannot run (its rows will say why) is not an error here.
     """
-    with contextlib.suppress(Exception):
+    try:
         scenario.with_overrides({"sim.t_end": WARM_SAMPLES * scenario.controller.Ts}).run()
+    except Exception as exc:
+        error = compile_error(exc)
+        if error is not None:  # a law that does not compile fails every row: say so once, up front
+            raise error from None
+
+
+# numba names places two ways; "at PATH (LINE)" has the absolute path, 'File "PATH"' a relative one
+_FILE_LINE = (re.compile(r" at (\S+\.py) \((\d+)\)"), re.compile(r'File "([^"]+)", line (\d+)'))
+
+
+def compile_error(exc: BaseException) -> ConfigError | None:
+    """A numba compilation failure of user code (a law's step) as one line naming its file and line; else None.
+
+    numba reports typing errors with dozens of lines of context; the one that matters is
+    the first place in a file that is neither ehservo's nor its generated kernel.
+    """
+    if not type(exc).__module__.startswith("numba"):
+        return None
+    text = str(exc)
+    package = str(Path(__file__).resolve().parent.parent)
+    where = ""
+    for pattern in _FILE_LINE:
+        for m in pattern.finditer(text):
+            path = m.group(1)
+            if "ehservo_kernel_" in path or os.path.abspath(path).startswith(package):
+                continue
+            where = f"{path} line {m.group(2)}"
+            break
+        if where:
+            break
+    lines = [line.strip() for line in text.splitlines()]
+    detail = next((ln for ln in lines if ln and not ln.startswith(("Failed in", "During:", "File ", "-"))), "")
+    signature = next((ln.removeprefix(">>>").strip() for ln in lines if ln.startswith(">>>")), "")
+    what = "; ".join(x for x in (detail.rstrip(":"), signature) if x)[:300]
+    return ConfigError("controller.laws", f"a law does not compile with numba{' (' + where + ')' if where else ''}: "
+                       f"{type(exc).__name__}: {what or 'see numba'}")
 
 
 # Which chunk each pool worker runs: slot i holds (pid, chunk or -1), shared with the
@@ -376,12 +417,18 @@ def default_chunk_size(n: int) -> int:
 
 
 def _abort_pool(
-    pool: concurrent.futures.ProcessPoolExecutor, futures: Sequence[concurrent.futures.Future[Any]]
+    pool: concurrent.futures.ProcessPoolExecutor, futures: Sequence[concurrent.futures.Future[Any]],
+    started: Sequence[Any] = (),
 ) -> None:
-    """Stop a pool now: cancel what has not started, terminate the workers (running chunks are lost)."""
+    """Stop a pool now: cancel what has not started, terminate the workers (running chunks are lost).
+
+    ``started``: every process started since the pool was made, also one the pool has not
+    registered yet (a worker is forked before the pool records it).
+    """
     for fut in futures:
         fut.cancel()
-    processes = list((getattr(pool, "_processes", None) or {}).values())  # before shutdown() drops them
+    known = list((getattr(pool, "_processes", None) or {}).values())  # before shutdown() drops them
+    processes = [*known, *(p for p in started if all(p is not k for k in known))]
     pool.shutdown(wait=False, cancel_futures=True)
     for proc in processes:
         with contextlib.suppress(Exception):
@@ -433,8 +480,12 @@ class LocalExecutor:
         )
         futures: list[concurrent.futures.Future[ChunkOutput]] = []
         processes: dict[int, Any] = {}
+        before = {id(c) for c in multiprocessing.active_children()}
         try:
-            futures = [pool.submit(_run_tracked, fn, t) for t in tasks]
+            # the first submit forks the workers: an interrupt then would leave a worker that its
+            # pool does not know yet (and the interpreter would wait for it forever at exit)
+            with interrupts_deferred():
+                futures = [pool.submit(_run_tracked, fn, t) for t in tasks]
             processes = dict(getattr(pool, "_processes", None) or {})
             for fut in concurrent.futures.as_completed(futures):
                 try:
@@ -443,7 +494,7 @@ class LocalExecutor:
                     raise _dead_worker(processes, slots) from None
                 yield result
         except BaseException:  # Ctrl-C, a closed generator, a failed chunk: stop now, do not wait
-            _abort_pool(pool, futures)
+            _abort_pool(pool, futures, [c for c in multiprocessing.active_children() if id(c) not in before])
             raise
         pool.shutdown(wait=True)
 
@@ -736,7 +787,7 @@ class StudyLock:
 
 # ----------------------------------------------------------------------------- output directory
 @contextlib.contextmanager
-def output_directory(path: str | os.PathLike[str], key: str = "--out") -> Iterator[Path]:
+def output_directory(path: str | os.PathLike[str], key: str = "--out", *, lock: bool = False) -> Iterator[Path]:
     """:func:`~ehservo.outputs.check_output_dir`, undone if the block fails before writing anything.
 
     ``check_output_dir`` creates the directory (the only complete test that it can be
@@ -744,6 +795,11 @@ def output_directory(path: str | os.PathLike[str], key: str = "--out") -> Iterat
     directories it created are removed again while they are empty, so a failed command
     leaves the file system as it found it. Directories with contents (a study's finished
     chunks, kept for resuming) are never removed.
+
+    With ``lock`` the directory is a study's: :class:`StudyLock` is held for the block
+    (every command that writes a study takes this one lock on its ``--out``). On failure
+    the lock file of a directory this call created is removed too, while still held, so
+    an error exit does not leave an ``--out`` that holds only ``.ehservo.lock``.
     """
     from ehservo.outputs import check_output_dir
 
@@ -755,7 +811,15 @@ def output_directory(path: str | os.PathLike[str], key: str = "--out") -> Iterat
             candidate = candidate.parent if candidate.parent != candidate else None
     out = check_output_dir(path, key=key)
     try:
-        yield out
+        with StudyLock(out, key) if lock else contextlib.nullcontext():
+            try:
+                yield out
+            except BaseException:
+                if lock and created:
+                    with contextlib.suppress(OSError):
+                        if os.listdir(out) == [LOCK_NAME]:
+                            os.unlink(out / LOCK_NAME)
+                raise
     except BaseException:
         for directory in created:  # deepest first
             try:
@@ -765,26 +829,33 @@ def output_directory(path: str | os.PathLike[str], key: str = "--out") -> Iterat
         raise
 
 
-# ----------------------------------------------------------------------------- signals
-@contextlib.contextmanager
-def sigterm_as_interrupt() -> Iterator[None]:
-    """Within the block, SIGTERM (``kill``, a batch system's time limit) is Ctrl-C: KeyboardInterrupt.
+_UNSAFE_NAME = re.compile(r"[^A-Za-z0-9._+-]+")
 
-    So a terminated study stops its workers and writes nothing half-done, and exits with
-    the interrupt status. Only in the main thread (signal handlers cannot be set elsewhere).
+
+def directory_names(scenarios: Sequence[str]) -> dict[str, str]:
+    """A distinct, safe directory (and file) name under ``--out`` for each scenario name or file.
+
+    A file is named by its stem, a built-in scenario by its name; characters outside
+    ``[A-Za-z0-9._+-]`` become ``_`` and leading dots are dropped (a scenario given as
+    ``../../s.txt`` once put its chunks outside ``--out``), and a name that repeats
+    (``a/s.toml`` and ``b/s.toml``) gets ``-2``, ``-3``, ... so that two scenarios never
+    share (and delete each other's) chunks.
     """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def interrupt(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    out: dict[str, str] = {}
+    used: set[str] = set()
+    for scenario in scenarios:
+        if scenario in out:
+            continue
+        looks_like_file = scenario.endswith(".toml") or "/" in scenario or os.sep in scenario
+        stem = Path(scenario).stem if looks_like_file else scenario
+        name = _UNSAFE_NAME.sub("_", stem).lstrip(".") or "scenario"
+        candidate, k = name, 1
+        while candidate in used:
+            k += 1
+            candidate = f"{name}-{k}"
+        used.add(candidate)
+        out[scenario] = candidate
+    return out
 
 
 # ----------------------------------------------------------------------------- progress

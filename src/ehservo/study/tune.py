@@ -64,6 +64,7 @@ from ehservo.errors import ConfigError
 from ehservo.outputs import write_files_atomically
 from ehservo.scenario import Scenario
 from ehservo.study.compare import LawChoice, parse_law
+from ehservo.study.execution import directory_names
 from ehservo.study.montecarlo import MAX_SEED, PAPER_UNCERTAINTY, CoefficientFactors, MonteCarloConfig
 from ehservo.study.runner import FLAG_COLUMNS, STATUS_COMPLETED, RunOptions, run_batch
 from ehservo.study.summary import failed_mask, wilson_interval
@@ -83,6 +84,7 @@ __all__ = [
     "TuneResult",
     "Validation",
     "Weights",
+    "check_config",
     "check_fronts_comparable",
     "default_gains",
     "failure_profile",
@@ -331,7 +333,7 @@ def evaluate_many(
         base: Scenario = mc.base()
         plants: list[dict[str, Any]] = [{}] + [mc.draw(i, base)[1] for i in range(draws)]
         variants = [{**laws, **dict(c), **p} for c in candidates for p in plants]
-        where = None if work_dir is None else work_dir / Path(scenario).stem
+        where = None if work_dir is None else work_dir / directory_names(config.scenarios)[scenario]
         table = run_batch(base, variants, options=options, workers=execution.workers, dask=execution.dask,
                           chunk_size=execution.chunk_size, out_dir=where, progress=execution.progress)
         failed = failed_mask(table)
@@ -368,20 +370,34 @@ class _Cache:
         return _digest({"config": self.config_digest, "gains": [repr(float(g)) for g in gains]})[:32]
 
     def _load(self, path: Path) -> None:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        from ehservo.config.files import read_csv_text, show_path
+
+        # the safe reader: not UTF-8, a FIFO or a device, or too large is one line, not a traceback
+        lines = read_csv_text(path, "--resume").splitlines()
+        shown = show_path(path)
         if not lines or lines[0] != f"{_MAGIC} {self.config_digest}":
-            raise ConfigError("--resume", f"{path} holds evaluations of another tuning configuration; "
+            raise ConfigError("--resume", f"{shown} holds evaluations of another tuning configuration; "
                               "use another --out or run without --resume")
-        reader = csv.DictReader(lines[1:])
-        missing = [k for k in (*self.FIELDS, *self.rms_keys, *self.keys) if k not in (reader.fieldnames or ())]
+        try:
+            reader = csv.DictReader(lines[1:], strict=True)
+            fieldnames = reader.fieldnames or ()
+        except csv.Error:
+            fieldnames = ()
+        missing = [k for k in (*self.FIELDS, *self.rms_keys, *self.keys) if k not in fieldnames]
         if missing:
-            raise ConfigError("--resume", f"{path} has no column {missing[0]!r} (written by another ehservo "
+            raise ConfigError("--resume", f"{shown} has no column {missing[0]!r} (written by another ehservo "
                               "version?); use another --out or run without --resume")
-        for row in reader:
-            gains = tuple(float(row[k]) for k in self.keys)
-            self.items[row["key"]] = Evaluation(gains, int(row["n_fail"]), int(row["n_runs"]),
-                                                float(row["rms_e1"]), float(row["u_rms"]),
-                                                tuple(float(row[k]) for k in self.rms_keys))
+        try:
+            for row in reader:
+                gains = tuple(float(row[k]) for k in self.keys)
+                e = Evaluation(gains, int(row["n_fail"]), int(row["n_runs"]), float(row["rms_e1"]),
+                               float(row["u_rms"]), tuple(float(row[k]) for k in self.rms_keys))
+                if not 0 <= e.n_fail <= e.n_runs or e.n_runs < 1 or len(row["key"]) != 32:
+                    raise ValueError("counts out of range")
+                self.items[row["key"]] = e
+        except (ValueError, TypeError, csv.Error):  # a cell that is not its column's number (None: a short row)
+            raise ConfigError("--resume", f"{shown} is damaged at line {reader.line_num + 1} (not a table this "
+                              "command wrote); remove it or run without --resume") from None
 
     def save(self) -> None:
         if self.path is None:
@@ -431,6 +447,29 @@ class TuneResult:
             "candidates_simulated": self.computed,
             "optimizer": self.message,
         }
+
+
+class _EvaluationFailed(Exception):
+    """Carries an evaluation's error through scipy (which re-raises TypeError and ValueError as RuntimeError)."""
+
+
+def check_config(config: TuneConfig) -> None:
+    """Everything about ``config`` that would fail inside the optimiser, checked before it starts.
+
+    Every training scenario with the ``--set`` overrides and ``--uncertainty``, the law
+    choice with each gain at both bounds, and that the laws compile (a short run): a
+    ConfigError naming the key, before anything is written.
+    """
+    from ehservo.study.execution import warm_up
+
+    laws = config.choice.overrides()
+    for scenario in config.scenarios:
+        mc = MonteCarloConfig(scenario=scenario, n=max(1, config.draws), seed=config.seed, sets=config.sets,
+                              uncertainty=config.uncertainty)
+        base: Scenario = mc.base()
+        for corner in ("lo", "hi"):
+            base.with_overrides({**laws, **{g.key: getattr(g, corner) for g in config.gains}})
+        warm_up(base.with_overrides(laws))
 
 
 def tune(
@@ -486,9 +525,17 @@ def tune(
     def objective(x: np.ndarray) -> float:  # what DE calls per candidate; our map evaluates whole generations
         return evaluate([x])[0]
 
+    failure: list[Exception] = []
+
     def mapper(func: Callable[[np.ndarray], float], xs: Iterable[np.ndarray]) -> list[float]:
         del func  # func(x) == objective(x); a generation is one batch instead of len(xs) calls
-        return evaluate(list(xs))
+        try:
+            return evaluate(list(xs))
+        except (TypeError, ValueError) as exc:
+            # scipy turns these into "RuntimeError: The map-like callable must be ..." (a
+            # ConfigError is a ValueError): carry the original past it instead
+            failure.append(exc)
+            raise _EvaluationFailed from exc
 
     history: list[dict[str, Any]] = []
 
@@ -501,10 +548,14 @@ def tune(
         if on_generation is not None:
             on_generation(len(history))
 
-    res = differential_evolution(
-        objective, [g.bounds() for g in gains], seed=config.seed, maxiter=config.maxiter, popsize=config.popsize,
-        tol=config.tol, polish=False, updating="deferred", workers=mapper, callback=callback, init="latinhypercube",
-    )
+    try:
+        res = differential_evolution(
+            objective, [g.bounds() for g in gains], seed=config.seed, maxiter=config.maxiter, popsize=config.popsize,
+            tol=config.tol, polish=False, updating="deferred", workers=mapper, callback=callback,
+            init="latinhypercube",
+        )
+    except _EvaluationFailed:
+        raise failure[0] from None
     best_values = decode(res.x)
     best = cache.items[cache.key(best_values)]
     return TuneResult(config, dict(zip((g.key for g in gains), best_values)), float(res.fun), best,
@@ -560,7 +611,7 @@ def validate(
             variants.append({**config.choice.overrides(), **dict(gains), **ov})
             for k_in, v_in in row_in.items():
                 inputs.setdefault(k_in, []).append(v_in)
-        where = None if out_dir is None else Path(out_dir) / work / Path(scenario).stem
+        where = None if out_dir is None else Path(out_dir) / work / directory_names(config.scenarios)[scenario]
         table: BatchTable = run_batch(base, variants, inputs=inputs, options=RunOptions(auto_step=True),
                                       workers=workers, dask=dask, chunk_size=chunk_size, out_dir=where,
                                       progress=progress, meta={"tune": config.to_config(), "gains": dict(gains)})

@@ -1,0 +1,106 @@
+"""Signals in every phase of a command: SIGTERM as Ctrl-C, and no interrupt halfway through critical code.
+
+Standard library only (here, not in :mod:`ehservo.study`, whose package imports take
+seconds), so that :func:`ehservo.cli.main` installs the SIGTERM handler
+before it imports anything heavy (building the parser imports every command, ~1.5 s, and
+a ``kill`` in that time must end like one later on: exit 130 and one line).
+
+An interrupt is an exception raised wherever the main thread happens to be. Two places
+must not be left halfway: an import (an extension module half-initialised when the
+interrupt arrived aborted the interpreter, "Fatal Python error", exit -6) and the start
+of pool workers (a worker forked but not yet registered with its pool was never
+terminated, and the interpreter then waited for it forever at exit). SIGTERM's handler
+postpones itself out of those (:func:`_interrupt_when_safe`); Ctrl-C keeps Python's own
+handler (the engine runs long kernels interruptibly only under exactly that handler), so
+code that must not stop halfway holds it with :func:`interrupts_deferred`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from collections.abc import Iterator
+from typing import Any
+
+__all__ = ["DEFER_S", "interrupts_deferred", "sigterm_as_interrupt"]
+
+#: Code that an exception must not stop halfway: an import (an extension module
+#: half-initialised when the interrupt arrived can abort the interpreter, "Fatal Python
+#: error", exit -6) and the start of pool workers (a worker forked but not yet
+#: registered with its pool was never terminated, and the interpreter then waited for it
+#: forever at exit).
+_CRITICAL_FILES = frozenset({"<frozen importlib._bootstrap>", "<frozen importlib._bootstrap_external>"})
+_CRITICAL_FUNCTIONS = frozenset({"_launch_processes", "_spawn_process", "_adjust_process_count", "_launch",
+                                 "_start_executor_manager_thread"})
+#: an interrupt that arrives in critical code is checked again after this long [s]
+DEFER_S = 0.02
+
+
+def _in_critical_code(frame: Any) -> bool:
+    while frame is not None:
+        code = frame.f_code
+        if code.co_filename in _CRITICAL_FILES:
+            return True
+        if code.co_name in _CRITICAL_FUNCTIONS and ("multiprocessing" in code.co_filename
+                                                   or "concurrent" in code.co_filename):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _interrupt_when_safe(signum: int, frame: Any) -> None:
+    """SIGTERM's handler: KeyboardInterrupt, now or, in critical code, as soon as it is over."""
+    if _in_critical_code(frame):
+        # postponed, never dropped: SIGALRM runs this check again shortly
+        signal.signal(signal.SIGALRM, _interrupt_when_safe)
+        signal.setitimer(signal.ITIMER_REAL, DEFER_S)
+        return
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM (``kill``, a batch system's time limit) is Ctrl-C: KeyboardInterrupt.
+
+    So a terminated study stops its workers and writes nothing half-done, and exits with
+    the interrupt status. One that arrives during an import or while pool workers start
+    is raised as soon as that is over (:func:`_interrupt_when_safe`). Only in the main
+    thread (signal handlers cannot be set elsewhere).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _interrupt_when_safe)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        with contextlib.suppress(ValueError, OSError):
+            signal.setitimer(signal.ITIMER_REAL, 0.0)
+
+
+@contextlib.contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """Within the block Ctrl-C and SIGTERM are held, and raised as KeyboardInterrupt when it ends.
+
+    For short code that must not stop halfway where Ctrl-C has Python's own handler (the
+    engine runs long kernels interruptibly only under exactly that handler, so it cannot
+    be replaced for good). Only in the main thread.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending: list[int] = []
+
+    def hold(signum: int, frame: Any) -> None:
+        pending.append(signum)
+
+    previous = {s: signal.signal(s, hold) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        if pending:
+            raise KeyboardInterrupt
