@@ -176,7 +176,7 @@ def test_laws_listing_and_one_law(capsys) -> None:  # type: ignore[no-untyped-de
     code, out, _ = _run(capsys, "laws", "smc")
     assert code == 0
     for key in ("controller.smc.K", "controller.smc.lambda", "controller.smc.phi", "controller.smc.switching",
-                "controller.sensor.quantisation", "controller.sensor.acceleration", "controller.Ts",
+                "controller.Ts",
                 "controller.type", "controller.laws"):
         assert re.search(rf"^\s+{re.escape(key)}\s", out, re.MULTILINE), key
     k_row = next(line for line in out.splitlines() if line.strip().startswith("controller.smc.K "))

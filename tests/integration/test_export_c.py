@@ -69,12 +69,12 @@ CASES: dict[str, tuple[str, tuple[str, ...]]] = {
     "disturbance-pid": ("paper-disturbance", ("controller.type=pid",)),
     "chirp-open-loop": ("chirp-open-loop", ()),
     # the sensor stage's other sources, quantisation, the other switching functions and b_hat rule
-    "pressure-sat-every3": ("paper-disturbance", ("controller.sensor.acceleration=pressure",
+    "pressure-sat-every3": ("paper-disturbance", ("controller.estimator.type=pressure",
                                                   "controller.smc.switching=sat", "controller.fuzzy-pi.fuzzy_every=3")),
     # the fuzzy PI with the lookup table the scenario configures (what a PLC would run)
     "fuzzy-table-21": ("paper-disturbance", ("controller.fuzzy-pi.table_n=21",)),
-    "differentiator-quantised-sgn": ("paper-disturbance", ("controller.sensor.acceleration=differentiator",
-                                                           "controller.sensor.quantisation=1e-6",
+    "differentiator-quantised-sgn": ("paper-disturbance", ("controller.estimator.type=differentiator",
+                                                           "sensing.position.resolution=1e-6",
                                                            "controller.smc.switching=sgn",
                                                            "controller.smc.b_hat=geometric-mean")),
 }

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from ehservo.control import ControllerSpec
-from ehservo.control.sensor import SIGNALS as SENSOR_SIGNALS
-from ehservo.control.sensor import measure
+from ehservo.estimators.base import MEAS_SIGNALS, make_meas
+from ehservo.sensing.chain import N_CHAIN_STATE, acquire
 from ehservo.errors import ConfigError
 from ehservo.inputs.reference import paper_reference
 from ehservo.scenario import Scenario, scenario
@@ -20,6 +20,8 @@ class PythonController:
     def __init__(self, sc: Scenario) -> None:
         self.run = prepare(sc)
         self.laws = [s.law for s in sc.controller.laws]
+        self.estimator = sc.controller.estimator.estimator
+        self.u_max = self.run.u_max
         self.reset()
 
     def reset(self) -> None:
@@ -29,9 +31,14 @@ class PythonController:
         self.u_prev = 0.0
 
     def step(self, k: int, o: np.ndarray, ref: np.ndarray) -> float:
-        n = len(SENSOR_SIGNALS)
-        m = measure(self.run.sensor, self.ss, k, tuple(float(v) for v in o), ref, self.u_prev, self.sig[:n])
-        u, off = 0.0, n
+        n = len(MEAS_SIGNALS)
+        ne = len(self.estimator.signals)
+        sp = self.run.sensor
+        c = acquire(sp.chain, self.ss[:N_CHAIN_STATE], k, tuple(float(v) for v in o))
+        u_applied = min(max(self.u_prev, -self.u_max), self.u_max)  # ideal chain: saturation only, no delay
+        e = self.estimator.step(sp.est, self.ss[N_CHAIN_STATE:], c, u_applied, self.sig[n : n + ne])
+        m = make_meas(c, e, ref, self.u_prev, self.sig[:n])
+        u, off = 0.0, n + ne
         for law, P, S in zip(self.laws, self.run.law_params, self.states):
             u += law.step(P, S, m, self.sig[off : off + len(law.signals)])
             off += len(law.signals)
@@ -66,7 +73,7 @@ def test_compiled_controller_matches_engine() -> None:
         # a law's key at the top level points to the law's own table
         ({"type": "smc", "K": 3000.0}, r"controller\.K: unknown key; each law has its own table: did you mean "
                                        r"'controller\.smc\.K'"),
-        ({"type": "smc", "quantisation": 1e-6}, r"controller\.quantisation: .*'controller\.sensor\.quantisation'"),
+        ({"type": "smc", "quantisation": 1e-6}, r"controller\.quantisation: .*'sensing\.position\.resolution'"),
     ],
 )
 def test_bad_controller_config(table: dict, match: str) -> None:  # type: ignore[type-arg]

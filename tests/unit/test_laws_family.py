@@ -103,7 +103,7 @@ def run_on_design_model(
     for i in range(n + 1):
         x, v, a = y
         xd, vd, ad, jd = ref[:, i]
-        m_i = Meas(float(i), t[i], x, v, a, (m * a + k * x) / A, x - xd, v - vd, a - ad, xd, vd, ad, jd, u_prev)
+        m_i = Meas(float(i), t[i], x, v, a, (m * a + k * x) / A, x - xd, v - vd, a - ad, xd, vd, ad, jd, u_prev, 0.0)
         u = float(law.step(params, state, m_i, sig))
         out_y[i], out_sig[i], out_u[i] = y, sig, u
         u_prev = u
@@ -306,7 +306,7 @@ def test_super_twisting_integral_is_clamped() -> None:
     p = st_mod.SuperTwistingSMC.compile(cfg, CompileContext(DESIGN, 1e-3, 10))
     state, sig = np.zeros(1), np.zeros(len(st_mod.SuperTwistingSMC.signals))
     for k in range(50):
-        st_mod.SuperTwistingSMC.step(p, state, Meas(k, k * 1e-3, 0.01, 0, 0, 0, 0.01, 0, 0, 0, 0, 0, 0, 0.0), sig)
+        st_mod.SuperTwistingSMC.step(p, state, Meas(k, k * 1e-3, 0.01, 0, 0, 0, 0.01, 0, 0, 0, 0, 0, 0, 0.0, 0.0), sig)
     assert state[0] == -100.0
 
 
@@ -392,7 +392,7 @@ def test_conditional_integrator_integrates_only_inside_the_layer() -> None:
     inside = outside = 0
     for k, e1 in enumerate(e1s):
         sigma = state[0]
-        law.step(p, state, Meas(k, k * Ts, e1, 0, 0, 0, e1, 0, 0, 0, 0, 0, 0, 0.0), sig)
+        law.step(p, state, Meas(k, k * Ts, e1, 0, 0, 0, e1, 0, 0, 0, 0, 0, 0, 0.0, 0.0), sig)
         s, S0 = sig[0], sig[1]
         assert S0 == pytest.approx(lam2 * e1) and s == pytest.approx(S0 + cfg.k_i * sigma)
         if abs(s) < cfg.phi:
@@ -499,7 +499,7 @@ def test_fuzzy_tuned_gain_and_layer_stay_within_bounds_and_grow_with_S() -> None
         state[:] = law.initial_state(cfg)
         e1 = S / cfg.lam**2
         for k in range(2):
-            law.step(p, state, Meas(k, k * Ts, e1, 0, 0, 0, e1, 0, 0, 0, 0, 0, 0, 0.0), sig)
+            law.step(p, state, Meas(k, k * Ts, e1, 0, 0, 0, e1, 0, 0, 0, 0, 0, 0, 0.0, 0.0), sig)
         Ks.append(sig[2])
         phis.append(sig[3])
     assert np.all(np.diff(Ks) >= -1e-9) and np.all(np.diff(phis) >= -1e-12)

@@ -119,7 +119,7 @@ def random_meas(rng: np.random.Generator, n: int, Ts: float = TS) -> list[Any]:
         p_L = rng.uniform(-P_RANGE, P_RANGE)
         x_d, v_d = rng.uniform(-XD_RANGE, XD_RANGE), rng.uniform(-VD_RANGE, VD_RANGE)
         a_d, j_d = rng.uniform(-AD_RANGE, AD_RANGE), rng.uniform(-JD_RANGE, JD_RANGE)
-        out.append(Meas(float(k), k * Ts, x, v, a, p_L, x - x_d, v - v_d, a - a_d, x_d, v_d, a_d, j_d, 0.0))
+        out.append(Meas(float(k), k * Ts, x, v, a, p_L, x - x_d, v - v_d, a - a_d, x_d, v_d, a_d, j_d, 0.0, 0.0))
     return out
 
 
@@ -127,7 +127,7 @@ def _excursion(n: int, Ts: float = TS) -> list[Any]:
     """A long, saturating excursion: the piston held 0.1 m from a reference at rest at 0."""
     from ehservo.control.base import Meas
 
-    return [Meas(float(k), k * Ts, X_RANGE, 0.0, 0.0, 0.0, X_RANGE, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return [Meas(float(k), k * Ts, X_RANGE, 0.0, 0.0, 0.0, X_RANGE, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             for k in range(n)]
 
 
@@ -187,7 +187,7 @@ def _default_design() -> Any:
 
 def _signal_names_check(law: type[Law]) -> tuple[bool, str]:
     from ehservo.control.composite import U_CMD
-    from ehservo.control.sensor import SIGNALS as SENSOR_SIGNALS
+    from ehservo.estimators.base import MEAS_SIGNALS as SENSOR_SIGNALS
 
     names = [s.name for s in law.signals]
     reserved = {s.name for s in SENSOR_SIGNALS} | {U_CMD.name}

@@ -78,9 +78,9 @@ def list_laws() -> list[str]:
 
 
 def describe_law(name: str) -> list[str]:
+    from ehservo.estimators.base import ESTIMATORS, QUANTITIES
     from ehservo.control import COMPOSITES, law_class
-    from ehservo.control.composite import DEFAULT_TYPE, SENSOR_TABLE, SamplingConfig
-    from ehservo.control.sensor import SensorConfig
+    from ehservo.control.composite import DEFAULT_TYPE, SamplingConfig
 
     law = law_class(name, "laws")
     prefix = f"controller.{law.name}"
@@ -91,8 +91,9 @@ def describe_law(name: str) -> list[str]:
         lines += ["  " + s for s in _table(signals, ("signal", "unit", "description"))]
     lines.append(f"keys ([{prefix}]):")
     lines += ["  " + s for s in _table(_key_rows(law.Config, prefix), KEY_COLUMNS)]
-    lines.append(f"sensor keys, shared by every controller ([controller.{SENSOR_TABLE}]):")
-    lines += ["  " + s for s in _table(_key_rows(SensorConfig, f"controller.{SENSOR_TABLE}"), KEY_COLUMNS)]
+    lines.append(f"needs (from the estimator): {', '.join(q for q in QUANTITIES if q in law.needs) or 'nothing'}")
+    lines.append("estimator ([controller.estimator], type = ...): " + ", ".join(ESTIMATORS.names())
+                 + " (ehservo laws --estimators lists their keys)")
     lines.append("controller keys ([controller]):")
     ctrl = _key_rows(SamplingConfig, "controller")
     ctrl.append(["controller.type", "-", "one of " + ", ".join(repr(c) for c in COMPOSITES),

@@ -19,14 +19,15 @@ A controller is a *composite*: a tuple of laws whose outputs add (the paper's eq
 u = u_eq + u_sw + u_fb, is ``("smc", "fuzzy-pi")``). No law knows another; anything a
 law needs from the loop (e1, e2, the previous command) comes from :class:`Meas`.
 
-Timing of one sample k (t_k = k·Ts): the sensor stage measures, each law steps in order,
-the sum is held (zero-order hold) until t_{k+1}. There is no computation delay.
+Timing of one sample k (t_k = k·Ts): the sensor stage measures (the rig's chain,
+``[sensing]``, then the estimator), each law steps in order, the sum is saturated,
+converted by the DAC and held (zero-order hold) from t_k — or from t_{k+1} with the
+sensing profile's one sample of computation delay.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import sys
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -49,6 +50,7 @@ LAWS: Registry[type[Law]] = Registry(
         "ehservo.control.smc_fuzzy_pd",
         "ehservo.control.smc_fuzzy_tuning",
         "ehservo.control.arc",
+        "ehservo.control.adrc",
     ),
 )
 
@@ -56,10 +58,13 @@ LAWS: Registry[type[Law]] = Registry(
 class Meas(NamedTuple):
     """What every law sees at sample k (SI units; errors are measurement − reference).
 
-    ``x`` is the measured position (quantised, noisy), ``v``/``a`` the velocity and
-    acceleration the sensor stage provides, ``p_L`` the load pressure, ``x_d..j_d`` the
-    reference and its derivatives up to the third, ``u_prev`` the controller's total
-    command of the previous sample (0 at k = 0).
+    ``x``, ``v``, ``a``, ``p_L`` are the controller's estimate of the position, velocity,
+    acceleration and load pressure (from the configured estimator, on the measured channels
+    of the sensing profile; :mod:`ehservo.estimators`), ``e1..e3`` the errors of the estimate
+    against the reference, ``x_d..j_d`` the reference and its derivatives up to the third,
+    ``u_prev`` the controller's total command of the previous sample (0 at k = 0), ``d`` the
+    estimated lumped disturbance of model (5) [m/s³] (0 where the estimator has none).
+    A law reads only what it declares in ``Law.needs``.
     """
 
     k: float
@@ -76,6 +81,7 @@ class Meas(NamedTuple):
     a_d: float
     j_d: float
     u_prev: float
+    d: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,6 +124,9 @@ class Law:
     n_state: ClassVar[int] = 0
     #: compiled ``step(params, state, m: Meas, sig) -> float`` (the law's output [V])
     step: ClassVar[Any]
+    #: estimated quantities the law reads from Meas (ehservo.estimators.base.QUANTITIES); the
+    #: controller refuses an estimator/sensing combination that does not provide them
+    needs: ClassVar[frozenset[str]] = frozenset({"x", "v", "a", "p_L"})
     #: gains a tuner may vary by default: key -> (low, high, log scale?)
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {}
 
@@ -131,6 +140,11 @@ class Law:
         """Cross-checks that need the sample time (raise :class:`ConfigError` naming ``prefix.key``)."""
 
     @classmethod
+    def needs_for(cls, config: Any) -> frozenset[str]:
+        """What the law reads from Meas with this configuration (default: ``needs``)."""
+        return cls.needs
+
+    @classmethod
     def initial_state(cls, config: Any) -> np.ndarray:
         """The state at reset (default: zeros)."""
         return np.zeros(cls.n_state)
@@ -142,9 +156,14 @@ class Law:
 
     @classmethod
     def source_files(cls) -> tuple[str, ...]:
-        """Files whose source the compiled kernel depends on (for the kernel cache key)."""
-        mod = sys.modules[cls.__module__]
-        return (str(getattr(mod, "__file__", "")),)
+        """Files the compiled code of this law depends on (for the kernel cache key).
+
+        Its transitive closure: the user's modules it reaches, whole, and the package
+        functions it calls, per function (:func:`ehservo.sim.cache.dependency_files`).
+        """
+        from ehservo.sim.cache import dependency_files  # lazily: sim sits above this layer
+
+        return dependency_files(cls)
 
 
 def law_class(name: str, key: str) -> type[Law]:

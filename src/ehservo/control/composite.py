@@ -10,8 +10,8 @@ Configuration (``[controller]`` of a scenario)::
     K = 3500.0
     [controller.fuzzy-pi]
     N_e1 = 1667.0
-    [controller.sensor]             # the sensor stage (position sensor, acceleration source)
-    acceleration = "state"
+    [controller.estimator]          # what turns the rig's measurements into states (ehservo.estimators)
+    type = "direct"
 
 Built-in composites (``type``): see :data:`COMPOSITES`. Tables of registered laws that
 are not in the composite are validated and kept (so ``--set controller.type=smc`` works on
@@ -28,11 +28,12 @@ import numpy as np
 
 from ehservo.config.fields import closest, fields_of, from_mapping, param, to_mapping, validate
 from ehservo.control.base import LAWS, CompileContext, Law, law_class
-from ehservo.control.sensor import SIGNALS as SENSOR_SIGNALS
-from ehservo.control.sensor import SensorConfig, compile_sensor
+from ehservo.control.sensor import TABLE as ESTIMATOR_TABLE
+from ehservo.control.sensor import MOVED, EstimatorSpec, SensorParams, check_needs, compile_stage, moved_error
 from ehservo.errors import ConfigError
 from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignModel
+from ehservo.sensing.chain import SensingConfig
 
 #: Names of the built-in composites (``controller.type``) and their laws, in summation order.
 COMPOSITES: dict[str, tuple[str, ...]] = {
@@ -43,7 +44,7 @@ COMPOSITES: dict[str, tuple[str, ...]] = {
     "open-loop": ("open-loop",),
 }
 DEFAULT_TYPE = "smc+fuzzy"
-SENSOR_TABLE = "sensor"
+LEGACY_SENSOR_TABLE = "sensor"
 U_CMD = Signal("u_cmd", "V", "controller output before input saturation")
 
 
@@ -72,7 +73,7 @@ class LawSpec:
 class CompiledController:
     """Everything the kernel needs of a controller: per-part parameters and initial states."""
 
-    sensor: Any
+    sensor: SensorParams
     sensor_state: np.ndarray
     params: tuple[Any, ...]
     states: tuple[np.ndarray, ...]
@@ -80,11 +81,11 @@ class CompiledController:
 
 @dataclasses.dataclass(frozen=True)
 class ControllerSpec:
-    """A configured controller (frozen): its laws, sample time, sensor stage and unused law tables."""
+    """A configured controller (frozen): its laws, sample time, estimator and unused law tables."""
 
     laws: tuple[LawSpec, ...]
     sampling: SamplingConfig
-    sensor: SensorConfig
+    estimator: EstimatorSpec
     extra: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     # -- construction -------------------------------------------------------------
@@ -96,6 +97,8 @@ class ControllerSpec:
         table = {} if table is None else table
         if not isinstance(table, Mapping):
             raise ConfigError(prefix, f"must be a table, got {table!r}")
+        if LEGACY_SENSOR_TABLE in table:
+            raise moved_error(prefix, table[LEGACY_SENSOR_TABLE])
         refs = _law_refs(table, prefix)
         law_specs = []
         used: set[str] = set()
@@ -110,15 +113,13 @@ class ControllerSpec:
             law_specs.append(LawSpec(law, ref, config))
         sampling_keys = {i.key for i in fields_of(SamplingConfig)}
         sampling = from_mapping(SamplingConfig, {k: v for k, v in table.items() if k in sampling_keys}, prefix)
-        sensor = from_mapping(
-            SensorConfig, _table(table.get(SENSOR_TABLE, {}), f"{prefix}.{SENSOR_TABLE}"), f"{prefix}.{SENSOR_TABLE}"
-        )
-        sensor.check(sampling.Ts, f"{prefix}.{SENSOR_TABLE}")
+        estimator = EstimatorSpec.from_config(table.get(ESTIMATOR_TABLE, {}), f"{prefix}.{ESTIMATOR_TABLE}")
+        estimator.check(sampling.Ts, f"{prefix}.{ESTIMATOR_TABLE}")
         for spec in law_specs:
             spec.law.check(spec.config, sampling.Ts, f"{prefix}.{spec.law.name}")
         extra: dict[str, Any] = {}
         for key, value in table.items():
-            if key in ("type", "laws", SENSOR_TABLE) or key in sampling_keys or key in used:
+            if key in ("type", "laws", ESTIMATOR_TABLE) or key in sampling_keys or key in used:
                 continue
             if key in LAWS:  # another registered law's table: validated, kept, not run
                 other = law_class(key, f"{prefix}.{key}")
@@ -126,7 +127,7 @@ class ControllerSpec:
                 extra[key] = dict(value)
                 continue
             raise _unknown(prefix, key, law_specs, sampling_keys)
-        return cls(tuple(law_specs), sampling, sensor, extra)
+        return cls(tuple(law_specs), sampling, estimator, extra)
 
     def with_laws(self, refs: tuple[str, ...]) -> ControllerSpec:
         """The same configuration with another composite (e.g. SMC alone from SMC+FB)."""
@@ -176,7 +177,7 @@ class ControllerSpec:
         else:
             out["laws"] = [s.ref for s in self.laws]
         out.update(to_mapping(self.sampling))
-        out[SENSOR_TABLE] = to_mapping(self.sensor)
+        out[ESTIMATOR_TABLE] = self.estimator.to_config()
         for s in self.laws:
             out[s.law.name] = to_mapping(s.config)
         for key, value in self.extra.items():
@@ -184,8 +185,8 @@ class ControllerSpec:
         return out
 
     def signals(self) -> tuple[Signal, ...]:
-        """Logged controller signals in kernel order: sensor, each law's, then u_cmd."""
-        out = list(SENSOR_SIGNALS)
+        """Logged controller signals in kernel order: sensor stage (estimator), each law's, then u_cmd."""
+        out = list(self.estimator.signals())
         for s in self.laws:
             out.extend(s.law.signals)
         out.append(U_CMD)
@@ -195,14 +196,24 @@ class ControllerSpec:
         return tuple(s.name for s in self.signals())
 
     # -- compiled form ------------------------------------------------------------
-    def compile(self, design: DesignModel, n_samples: int) -> CompiledController:
-        """Parameters and initial states of the sensor stage and every law, on ``design``."""
-        ctx = CompileContext(design=design, Ts=self.Ts, n_samples=n_samples)
-        from ehservo.control.sensor import N_SENSOR_STATE
+    def check_sensing(self, sensing: SensingConfig) -> None:
+        """Refuse a sensing profile that does not give the laws what they need (one line naming the fix)."""
+        check_needs(self.laws, self.estimator, sensing)
 
+    def compile(self, design: DesignModel, n_samples: int, sensing: SensingConfig | None = None,
+                output_names: tuple[str, ...] = ("x", "v", "a", "p_L"), P_s: float | None = None,
+                alpha: float = 1.0) -> CompiledController:
+        """Parameters and initial states of the sensor stage and every law, on ``design``.
+
+        ``sensing`` is the rig's measurement chain (default: ideal); ``output_names``,
+        ``P_s`` [Pa] and ``alpha`` describe the simulated plant's outputs to it.
+        """
+        ctx = CompileContext(design=design, Ts=self.Ts, n_samples=n_samples)
+        sensing = SensingConfig() if sensing is None else sensing
+        sp, ss = compile_stage(self.estimator, sensing, design, self.Ts, n_samples, output_names, P_s, alpha)
         return CompiledController(
-            sensor=compile_sensor(self.sensor, ctx),
-            sensor_state=np.zeros(N_SENSOR_STATE),
+            sensor=sp,
+            sensor_state=ss,
             params=tuple(s.law.compile(s.config, ctx) for s in self.laws),
             states=tuple(np.asarray(s.law.initial_state(s.config), float).copy() for s in self.laws),
         )
@@ -242,13 +253,16 @@ def _law_refs(table: Mapping[str, Any], prefix: str) -> tuple[str, ...]:
 def _unknown(prefix: str, key: Any, law_specs: list[LawSpec], sampling_keys: set[str]) -> ConfigError:
     """An unknown ``controller`` key: point a law's key to its table (``controller.K`` -> ``controller.smc.K``)."""
     key = str(key)
+    if key in MOVED:  # a 0.2 sensor key at the top level
+        return ConfigError(f"{prefix}.{key}", f"unknown key; did you mean '{MOVED[key].split()[0]}'?")
     laws = [s.law for s in law_specs] + [law_class(n, prefix) for n in LAWS.names()]
     candidates = [f"{prefix}.{law.name}.{i.key}" for law in dict.fromkeys(laws) for i in fields_of(law.Config)]
-    candidates += [f"{prefix}.{SENSOR_TABLE}.{i.key}" for i in fields_of(SensorConfig)]
+    candidates += [f"{prefix}.{ESTIMATOR_TABLE}.{i.key}" for i in fields_of(EstimatorSpec.from_config(
+        {}, f"{prefix}.{ESTIMATOR_TABLE}").config)]
     owner = [c for c in candidates if c.rsplit(".", 1)[1] == key]
     if owner:
         return ConfigError(f"{prefix}.{key}", f"unknown key; each law has its own table: did you mean '{owner[0]}'?")
-    valid = ["type", "laws", *sampling_keys, SENSOR_TABLE, *LAWS.names()]
+    valid = ["type", "laws", *sampling_keys, ESTIMATOR_TABLE, *LAWS.names()]
     hint = closest(key, valid)
     return ConfigError(
         f"{prefix}.{key}",

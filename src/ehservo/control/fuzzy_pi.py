@@ -172,6 +172,7 @@ class FuzzyPI(Law):
     Config = FuzzyPIConfig
     signals = (Signal("u_fb", "V", "fuzzy PI output"),)
     n_state = 1
+    needs = frozenset({"x", "v"})  # E and CE: e1 and e2
     step = step
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {
         "N_e1": (200.0, 10000.0, True), "N_e2": (5.0, 500.0, True), "N_du": (0.001, 0.05, True)

@@ -90,6 +90,7 @@ class OpenLoop(Law):
 
     name = "open-loop"
     Config = OpenLoopConfig
+    needs = frozenset()  # reads only the sample index
     step = step
 
     @classmethod

@@ -103,6 +103,7 @@ class PID(Law):
     signals = (Signal("u_p", "V", "proportional part"), Signal("u_i", "V", "integral part"),
                Signal("u_d", "V", "derivative part"))
     n_state = 3
+    needs = frozenset({"x"})  # e1 and the reference's v_d: a position loop
     step = step
     # Ki up to 3e5: robust tunings pushed the old 5e4 bound; from Ki ≈ 2e5 the loop loses stability (Kp 180-500)
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {"Kp": (50.0, 2000.0, True), "Ki": (100.0, 3e5, True)}

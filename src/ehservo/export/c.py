@@ -53,12 +53,13 @@ import tempfile
 import textwrap
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from ehservo.control import fuzzy_pi, open_loop, pid, smc
-from ehservo.control import sensor as _sensor
+from ehservo.estimators.base import MEAS_SIGNALS
+from ehservo.estimators.differentiator import matrices as differentiator_matrices
 from ehservo.control.base import CompileContext, Law
 from ehservo.errors import ConfigError, EhservoError
 from ehservo.fuzzy import inference as _fz
@@ -114,7 +115,55 @@ INPUTS: tuple[tuple[str, str, str], ...] = (
 )
 #: fields of the Meas every law body sees as ``m->name`` (ehservo.control.base.Meas)
 MEAS_FIELDS = ("k", "t", "x", "v", "a", "p_L", "e1", "e2", "e3", "x_d", "v_d", "a_d", "j_d", "u_prev")
-SENSOR_OUTPUTS = tuple((s.name, s.unit, s.doc) for s in _sensor.SIGNALS)
+SENSOR_OUTPUTS = tuple((s.name, s.unit, s.doc) for s in MEAS_SIGNALS)
+
+
+@dataclasses.dataclass(frozen=True)
+class _SensorStage:
+    """The C sensor stage's numbers: position count, acceleration source, design A, k, m, differentiator.
+
+    The C ports the estimators ``direct``, ``pressure`` and ``differentiator`` and the
+    position count of the sensing profile; other estimators and the rig's converter
+    figures are refused in one line (their C is the work of the export issue).
+    """
+
+    STATE: ClassVar[int] = 0
+    PRESSURE: ClassVar[int] = 1
+    DIFFERENTIATOR: ClassVar[int] = 2
+    SOURCES: ClassVar[dict[str, str]] = {"direct": "state", "pressure": "pressure",
+                                         "differentiator": "differentiator"}
+
+    Ts: float
+    quantisation: float
+    noise_std: float
+    acceleration: float
+    A: float
+    k: float
+    m: float
+    dmat: np.ndarray
+
+    @property
+    def source(self) -> str:
+        return ("state", "pressure", "differentiator")[int(self.acceleration)]
+
+    @classmethod
+    def of(cls, sc: Scenario) -> _SensorStage:
+        est = sc.controller.estimator
+        if est.name not in cls.SOURCES:
+            raise ConfigError("controller.estimator.type", f"estimator {est.name!r} has no C emitter yet; export c "
+                              f"supports {', '.join(repr(n) for n in cls.SOURCES)}")
+        se = sc.sensing
+        pos = se.position
+        unported = [f"sensing.position.{k}" for k in ("offset", "f_c", "bits") if getattr(pos, k)]
+        if unported:
+            raise ConfigError(unported[0], "the C sensor stage ports the position count only; set it to 0 for "
+                              "export (the rig's transducer does the rest)")
+        d = sc.design_model_numbers()
+        source = cls.SOURCES[est.name]
+        dmat = (differentiator_matrices(est.config.omega_f, sc.controller.Ts) if source == "differentiator"
+                else np.zeros(12))
+        return cls(sc.controller.Ts, pos.resolution, pos.noise_std,
+                   float(("state", "pressure", "differentiator").index(source)), d.A, d.k, d.m, dmat)
 TOP_OUTPUTS = (("u", "V", "command to apply (u_cmd saturated to +-u_max)"),
                ("u_cmd", "V", "sum of the laws' outputs, before the saturation"))
 
@@ -1202,7 +1251,7 @@ SENSOR_STATE = CStruct(
      CMember("started", "int", doc="1 after the first sample")),
     "State of the sensor stage.",
 )
-assert (_sensor.STATE, _sensor.PRESSURE, _sensor.DIFFERENTIATOR) == (0, 1, 2)
+assert (_SensorStage.STATE, _SensorStage.PRESSURE, _SensorStage.DIFFERENTIATOR) == (0, 1, 2)
 
 SENSOR_SOURCE = """\
 /* the position as an encoder with resolution q reports it (ehservo.control.sensor.quantise) */
@@ -1373,8 +1422,9 @@ def generate(sc: Scenario, prefix: str = DEFAULT_PREFIX) -> CExport:
     uses: set[str] = set()
     for lc in laws:
         uses |= lc.c.uses
-    needed = _needed_inputs(uses, spec.sensor.acceleration)
-    g = _Gen(prefix, sc, laws, cc.sensor, outputs, needed, design.u_max)
+    stage = _SensorStage.of(sc)
+    needed = _needed_inputs(uses, stage.source)
+    g = _Gen(prefix, sc, laws, stage, outputs, needed, design.u_max)
     return CExport(
         prefix=prefix, files=g.files(), structs=g.structs(), laws=tuple(laws), outputs=outputs, needed=needed,
         Ts=spec.Ts, u_max=design.u_max, scenario_name=sc.name,
@@ -1509,9 +1559,9 @@ extern "C" {{
 /* sample time [s]: call {P}_step once every {U}_TS seconds */
 #define {U}_TS {c_double(self.sc.controller.Ts)}
 /* acceleration sources of {P}_params.sensor.acceleration */
-#define {U}_ACCEL_STATE {_sensor.STATE}
-#define {U}_ACCEL_PRESSURE {_sensor.PRESSURE}
-#define {U}_ACCEL_DIFFERENTIATOR {_sensor.DIFFERENTIATOR}
+#define {U}_ACCEL_STATE {_SensorStage.STATE}
+#define {U}_ACCEL_PRESSURE {_SensorStage.PRESSURE}
+#define {U}_ACCEL_DIFFERENTIATOR {_SensorStage.DIFFERENTIATOR}
 
 {structs}
 
@@ -1574,7 +1624,8 @@ const {P}_params *{P}_params_default(void);
                 step_lines.append("    }")
             else:
                 step_lines.append(f"    u += {P}_law_{lc.ident}({', '.join([*args, '&m', '(double *)0'])});")
-        sensor_src = self.sub(_fill(SENSOR_SOURCE, PRESSURE=_sensor.PRESSURE, DIFFERENTIATOR=_sensor.DIFFERENTIATOR))
+        sensor_src = self.sub(_fill(SENSOR_SOURCE, PRESSURE=_SensorStage.PRESSURE,
+                                             DIFFERENTIATOR=_SensorStage.DIFFERENTIATOR))
         init_body = "\n".join(init_lines)
         checks_body = "\n".join(check_lines)
         step_body = "\n".join(step_lines)
@@ -1626,13 +1677,13 @@ void {P}_step({P}_state *s, const {P}_params *p, const {P}_inputs *in, {P}_outpu
 
     def checks(self) -> list[tuple[str, str]]:
         """(C condition, message) of every parameter check of init, in order."""
-        D = _sensor.DIFFERENTIATOR
+        D = _SensorStage.DIFFERENTIATOR
         checks = [("p->sensor.Ts > 0.0", "sensor.Ts > 0"),
                   ("p->sensor.quantisation >= 0.0", "sensor.quantisation >= 0"),
                   (f"p->sensor.acceleration >= 0 && p->sensor.acceleration <= {D}", "sensor.acceleration is 0, 1 or 2"),
                   ("p->sensor.m > 0.0", "sensor.m > 0"),
                   (f"p->sensor.acceleration != {D} || p->sensor.dmat[11] > 0.0",
-                   "sensor.dmat is set if sensor.acceleration = 2 (export with controller.sensor.acceleration = "
+                   "sensor.dmat is set if sensor.acceleration = 2 (export with controller.estimator.type = "
                    "'differentiator')"),
                   ("p->u_max >= 0.0", "u_max >= 0")]
         for lc in self.laws:
@@ -1792,12 +1843,12 @@ int main(void)
         checks = [m for _, m in self.checks()]
         check_rows = "\n".join(f"{i}. {c}" for i, c in enumerate(checks, 1))
         notes = [n for lc in self.laws for n in lc.c.notes]
-        if spec.sensor.noise_std > 0.0:
-            notes.append(f"the scenario simulates position noise (controller.sensor.noise_std = "
-                         f"{spec.sensor.noise_std:g} m): that is the simulated sensor, not part of the controller; "
+        if self.sensor.noise_std > 0.0:
+            notes.append(f"the scenario simulates position noise (sensing.position.noise_std = "
+                         f"{self.sensor.noise_std:g} m): that is the simulated sensor, not part of the controller; "
                          f"the C reads the real sensor")
         note_text = "\n".join(f"- {n}" for n in notes) or "- (none)"
-        accel = spec.sensor.acceleration
+        accel = self.sensor.source
         return f"""\
 # Controller `{P}`: {laws} of scenario `{sc.name}`
 

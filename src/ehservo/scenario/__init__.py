@@ -9,7 +9,10 @@ A scenario file has the tables::
                   and overrides by symbol (k_v = 4e-5)
     [design]      the model the CONTROLLER WAS DESIGNED ON: model, file (default: the
                   plant's model and file), follows_plant = false, and overrides by symbol
-    [controller]  type = "smc+fuzzy" or laws = [...], Ts, and one table per law
+    [sensing]     the rig's measurement chain: profile = "ideal" | "rig" | "position-only"
+                  (or a file), seed, delay, and per-channel overrides (ehservo.sensing)
+    [controller]  type = "smc+fuzzy" or laws = [...], Ts, one table per law, and
+                  [controller.estimator] (type = "direct", "kalman", ...)
     [reference]   desired trajectory (trajectory.reference_from_config)
     [disturbance] external force (disturbance.disturbance_from_config)
 
@@ -46,10 +49,11 @@ from ehservo.inputs.disturbance import disturbance_from_config
 from ehservo.inputs.reference import reference_from_config
 from ehservo.plant.base import ParameterSet, PlantModel, plant_model
 from ehservo.plant.design import DesignModel
+from ehservo.sensing.chain import SensingConfig
 from ehservo.sim.engine import SimConfig
 from ehservo.sim.result import Result
 
-TABLES = ("scenario", "sim", "plant", "design", "controller", "reference", "disturbance")
+TABLES = ("scenario", "sim", "plant", "design", "sensing", "controller", "reference", "disturbance")
 SCENARIO_KEYS = ("name", "description")
 DEFAULT_PLANT_MODEL = "symmetric"
 PLANT_META = ("model", "file")
@@ -83,6 +87,7 @@ class Scenario:
     design_model: type[PlantModel]
     design: ParameterSet
     design_follows_plant: bool
+    sensing: SensingConfig
     controller: ControllerSpec
     reference: Any
     disturbance: Any
@@ -157,6 +162,7 @@ class Scenario:
                 "follows_plant": self.design_follows_plant,
                 **self.design.to_flat(),
             },
+            "sensing": self.sensing.to_config(),
             "controller": self.controller.to_config(),
             "reference": self.reference.to_config(),
             "disturbance": self.disturbance.to_config(),
@@ -187,6 +193,13 @@ class Scenario:
             x0=self.sim.x0,
             Ts=self.controller.Ts,
         )
+
+    def sensing_plant_figures(self) -> tuple[tuple[str, ...], float | None, float]:
+        """What the measurement chain needs of the simulated plant: output names, P_s [Pa], area ratio."""
+        names = tuple(o.name for o in self.plant_model.outputs)
+        P_s = float(self.plant["P_s"]) if "P_s" in self.plant.symbols() else None
+        alpha = float(self.design["alpha"]) if "alpha" in self.design.symbols() else 1.0
+        return names, P_s, alpha
 
     def run(self) -> Result:
         from ehservo.sim.engine import simulate
@@ -278,6 +291,13 @@ def _build(table: dict[str, Any], source: str, prev: Scenario | None, touched: s
         controller = prev.controller
     else:
         controller = ControllerSpec.from_config(table.get("controller", {}), base_dir=base_dir)
+    if prev is not None and "sensing" not in touched:
+        sensing = prev.sensing
+    else:
+        sensing = SensingConfig.from_config(table.get("sensing", {}), base_dir)
+    if prev is None or touched & {"sensing", "controller"}:
+        sensing.check(controller.Ts)
+        controller.check_sensing(sensing)
     ref_depends_on_sim = "reference" not in table
     if prev is not None and "reference" not in touched and not ("sim" in touched and ref_depends_on_sim):
         reference = prev.reference
@@ -297,6 +317,7 @@ def _build(table: dict[str, Any], source: str, prev: Scenario | None, touched: s
         design_model=design_model_,
         design=design,
         design_follows_plant=follows,
+        sensing=sensing,
         controller=controller,
         reference=reference,
         disturbance=disturbance,

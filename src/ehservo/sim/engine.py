@@ -227,8 +227,8 @@ def prepare(sc: Scenario) -> PreparedRun:
     f_ext = np.ascontiguousarray(np.asarray(sc.disturbance.force(np.arange(n_steps + 1) * sim.h), float))
     if not (np.all(np.isfinite(ref)) and np.all(np.isfinite(f_ext))):
         raise ConfigError("reference", "the reference or disturbance evaluates to non-finite values")
-    cc = sc.controller.compile(sc.design_model_numbers(), n_samples + 1)
-    module = kernel.kernel_for(model, tuple(s.law for s in sc.controller.laws), tab)
+    cc = sc.controller.compile(sc.design_model_numbers(), n_samples + 1, sc.sensing, *sc.sensing_plant_figures())
+    module = kernel.kernel_for(model, tuple(s.law for s in sc.controller.laws), tab, sc.controller.estimator.estimator)
     u_max = model.operating_limits(sc.plant).u_max
     limits = np.asarray(model.divergence_limits(p), float)
     y0 = np.asarray(model.initial_state(sc.plant, sim.x0), float)
@@ -446,6 +446,7 @@ def simulate_reference(sc: Scenario, *, solver: str = "Radau", rtol: float = 1e-
     y = np.asarray(run.y0, float).copy()
     Ts = sc.controller.Ts
     u_prev = 0.0
+    u = 0.0
     status, message = Status.COMPLETED, "completed"
     if controller is not None:
         controller.reset()
@@ -457,12 +458,12 @@ def simulate_reference(sc: Scenario, *, solver: str = "Radau", rtol: float = 1e-
         F_k = float(f_ext[i0])
         o = mod.output_array(y, F_k, p)
         if controller is None:
-            u_cmd = float(mod.ctrl_step_array(k, o, ref[k], u_prev, sp, ss, sig, *law_args))
+            u_cmd = float(mod.ctrl_step_array(k, o, ref[k], u_prev, u, sp, ss, sig, *law_args))
         else:
             u_cmd = float(controller.step(k, o, ref[k]))
             sig[-1] = u_cmd
         u_prev = u_cmd
-        u = min(max(u_cmd, -u_max), u_max)
+        u = float(mod.actuate(sp, ss, u_cmd, u_max))
         row = rows[k]
         row[0] = k * Ts
         row[1:4] = ref[k][:3]

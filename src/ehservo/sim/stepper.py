@@ -271,10 +271,10 @@ class ClosedLoopStepper:
         ref = self.reference(k)
         ref[0] += x_ref_offset
         o = self.plant.outputs(F_ext)
-        u_cmd = float(self.module.ctrl_step_array(k, o, ref, self.u_prev, self._sp, self._ss, self.sig,
+        u_cmd = float(self.module.ctrl_step_array(k, o, ref, self.u_prev, self.u, self._sp, self._ss, self.sig,
                                                   *self._law_args))
         self.u_prev = u_cmd
-        self.u = self.plant.saturate(u_cmd)
+        self.u = float(self.module.actuate(self._sp, self._ss, u_cmd, self.plant.u_max))
         self.ref_row = ref
         self.k_last = k
 

@@ -1,0 +1,202 @@
+"""What a state estimator is, what it reads and what it gives the laws.
+
+Between the measurement chain (:mod:`ehservo.sensing`: what the rig's transducers and
+converters deliver) and the control laws sits one **estimator**: it turns the measured
+channels of sample k into the states the laws use. An estimator is one class (an
+:class:`Estimator` subclass) in one module, registered by name in :data:`ESTIMATORS` or
+named by import path (``"mypkg.obs:MyObserver"``), configured in ``[controller.estimator]``
+(``type = "<name>"`` plus its own keys). It owns
+
+- its configuration: a frozen :func:`~ehservo.config.param` dataclass ``Config``;
+- ``needs``: the measured channels it reads (a subset of :data:`CHANNELS`) and
+  ``provides(config, measured)``: what it estimates from them (a subset of
+  :data:`QUANTITIES`; ``d`` is the lumped disturbance of model (5));
+- ``compile(config, ctx) -> params`` (its own NamedTuple), on the design model (5) and
+  the measurement-error figures of the sensing profile in ``ctx`` (never the simulated plant);
+- its state size ``n_state`` and its own logged ``signals``;
+- a compiled ``step(params, state, c: Channels, u: float, sig) -> Estimate``: ``c`` is
+  what the chain measured at sample k, ``u`` [V] the voltage applied to the valve during
+  the last sample interval [t_{k−1}, t_k) (after saturation, the DAC and any computation
+  delay: the controller knows it, and an observer must predict with what really acted).
+
+A law declares what it needs (``Law.needs``, from :data:`QUANTITIES`); the controller
+checks at configuration time that the estimator provides it with the configured sensing
+and refuses the combination in one line naming the fix.
+
+Timing of one sample k: the chain samples the plant at t_k, the estimator steps (it may
+use c of sample k: a *current* estimator), the laws step on its estimate, the command is
+saturated, converted by the DAC and applied at t_k (or t_{k+1} with one sample of delay).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from collections.abc import Mapping
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+
+from ehservo._jit import jit
+from ehservo.config.registry import Registry
+from ehservo.control.base import Meas
+from ehservo.errors import ConfigError
+from ehservo.plant.base import Signal
+from ehservo.plant.design import DesignModel
+
+#: measured channels a sensing profile may deliver (SI: m, m/s, m/s², Pa)
+CHANNELS = ("x", "v", "a", "p_L")
+#: quantities an estimator may provide: the channels, and the lumped disturbance d of (5) [m/s³]
+QUANTITIES = ("x", "v", "a", "p_L", "d")
+#: what each quantity is, for messages
+DESCRIPTIONS = {
+    "x": "position", "v": "velocity", "a": "acceleration", "p_L": "load pressure",
+    "d": "disturbance estimate (the lumped d of model 5)",
+}
+
+ESTIMATORS: Registry[type[Estimator]] = Registry(
+    "estimator",
+    builtin_modules=(
+        "ehservo.estimators.direct",
+        "ehservo.estimators.pressure",
+        "ehservo.estimators.differentiator",
+        "ehservo.estimators.levant",
+    ),
+)
+
+
+class Channels(NamedTuple):
+    """What the measurement chain delivered at sample k (SI units).
+
+    A channel the sensing profile does not have is NaN: the configuration check makes
+    sure no estimator reads it (a NaN reaching the valve would be a bug, and it shows).
+    """
+
+    k: float
+    t: float
+    x: float
+    v: float
+    a: float
+    p_L: float
+
+
+class Estimate(NamedTuple):
+    """An estimator's output at sample k: states of model (5), load pressure, disturbance.
+
+    ``x`` [m], ``v`` [m/s], ``a`` [m/s²], ``p_L`` [Pa], ``d`` [m/s³] (the lumped
+    disturbance of eq. 5; 0.0 from an estimator that does not estimate it). A quantity not
+    in the estimator's ``provides`` may be anything (NaN by convention).
+    """
+
+    x: float
+    v: float
+    a: float
+    p_L: float
+    d: float
+
+
+@dataclasses.dataclass(frozen=True)
+class SensingSummary:
+    """What an estimator may know about the measurement chain when it compiles.
+
+    ``measured``: the channels the profile delivers; ``std``: channel -> standard
+    deviation of its measurement error [SI unit of the channel] (noise, resolution and ADC
+    step as uniform quantisation q²/12, combined); ``delay``: computation delay in samples.
+    """
+
+    measured: frozenset[str]
+    std: Mapping[str, float]
+    delay: int = 0
+
+    @classmethod
+    def ideal(cls) -> SensingSummary:
+        return cls(frozenset(CHANNELS), {c: 0.0 for c in CHANNELS}, 0)
+
+
+@dataclasses.dataclass(frozen=True)
+class EstimatorContext:
+    """What an estimator may use to compile: the design model (5), the sample time [s], the sensing."""
+
+    design: DesignModel
+    Ts: float
+    sensing: SensingSummary
+
+
+class Estimator:
+    """Base class of state estimators (class-level declarations only; never instantiated)."""
+
+    name: ClassVar[str] = ""
+    Config: ClassVar[type]
+    signals: ClassVar[tuple[Signal, ...]] = ()
+    n_state: ClassVar[int] = 0
+    #: measured channels the estimator reads (a subset of CHANNELS)
+    needs: ClassVar[frozenset[str]] = frozenset({"x"})
+    #: compiled ``step(params, state, c: Channels, u, sig) -> Estimate``
+    step: ClassVar[Any]
+
+    @classmethod
+    def provides(cls, config: Any, measured: frozenset[str]) -> frozenset[str]:
+        """What the estimator estimates when the chain delivers ``measured`` (default: x)."""
+        return frozenset({"x"})
+
+    @classmethod
+    def compile(cls, config: Any, ctx: EstimatorContext) -> tuple[Any, ...]:
+        raise NotImplementedError
+
+    @classmethod
+    def check(cls, config: Any, Ts: float, prefix: str) -> None:
+        """Cross-checks that need the sample time (raise :class:`ConfigError` naming ``prefix.key``)."""
+
+    @classmethod
+    def initial_state(cls, config: Any) -> np.ndarray:
+        return np.zeros(cls.n_state)
+
+    @classmethod
+    def source_files(cls) -> tuple[str, ...]:
+        """Files whose source the compiled kernel depends on (for the kernel cache key)."""
+        mod = sys.modules[cls.__module__]
+        return (str(getattr(mod, "__file__", "")),)
+
+
+def estimator_class(name: str, key: str) -> type[Estimator]:
+    """The estimator registered as ``name``, or imported from ``"module:Class"``; ConfigError naming ``key``."""
+    est = ESTIMATORS.get(name, key)
+    if not (isinstance(est, type) and issubclass(est, Estimator)):
+        raise ConfigError(key, f"{name!r} is not an estimator (a subclass of ehservo.estimators.Estimator)")
+    if not est.name:
+        raise ConfigError(key, f"estimator {name!r} has no name (set the class attribute 'name')")
+    for attr in ("Config", "step"):
+        if not hasattr(est, attr):
+            raise ConfigError(key, f"estimator {name!r} defines no {attr!r}")
+    return est
+
+
+def missing_text(missing: frozenset[str] | set[str]) -> str:
+    """'acceleration (a), velocity (v)' for a message."""
+    return ", ".join(f"{DESCRIPTIONS[q]} ({q})" for q in QUANTITIES if q in missing)
+
+
+
+@jit
+def make_meas(c: Channels, e: Estimate, ref: np.ndarray, u_prev: float, sig: np.ndarray) -> Meas:
+    """The :class:`~ehservo.control.base.Meas` of a sample: the estimate, its errors against ``ref``.
+
+    Logs ``x_meas`` (the measured position), ``e1``, ``e2``, ``e3`` (estimate − reference).
+    """
+    e1 = e.x - ref[0]
+    e2 = e.v - ref[1]
+    e3 = e.a - ref[2]
+    sig[0] = c.x
+    sig[1] = e1
+    sig[2] = e2
+    sig[3] = e3
+    return Meas(c.k, c.t, e.x, e.v, e.a, e.p_L, e1, e2, e3, ref[0], ref[1], ref[2], ref[3], u_prev, e.d)
+
+
+#: signals every estimator logs (written by make_meas), before the estimator's own
+MEAS_SIGNALS = (
+    Signal("x_meas", "m", "measured position"),
+    Signal("e1", "m", "position error x_hat - x_d"),
+    Signal("e2", "m/s", "velocity error"),
+    Signal("e3", "m/s^2", "acceleration error"),
+)
