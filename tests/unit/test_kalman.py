@@ -250,6 +250,33 @@ def test_noise_free_estimate_converges_to_the_true_states(sensing: SensingSummar
     assert np.max(np.abs(sigs[N_TRANSIENT:, 2])) < 1e-12  # the position innovation vanishes
 
 
+def test_b_held_over_the_sample_costs_little_against_the_continuous_model() -> None:
+    """The filter holds b(p̂_L, sgn u) over each interval; the continuous (5) lets b follow P_L(t) within it
+    (RK4, Ts/10). Noise-free, after the transient the estimate stays within 1e-4 m/s² and 0.1 N of it."""
+    A_c, B, _ = continuous_model(DESIGN)
+    d = DESIGN.vector()
+    n, n_sub = N_CONVERGE, 10
+    h = TS / n_sub
+    u = 0.05 * np.sin(2 * np.pi * 5.0 * np.arange(n) * TS) + 0.01
+
+    def f(z: np.ndarray, uk: float) -> np.ndarray:
+        return A_c @ z + B * control_gain(p_L_of(z), sign(uk), d) * uk
+
+    z, truth = np.array([2e-3, 0.0, 0.0, 300.0]), np.zeros((n, N_STATES))
+    for k in range(n):
+        truth[k] = z
+        for _ in range(n_sub):
+            k1 = f(z, u[k])
+            k2 = f(z + h / 2 * k1, u[k])
+            k3 = f(z + h / 2 * k2, u[k])
+            k4 = f(z + h * k3, u[k])
+            z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    for sensing in (RIG, POSITION_ONLY):
+        _, post, _ = run_filter(KalmanConfig(), ctx_of(sensing), truth[:, 0], truth @ pressure_row(DESIGN), u)
+        err = np.abs(post - truth)[N_TRANSIENT:].max(axis=0)
+        assert np.all(err < [1e-10, 1e-7, 1e-4, 0.1]), err
+
+
 # --------------------------------------------------------------------------------------------------------------
 # (3) a measured load pressure lowers the velocity and acceleration error
 # --------------------------------------------------------------------------------------------------------------
