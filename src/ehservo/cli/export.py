@@ -78,14 +78,15 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ehservo.export import c as cexport
-    from ehservo.outputs import check_output_dir, write_files_atomically
+    from ehservo.outputs import write_files_atomically
     from ehservo.scenario import load_scenario
+    from ehservo.study.execution import output_directory
 
     sc = load_scenario(args.scenario, args.set)
     prefix = args.prefix if args.prefix is not None else cexport.DEFAULT_PREFIX
     export = cexport.generate(sc, prefix=prefix)  # validates everything before anything is created
-    out = check_output_dir(args.out, key="--out")
-    write_files_atomically(out, export.files, key="--out")
+    with output_directory(args.out, key="--out") as out:  # a full disk leaves no empty --out behind
+        write_files_atomically(out, export.files, key="--out")
     laws = " + ".join(lc.name for lc in export.laws)
     print(f"{sc.name}: wrote the {laws} controller (Ts = {export.Ts:g} s) as C99 to {out}: "
           + ", ".join(export.files))
@@ -96,10 +97,12 @@ def run(args: argparse.Namespace) -> int:
 def run_fmu(args: argparse.Namespace) -> int:
     from ehservo.export import fmu
     from ehservo.scenario import load_scenario
+    from ehservo.study.execution import output_directory
 
     sc = load_scenario(args.scenario, args.set)
     export = fmu.generate(sc, closed_loop=args.closed_loop)  # validates everything before anything is created
-    paths = fmu.write(export, args.out, key="--out")
+    with output_directory(args.out, key="--out") as out:  # a full disk leaves no empty --out behind
+        paths = fmu.write(export, out, key="--out")
     fmus = [p.name for p in paths if p.suffix == ".fmu"]
     print(f"{sc.name}: wrote {' and '.join(fmus)} (FMI 2.0 co-simulation, sim.h = {sc.sim.h:g} s, "
           f"Ts = {sc.controller.Ts:g} s) to {args.out}: " + ", ".join(p.name for p in paths))

@@ -99,8 +99,9 @@ def _poles_csv(rows: list[dict[str, Any]]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ehservo.analysis import linearize as lin
-    from ehservo.outputs import check_output_dir, write_files_atomically
+    from ehservo.outputs import write_files_atomically
     from ehservo.scenario import load_scenario
+    from ehservo.study.execution import interrupts_deferred, output_directory
 
     lin._control()  # a missing optional dependency is a one-line error before any work
     sc = load_scenario(args.scenario, args.set)
@@ -110,32 +111,35 @@ def run(args: argparse.Namespace) -> int:
     elif args.at is not None:
         at = _point(args.at)
     rel = lin.REL_STEP if args.rel_step is None else args.rel_step
-    out = check_output_dir(args.out, key="--out")
-    J = lin.jacobians(sc, at, rel)
-    ss = J.state_space(name=sc.name or "plant")
-    poles = J.poles()
-    units = {**dict(zip(J.states, J.state_units)), **dict(zip(J.outputs, J.output_units)), "u": "V", "F_ext": "N"}
-    p = sc.plant
-    marks: dict[str, float] = {}
-    design = sc.plant_model.design_model(p)
-    marks["omega_h"] = design.omega_h / (2 * math.pi)
-    try:
-        marks["omega_v"] = float(p["omega_v"]) / (2 * math.pi)
-    except ConfigError:
-        pass
-    from ehservo.figures.frequency import frequency_pngs
+    # checked (and created) before the work, removed again if anything below fails: a usage
+    # error found late (an operating point outside the stroke, ...) leaves no empty --out
+    with output_directory(args.out, key="--out") as out:
+        J = lin.jacobians(sc, at, rel)
+        ss = J.state_space(name=sc.name or "plant")
+        poles = J.poles()
+        units = {**dict(zip(J.states, J.state_units)), **dict(zip(J.outputs, J.output_units)), "u": "V", "F_ext": "N"}
+        p = sc.plant
+        marks: dict[str, float] = {}
+        design = sc.plant_model.design_model(p)
+        marks["omega_h"] = design.omega_h / (2 * math.pi)
+        try:
+            marks["omega_v"] = float(p["omega_v"]) / (2 * math.pi)
+        except ConfigError:
+            pass
+        with interrupts_deferred():  # a Ctrl-C halfway through importing matplotlib aborted the interpreter
+            from ehservo.figures.frequency import frequency_pngs
 
-    title = f"{sc.name}: {J.point.how}"
-    files: dict[str, str | bytes] = {
-        "linear.json": json.dumps({"scenario": sc.name, **J.to_jsonable()}, indent=2) + "\n",
-        "poles.json": json.dumps({"scenario": sc.name, "poles": poles,
-                                  "analytic": {"omega_h": design.omega_h,
-                                               "design_model_poles": [[z.real, z.imag] for z in design.poles()]}},
-                                 indent=2) + "\n",
-        "poles.csv": _poles_csv(poles),
-        **frequency_pngs(ss, units, title, marks),
-    }
-    write_files_atomically(out, files, key="--out")
+        title = f"{sc.name}: {J.point.how}"
+        files: dict[str, str | bytes] = {
+            "linear.json": json.dumps({"scenario": sc.name, **J.to_jsonable()}, indent=2) + "\n",
+            "poles.json": json.dumps({"scenario": sc.name, "poles": poles,
+                                      "analytic": {"omega_h": design.omega_h,
+                                                   "design_model_poles": [[z.real, z.imag] for z in design.poles()]}},
+                                     indent=2) + "\n",
+            "poles.csv": _poles_csv(poles),
+            **frequency_pngs(ss, units, title, marks),
+        }
+        write_files_atomically(out, files, key="--out")
     print(f"operating point: {J.point.how}")
     print("  " + ", ".join(f"{k}={v:.6g} {units[k]}" for k, v in J.point.as_dict(J.states).items()))
     print(f"{'pole [1/s]':>30}  {'omega_n [rad/s]':>15}  {'f_n [Hz]':>9}  {'damping':>8}  mode")

@@ -98,8 +98,15 @@ from ehservo.fuzzy.system import MamdaniSystem, _area_on
 from ehservo.fuzzy.toml_form import NamedSystem
 from ehservo.fuzzy.variables import LinguisticVariable
 
-#: Largest .fis file read (MATLAB's are a few KiB; 1 MiB is hundreds of rules).
-MAX_FIS_BYTES = 1024 * 1024
+#: Largest .fis file read. MATLAB's are a few KiB; a file within the counts below is under
+#: 64 KiB, and 1 MiB held 57,600 rules, whose table took 239 s.
+MAX_FIS_BYTES = 256 * 1024
+#: Most rules, membership functions per variable and inputs accepted: every evaluation of
+#: the system costs one pass over the rules (``fuzzy table`` makes a million of them; 900
+#: rules took 55 s), and MATLAB's own systems stay well below these.
+MAX_RULES = 256
+MAX_MFS = 32
+MAX_INPUTS = 8
 
 #: Membership-function types read for inputs, with their number of parameters.
 INPUT_MF_TYPES = {
@@ -257,6 +264,9 @@ class _Parser:
             raise self.error(rline, f"Range must be [lo hi] with lo < hi, got {rtext}")
         lo, hi = rng
         num = self.integer(sec, "NumMFs")
+        if num > MAX_MFS:
+            raise self.error(sec.entries["NumMFs"][1], f"NumMFs={num}: at most {MAX_MFS} membership functions per "
+                             "variable")
         if num != len(sec.mfs):
             raise self.error(sec.entries["NumMFs"][1], f"NumMFs={num} but [{sec.name}] lists {len(sec.mfs)} "
                              "membership functions")
@@ -385,6 +395,11 @@ class _Parser:
         n_rules = self.integer(system, "NumRules")
         if n_in < 1:
             raise self.error(system.entries["NumInputs"][1], "NumInputs must be at least 1")
+        if n_in > MAX_INPUTS:
+            raise self.error(system.entries["NumInputs"][1], f"NumInputs={n_in}: at most {MAX_INPUTS} inputs")
+        if n_rules > MAX_RULES:
+            raise self.error(system.entries["NumRules"][1], f"NumRules={n_rules}: at most {MAX_RULES} rules (each "
+                             "evaluation of the system costs one pass over them)")
         if n_out != 1:
             raise self.error(system.entries["NumOutputs"][1], f"NumOutputs={n_out} is not supported: the engine's "
                              "systems have one output (split the file into one system per output)")
