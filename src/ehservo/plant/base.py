@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import sys
 from collections.abc import Iterator, Mapping
 from importlib import resources
 from pathlib import Path
@@ -329,9 +328,14 @@ class PlantModel:
 
     @classmethod
     def source_files(cls) -> tuple[str, ...]:
-        """Files whose source the compiled kernel depends on (for the kernel cache key)."""
-        mod = sys.modules[cls.__module__]
-        return (str(getattr(mod, "__file__", "")),)
+        """Files the compiled code of this plant model depends on (for the kernel cache key).
+
+        Its transitive closure: the user's modules it reaches, whole, and the package
+        functions it calls, per function (:func:`ehservo.sim.cache.dependency_files`).
+        """
+        from ehservo.sim.cache import dependency_files  # lazily: sim sits above this layer
+
+        return dependency_files(cls)
 
 
 def plant_model(name: str, key: str = "plant.model") -> type[PlantModel]:

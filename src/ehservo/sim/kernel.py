@@ -9,12 +9,12 @@ Butcher tableau, the divergence test over the model's states, the log row, one c
 law — and imports it. The module contains no physics: every equation is called from the
 plant model's and the laws' own modules (one code path).
 
-Caching: the module's file name contains a hash of its own text and of the source of
-every file it depends on (the ehservo package and each law's and plant model's module).
-numba's disk cache (``cache=True``) is keyed by that file, so a second process loads
-the compiled loop instead of compiling it, and editing a law's source gives a new file
-and a fresh compilation — numba alone would keep serving the old law, because it tracks
-only the kernel's own file. Files are created once (create-if-absent) and never
+Caching (:mod:`ehservo.sim.cache`): the module's file name is a digest of its text and of
+exactly the sources its parts are compiled from (:func:`ehservo.sim.cache.kernel_digest`:
+the user's modules they reach, whole; the package functions they call, per function), so a
+second process loads the compiled loop instead of compiling it, an edit of any of those
+sources gives a new file and a fresh compilation, and an edit elsewhere (a metric, a help
+text) changes nothing. Files are created once in the checked kernel directory and never
 rewritten, which would invalidate numba's index for other processes.
 
 Generated functions (all compiled with :mod:`ehservo._jit`):
@@ -31,50 +31,26 @@ Generated functions (all compiled with :mod:`ehservo._jit`):
 
 from __future__ import annotations
 
-import contextlib
-import hashlib
 import importlib.util
-import os
 import sys
-import tempfile
 import threading
 from fractions import Fraction
-from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from ehservo._jit import package_source_hash
 from ehservo.control.base import Law
 from ehservo.control.sensor import SIGNALS as SENSOR_SIGNALS
 from ehservo.plant.base import MEASURED, PlantModel
+from ehservo.sim.cache import KERNEL_PREFIX, kernel_digest, write_once
 from ehservo.sim.integrators import ButcherTableau
 
 #: bump when the generated text changes shape
 KERNEL_FORMAT = 3
-#: environment variable naming the directory of generated kernels (default: the user cache)
-CACHE_ENV = "EHSERVO_CACHE_DIR"
 #: status codes returned by the generated run()
 COMPLETED, DIVERGED, ABORTED = -1, -2, -3
 
 _LOCK = threading.Lock()
 _MODULES: dict[tuple[Any, ...], ModuleType] = {}
-
-
-def _file_hash(files: tuple[str, ...]) -> str:
-    h = hashlib.sha256()
-    for f in files:
-        with contextlib.suppress(OSError):
-            h.update(Path(f).read_bytes())
-    return h.hexdigest()
-
-
-def cache_dir() -> Path:
-    """Directory of generated kernels: ``$EHSERVO_CACHE_DIR``, else ``$XDG_CACHE_HOME/ehservo/kernels``."""
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "ehservo" / "kernels"
 
 
 def _import_path(obj: Any) -> tuple[str, str]:
@@ -299,15 +275,11 @@ def kernel_for(model: type[PlantModel], laws: tuple[type[Law], ...], tab: Butche
         if mod is not None:
             return mod
         text = generate_source(model, laws, tab)
+        # every component the kernel is generated for (any kind: the digest takes classes or
+        # modules generically, and also follows whatever the generated text imports)
         parts: tuple[Any, ...] = (model, *laws)
-        deps = tuple(f for part in parts for f in part.source_files())
-        pkg_root = str(Path(__file__).resolve().parent.parent)
-        outside = tuple(f for f in deps if not f.startswith(pkg_root))
-        digest = hashlib.sha256(
-            "\n".join((text, package_source_hash(), _file_hash(outside), sys.version)).encode()
-        ).hexdigest()[:20]
-        name = f"ehservo_kernel_{digest}"
-        path = _write_once(name, text)
+        name = f"{KERNEL_PREFIX}{kernel_digest(text, parts)}"
+        path = write_once(name, text)
         spec = importlib.util.spec_from_file_location(name, path)
         assert spec is not None and spec.loader is not None
         mod = importlib.util.module_from_spec(spec)
@@ -316,30 +288,3 @@ def kernel_for(model: type[PlantModel], laws: tuple[type[Law], ...], tab: Butche
         _MODULES[memo_key] = mod
         return mod
 
-
-def _write_once(name: str, text: str) -> Path:
-    """``DIR/name.py`` with ``text``, created atomically if absent (never rewritten)."""
-    for directory in (cache_dir(), Path(tempfile.gettempdir()) / f"ehservo-kernels-{os.getuid()}"):
-        target = directory / f"{name}.py"
-        try:
-            if target.is_file() and target.read_text(encoding="utf-8") == text:
-                return target
-            directory.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=directory)
-            try:
-                with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                    fh.write(text)
-                try:
-                    os.link(tmp, target)  # fails if another process created it first: keep theirs
-                except FileExistsError:
-                    if target.read_text(encoding="utf-8") != text:  # a corrupt leftover: replace it
-                        os.replace(tmp, target)
-                        tmp = ""
-            finally:
-                if tmp:
-                    with contextlib.suppress(FileNotFoundError):
-                        os.unlink(tmp)
-            return target
-        except OSError:
-            continue  # unwritable cache: fall back to a per-user temporary directory
-    raise OSError("no writable directory for compiled kernels (set EHSERVO_CACHE_DIR)")
