@@ -51,6 +51,11 @@ class SMCConfig:
     b_uncertainty: float = param(
         0.5, lo=0.0, hi=1.0, hi_open=True, source="paper section 4", doc="relative bound of b for geometric-mean b̂"
     )
+    disturbance_observer: bool = param(
+        False, source="issue 17; docs/estimators.md (adrc / disturbance observer)",
+        doc="subtract the estimator's disturbance estimate d̂ in the equivalent control: "
+        "u_eq = b̂⁻¹(−λ²e2 − 2λe3 − f̂ − d̂ + x⃛_d) (needs an estimator providing d, e.g. 'eso')",
+    )
 
     def __post_init__(self) -> None:
         validate(self, "controller.smc")
@@ -70,6 +75,7 @@ class SMCParams(NamedTuple):
     switching: float
     b_hat_factor: float
     design: DesignVector
+    dob: float = 0.0
 
 
 @jit
@@ -111,6 +117,8 @@ def step(p: SMCParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
         m.e1, m.e2, m.e3, m.x, m.v, m.a, m.j_d, m.p_L, sign_of(m.u_prev), p.K, p.lam, p.phi, int(p.switching),
         p.b_hat_factor, p.design,
     )
+    if p.dob != 0.0:  # disturbance observer: −d̂/b̂ in u_eq (the default branch is untouched)
+        u_eq -= m.d / b_hat
     sig[0] = S
     sig[1] = u_eq
     sig[2] = u_sw
@@ -131,6 +139,7 @@ class SMC(Law):
         Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
     )
     step = step
+    needs: ClassVar[frozenset[str]] = frozenset({"x", "v", "a", "p_L"})
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {
         "K": (500.0, 20000.0, True), "lambda": (20.0, 300.0, True), "phi": (0.5, 50.0, True),
     }
@@ -140,7 +149,13 @@ class SMC(Law):
         return SMCParams(
             K=config.K, lam=config.lam, phi=config.phi, switching=float(SWITCHING.index(config.switching)),
             b_hat_factor=config.b_hat_factor(), design=ctx.design.vector(),
+            dob=1.0 if config.disturbance_observer else 0.0,
         )
+
+    @classmethod
+    def needs_for(cls, config: SMCConfig) -> frozenset[str]:
+        """What the law reads with ``config``: also the disturbance estimate d with the observer on."""
+        return cls.needs | {"d"} if getattr(config, "disturbance_observer", False) else cls.needs
 
     @classmethod
     def boundary_layer(cls, config: SMCConfig) -> float | None:
