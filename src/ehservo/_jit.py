@@ -92,7 +92,7 @@ def _signature_modules(sig: Any) -> set[str] | None:
     try:
         rec = _RecordingUnpickler(dumps(sig))
         rec.load()
-    except Exception:
+    except Exception:  # whatever pickling fails with, numba could not store the signature either
         return None
     return rec.modules
 
@@ -177,9 +177,12 @@ def _private_cache_class() -> type | None:
                     self._state = True
                 except _NotCacheable:
                     self._state = False
-                except Exception as exc:
+                except Exception as exc:  # a refused directory, an unreadable source: compiled, not cached
                     self._state = False
-                    _warn_once(exc)
+                    from ehservo.sim.cache import CacheDirError
+
+                    if not isinstance(exc, CacheDirError):  # a refused root is reported once, by kernel_for
+                        _warn_once(exc)
                 self._enabled = enabled
             return bool(self._state) and self._enabled
 
