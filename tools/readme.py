@@ -126,7 +126,54 @@ def section_montecarlo() -> str:
     )
 
 
+#: designs compared across sensing profiles: (label, laws setting, estimator on the rig profiles)
+SENSED = (
+    ("SMC+FB (paper)", 'controller.laws=["smc", "fuzzy-pi"]', "eso"),
+    ("SMC+FB, disturbance observer", 'controller.laws=["smc", "fuzzy-pi"]', "eso"),
+    ("PID + FF", 'controller.laws=["pid"]', "direct"),
+    ("super-twisting", 'controller.laws=["stsmc"]', "eso"),
+    ("SMC + integral in the layer", 'controller.laws=["smc-integral"]', "eso"),
+    ("ARC", 'controller.laws=["arc"]', "eso"),
+    ("ADRC", 'controller.laws=["adrc"]', "eso"),
+)
+PROFILES = ("ideal", "rig", "position-only")
+
+
+def section_sensing() -> str:
+    """Each design under each sensing profile: what the controller measures decides what it achieves."""
+    from ehservo.analysis import metrics as M
+    from ehservo.analysis.diagnostics import diagnose
+    from ehservo.scenario import load_scenario
+
+    rows = ["| design | sensing | estimator | RMS e1 | steady state (last rest) | chattering | 1 kN: recovery | "
+            "1 kN: max \|e1\| | warnings |", "|---|---|---|---|---|---|---|---|---|"]
+    for label, laws, rig_est in SENSED:
+        for profile in PROFILES:
+            est = "eso" if "adrc" in laws else ("direct" if profile == "ideal" else rig_est)
+            sets = [laws, f"sensing.profile={profile}", f"controller.estimator.type={est}"]
+            if "disturbance observer" in label:
+                sets.append("controller.smc.disturbance_observer=true")
+            cells = []
+            warns: list[str] = []
+            for name in ("paper-nominal", "paper-disturbance"):
+                sc = load_scenario(name, sets)
+                r = sc.run()
+                ctx = sc.context()
+                m = M.scalar_metrics(r, ctx)
+                warns += [d.code for d in diagnose(r, ctx) if d.severity == "warning" and d.code not in warns]
+                if name == "paper-nominal":
+                    cells += [eng(m["rms_e1"]), eng(_last_rest_mean(r)), f"{m['chattering']:.3g} V/s"]
+                else:
+                    rec = M.recovery_time(r)
+                    t_rec = None if rec is None else rec["recovery_time"]
+                    cells += ["–" if t_rec is None else "not settled" if math.isnan(t_rec)
+                              else "never" if math.isinf(t_rec) else f"{t_rec:.3g} s", eng(m["max_abs_e1"])]
+            rows.append(f"| {label} | {profile} | {est} | " + " | ".join(cells) + f" | {', '.join(warns) or 'none'} |")
+    return "\n".join(rows) + "\n"
+
+
 SECTIONS: dict[str, Callable[[], str]] = {
+    "sensing": section_sensing,
     "claims": section_claims,
     "compare": section_compare,
     "montecarlo": section_montecarlo,

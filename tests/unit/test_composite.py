@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ehservo.control import ControllerSpec
-from ehservo.estimators.base import MEAS_SIGNALS, make_meas
+from ehservo.control.sensor import MEAS_SIGNALS, make_meas
 from ehservo.sensing.chain import N_CHAIN_STATE, acquire
 from ehservo.errors import ConfigError
 from ehservo.inputs.reference import paper_reference

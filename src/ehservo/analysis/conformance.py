@@ -187,7 +187,7 @@ def _default_design() -> Any:
 
 def _signal_names_check(law: type[Law]) -> tuple[bool, str]:
     from ehservo.control.composite import U_CMD
-    from ehservo.estimators.base import MEAS_SIGNALS as SENSOR_SIGNALS
+    from ehservo.control.sensor import MEAS_SIGNALS as SENSOR_SIGNALS
 
     names = [s.name for s in law.signals]
     reserved = {s.name for s in SENSOR_SIGNALS} | {U_CMD.name}
@@ -205,6 +205,8 @@ def _engine_zoh(law: type[Law], config: Any) -> tuple[bool, str]:
     from ehservo.scenario import scenario
 
     table: dict[str, Any] = {"laws": [LAWS.name_of(law)], "Ts": TS}
+    if "d" in (law.needs if config is None else law.needs_for(config)):  # the ideal chain measures states, not disturbances: an observer gives d
+        table["estimator"] = {"type": "eso"}
     if config is not None:
         table[law.name] = to_mapping(config)
     sc = scenario(

@@ -3,7 +3,9 @@
 One row per parameter symbol: the plant value (``plant.<symbol>``), the design value
 (``design.<symbol>``), unit, allowed range and source, with rows where the two differ
 marked ``*``. Without ``--scenario`` the plant model's defaults are shown; ``--file``
-starts the plant (and, as always, the nominal design) from a parameter file.
+starts the plant (and, as always, the nominal design) from a parameter file. The
+scenario's measurement chain (``sensing.*``, docs/sensing.md) follows: every key with its
+value, unit and range, and the sources of the profile's figures.
 """
 
 from __future__ import annotations
@@ -102,4 +104,30 @@ def run(args: argparse.Namespace) -> int:
           f"{DIFFERS} = plant and design differ")
     for line in format_rows(rows(sc)):
         print(line)
+    for line in sensing_lines(sc):
+        print(line)
     return codes.OK
+
+
+def sensing_lines(sc: Any) -> list[str]:
+    """The measurement chain: one line per ``sensing.*`` key, then the profile's sources."""
+    from ehservo.config.fields import fields_of
+    from ehservo.sensing.chain import CHANNEL_TABLES, profile_names, profile_sources
+
+    se = sc.sensing
+    lines = ["", se.describe(), f"  sensing.profile = {se.profile!r} (shipped: {', '.join(profile_names())})",
+             f"  sensing.seed = {se.seed}", f"  sensing.delay = {se.delay} (samples of computation delay, 0 or 1)"]
+    table = []
+    for name, cls in CHANNEL_TABLES.items():
+        cfg = getattr(se, name)
+        for info in fields_of(cls):
+            value = getattr(cfg, info.name)
+            shown = str(value).lower() if isinstance(value, bool) else value if isinstance(value, str) else f"{value:.6g}"
+            table.append([f"sensing.{name}.{info.key}", shown,
+                          info.unit, info.range_text(), info.doc])
+    width = [max(len(str(r[i])) for r in table) for i in range(4)]
+    lines += ["  " + "  ".join(str(r[i]).ljust(width[i]) for i in range(4)) + "  " + r[4] for r in table]
+    if se.profile in profile_names():
+        lines.append(f"sources of profile {se.profile!r}:")
+        lines += [f"  {k}: {v}" for k, v in profile_sources(se.profile).items()]
+    return lines

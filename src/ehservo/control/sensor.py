@@ -24,8 +24,11 @@ import numpy as np
 
 from ehservo.config.fields import from_mapping, to_mapping
 from ehservo.errors import ConfigError
+from ehservo._jit import jit
+from ehservo.control.base import Meas
 from ehservo.estimators.base import (
-    MEAS_SIGNALS,
+    Channels,
+    Estimate,
     Estimator,
     EstimatorContext,
     estimator_class,
@@ -88,6 +91,31 @@ class EstimatorSpec:
         self.estimator.check(self.config, Ts, prefix)
 
 
+@jit
+def make_meas(c: Channels, e: Estimate, ref: np.ndarray, u_prev: float, sig: np.ndarray) -> Meas:
+    """The :class:`~ehservo.control.base.Meas` of a sample: the estimate, its errors against ``ref``.
+
+    Logs ``x_meas`` (the measured position), ``e1``, ``e2``, ``e3`` (estimate − reference).
+    """
+    e1 = e.x - ref[0]
+    e2 = e.v - ref[1]
+    e3 = e.a - ref[2]
+    sig[0] = c.x
+    sig[1] = e1
+    sig[2] = e2
+    sig[3] = e3
+    return Meas(c.k, c.t, e.x, e.v, e.a, e.p_L, e1, e2, e3, ref[0], ref[1], ref[2], ref[3], u_prev, e.d)
+
+
+#: signals every estimator logs (written by make_meas), before the estimator's own
+MEAS_SIGNALS = (
+    Signal("x_meas", "m", "measured position"),
+    Signal("e1", "m", "position error x_hat - x_d"),
+    Signal("e2", "m/s", "velocity error"),
+    Signal("e3", "m/s^2", "acceleration error"),
+)
+
+
 class SensorParams(NamedTuple):
     """Compiled sensor stage: the chain and the estimator's own parameters."""
 
@@ -138,10 +166,12 @@ def compile_stage(est: EstimatorSpec, sensing: SensingConfig, design: DesignMode
 
 
 __all__ = [
+    "MEAS_SIGNALS",
     "N_CHAIN_STATE",
     "EstimatorSpec",
     "SensorParams",
     "check_needs",
     "compile_stage",
+    "make_meas",
     "moved_error",
 ]

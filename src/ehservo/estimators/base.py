@@ -37,9 +37,7 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from ehservo._jit import jit
 from ehservo.config.registry import Registry
-from ehservo.control.base import Meas
 from ehservo.errors import ConfigError
 from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignModel
@@ -61,6 +59,8 @@ ESTIMATORS: Registry[type[Estimator]] = Registry(
         "ehservo.estimators.pressure",
         "ehservo.estimators.differentiator",
         "ehservo.estimators.levant",
+        "ehservo.estimators.kalman",
+        "ehservo.estimators.eso",
     ),
 )
 
@@ -174,29 +174,3 @@ def estimator_class(name: str, key: str) -> type[Estimator]:
 def missing_text(missing: frozenset[str] | set[str]) -> str:
     """'acceleration (a), velocity (v)' for a message."""
     return ", ".join(f"{DESCRIPTIONS[q]} ({q})" for q in QUANTITIES if q in missing)
-
-
-
-@jit
-def make_meas(c: Channels, e: Estimate, ref: np.ndarray, u_prev: float, sig: np.ndarray) -> Meas:
-    """The :class:`~ehservo.control.base.Meas` of a sample: the estimate, its errors against ``ref``.
-
-    Logs ``x_meas`` (the measured position), ``e1``, ``e2``, ``e3`` (estimate − reference).
-    """
-    e1 = e.x - ref[0]
-    e2 = e.v - ref[1]
-    e3 = e.a - ref[2]
-    sig[0] = c.x
-    sig[1] = e1
-    sig[2] = e2
-    sig[3] = e3
-    return Meas(c.k, c.t, e.x, e.v, e.a, e.p_L, e1, e2, e3, ref[0], ref[1], ref[2], ref[3], u_prev, e.d)
-
-
-#: signals every estimator logs (written by make_meas), before the estimator's own
-MEAS_SIGNALS = (
-    Signal("x_meas", "m", "measured position"),
-    Signal("e1", "m", "position error x_hat - x_d"),
-    Signal("e2", "m/s", "velocity error"),
-    Signal("e3", "m/s^2", "acceleration error"),
-)

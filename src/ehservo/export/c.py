@@ -58,7 +58,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from ehservo.control import fuzzy_pi, open_loop, pid, smc
-from ehservo.estimators.base import MEAS_SIGNALS
+from ehservo.control.sensor import MEAS_SIGNALS
 from ehservo.estimators.differentiator import matrices as differentiator_matrices
 from ehservo.control.base import CompileContext, Law
 from ehservo.errors import ConfigError, EhservoError

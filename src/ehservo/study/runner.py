@@ -58,7 +58,6 @@ from ehservo.analysis.metrics import METRICS, recovery_time, scalar_metrics
 from ehservo.config.fields import fields_of
 from ehservo.control.base import law_class
 from ehservo.control.composite import SamplingConfig
-from ehservo.control.sensor import SensorConfig
 from ehservo.errors import ConfigError, EhservoError
 from ehservo.scenario import Scenario, load_scenario
 from ehservo.sim.engine import (
@@ -694,7 +693,12 @@ def _unit_of(sc: Scenario, key: str) -> str | None:
         elif top == "controller" and len(parts) == 2:
             fields = fields_of(SamplingConfig)
         elif top == "controller" and len(parts) == 3:
-            fields = fields_of(SensorConfig if parts[1] == "sensor" else law_class(parts[1], key).Config)
+            fields = fields_of(sc.controller.estimator.config if parts[1] == "estimator"
+                               else law_class(parts[1], key).Config)
+        elif top == "sensing" and len(parts) == 3:
+            from ehservo.sensing.chain import CHANNEL_TABLES
+
+            fields = fields_of(CHANNEL_TABLES[parts[1]]) if parts[1] in CHANNEL_TABLES else None
         if fields is not None:
             return {i.key: i.unit for i in fields}.get(parts[-1])
     except ConfigError:
