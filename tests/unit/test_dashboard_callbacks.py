@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import base64
 import math
+import re
 import socket
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -40,6 +42,7 @@ from ehservo.dashboard.model import (
     scenario_toml,
     shown_signals_csv,
 )
+from ehservo.dashboard.security import Limits, Policy
 from ehservo.errors import ConfigError
 from ehservo.scenario import Scenario, load_scenario
 from ehservo.study.montecarlo import run_montecarlo
@@ -89,7 +92,7 @@ def test_controls_come_from_the_metadata_and_keep_plant_and_design_apart(model: 
     bu = controls["controller.smc.b_uncertainty"].slider
     assert bu is not None and bu.scale == "linear" and bu.lo == 0.0 and bu.hi < 1.0
     # a zero without a scale (an ideal sensor) gets the text box only
-    assert controls["controller.sensor.quantisation"].slider is None
+    assert controls["sensing.position.resolution"].slider is None
 
 
 def test_slider_positions() -> None:
@@ -145,13 +148,15 @@ def test_bad_values_are_one_visible_line(model: Model) -> None:
         C.run_outputs(model, SCENARIO, "", ids, values, [])
     with pytest.raises(ConfigError, match="not a control"):
         model.settings(SCENARIO, "", {"controller.fuzzy-pi.system": "/etc/passwd"})
-    with pytest.raises(ConfigError, match="not offered"):
+    with pytest.raises(ConfigError, match="not one this dashboard offers") as err:
         model.base("/etc/passwd")
+    assert "/etc/passwd" not in str(err.value)  # the value sent is not echoed
 
     def bug() -> None:
-        raise ZeroDivisionError("boom")
+        raise FileNotFoundError("/home/someone/.token: boom")
 
-    assert C._guarded(bug, lambda m: m)().startswith("internal error (ZeroDivisionError: boom)")
+    shown = C._guarded(bug, lambda m: m)()
+    assert shown == "internal error (FileNotFoundError); the server log has the details"  # its text stays in the log
 
 
 def test_the_plotted_data_is_the_run(model: Model) -> None:
@@ -170,16 +175,16 @@ def test_the_plotted_data_is_the_run(model: Model) -> None:
     assert [(b["y0"], b["y1"]) for b in band] == [(-3.5, 3.5)]  # φ of controller.smc
     assert out["status"].startswith("completed: no diagnostics") and out["status_class"] == "status clean"
     # a pinned run is drawn dotted over the current one, from the same cache
-    pins = C.pins_after(L.PIN, out["settings"], [])
+    pins = C.pins_after(model, L.PIN, out["settings"], [])
     assert pins[0]["label"] == "smc.K=3000"
     again = C.run_outputs(model, SCENARIO, "", *_page(model), pins)
     dotted = [t for t in again["figure"]["data"] if t["meta"]["run"] == "pin1"]
     assert {t["meta"]["signal"] for t in dotted} == {"x", "e1", "u", "S", "x_v", "p_L"}
     e1 = next(t for t in dotted if t["meta"]["signal"] == "e1")
     np.testing.assert_array_equal(_decode(e1["y"]), r["e1"] * 1e6)
-    assert C.pins_after(L.CLEAR_PINS, out["settings"], pins) == []
+    assert C.pins_after(model, L.CLEAR_PINS, out["settings"], pins) == []
     with pytest.raises(ConfigError, match="no valid run"):
-        C.pins_after(L.PIN, None, [])
+        C.pins_after(model, L.PIN, None, [])
 
 
 def test_a_run_at_its_limits_is_flagged(model: Model) -> None:
@@ -328,3 +333,265 @@ def test_without_the_extra_the_command_says_what_to_install(monkeypatch: pytest.
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "dash" else real(name, *a))
     assert cli(["dashboard"]) == 2
     assert capsys.readouterr().err == "ehservo: error: the dashboard needs dash: pip install 'ehservo[dashboard]'\n"
+
+
+# ----------------------------------------------------------------------------- the trust boundary
+# docs/dashboard.md, "Security model": the page is untrusted; these call the model and callbacks as a
+# hand-crafted request would (tests/integration/test_dashboard_security.py sends the same to a live server).
+
+def _marker(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> tuple[str, Path]:
+    """A module on sys.path that writes a file when imported: the proof that nothing imported it."""
+    name = f"ehservo_marker_{abs(hash(str(tmp_path))) % 10**8}"
+    hit = tmp_path / "imported"
+    (tmp_path / f"{name}.py").write_text(f"open({str(hit)!r}, 'w').write('x')\nclass X:\n    pass\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return name, hit
+
+
+def test_an_import_path_from_the_page_is_refused_before_anything_is_imported(
+        model: Model, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    name, hit = _marker(tmp_path, monkeypatch)
+    path = f"{name}:X"
+    attempts = [
+        lambda: controller_override(path),
+        lambda: model.base(SCENARIO, path),
+        lambda: C.panel(model, SCENARIO, path),
+        lambda: C.run_outputs(model, SCENARIO, path, [], [], []),
+        lambda: model.from_page({"scenario": SCENARIO, "sets": [], "overrides": [["controller.laws", [path]]]}),
+        lambda: model.from_page({"scenario": SCENARIO, "sets": [], "overrides": [["controller.type", path]]}),
+        lambda: model.from_page({"scenario": SCENARIO, "sets": [f"controller.laws=[{path!r}]"], "overrides": []}),
+        lambda: C.pins_after(model, L.PIN, {"scenario": SCENARIO, "sets": [],
+                                            "overrides": [["controller.laws", [path]]]}, []),
+        lambda: C.start_mc(model, {"scenario": SCENARIO, "sets": [], "overrides": [["plant.model", path]]},
+                           "2", "1", "0.5", ""),
+        lambda: C.export_toml(model, {"scenario": SCENARIO, "sets": [], "overrides": [["disturbance.type", path]]}),
+        lambda: C.fuzzy_view(model, {"scenario": SCENARIO, "sets": [], "overrides": [["sim.method", path]]}),
+        lambda: C.controller_menu(model, path),
+    ]
+    refused = 0
+    for attempt in attempts:
+        try:
+            result = attempt()
+        except ConfigError as exc:
+            refused += 1
+            assert "\n" not in C._message(exc)
+        else:  # the page's own (sets were replaced by the server's): nothing of the path in it
+            assert path not in str(result)
+    assert refused >= len(attempts) - 1
+    assert not hit.exists() and name not in sys.modules
+    # the person who started the server can allow them: then the law is imported and used
+    from ehservo.control.base import LAWS
+
+    smc = LAWS.get("smc", "controller.laws")
+    smc_path = f"{smc.__module__}:{smc.__qualname__}"
+    with pytest.raises(ConfigError, match="import paths"):
+        controller_override(smc_path)
+    assert controller_override(smc_path, Policy(allow_imports=True)) == {"controller.laws": [smc_path]}
+    with pytest.raises(ConfigError, match="not a control law"):  # allowed, imported, and still checked
+        controller_override(path, Policy(allow_imports=True))
+    assert hit.exists()
+
+
+def test_the_page_may_set_only_the_keys_of_its_panel(model: Model, tmp_path: Path) -> None:
+    secret = tmp_path / "token.csv"
+    secret.write_text("t,x\nTOKEN-4711,0\n")
+    valid = model.settings(SCENARIO, "pid", {"controller.pid.Kp": "123.0", "plant.m": "30"})
+    assert model.from_page(valid.to_json()) == valid  # what the server wrote comes back unchanged
+    page = valid.to_json()
+    page["sets"] = [f"reference.path={secret}"]  # the page's word on the start-up --set lines is ignored
+    assert model.from_page(page).sets == ()
+    attacks = [
+        [["reference", {"type": "csv", "path": str(secret)}]],
+        [["reference.type", "csv"], ["reference.path", str(secret)]],
+        [["plant.file", str(secret)]],
+        [["design.file", str(secret)]],
+        [["controller.fuzzy-pi.system", str(secret)]],
+        [["controller.laws", ["open-loop"]], ["controller.open-loop.file", str(secret)]],
+        [["disturbance", {"type": "csv", "path": str(secret)}]],
+        [["controller.smc.K", 3000.0], ["controller.smc.K", 1.0]],  # a key twice: not a record the server wrote
+        [["controller.type", "pid"], ["controller.laws", ["smc"]]],
+        [["controller.laws", ["smc", "fuzzy-pi"]]],
+        [["plant.m", -1.0]],  # a key of the panel, outside its declared range
+        [["sim.method", "rk45"]],
+        [["scenario.name", "x"]],
+    ]
+    for overrides in attacks:
+        with pytest.raises(ConfigError) as err:
+            model.from_page({"scenario": SCENARIO, "sets": [], "overrides": overrides})
+        text = C._message(err.value)
+        assert "TOKEN" not in text and str(tmp_path) not in text, text
+    for scenario in (str(secret), "../paper-nominal", "builtin:paper-nominal"):
+        with pytest.raises(ConfigError, match="not one this dashboard offers"):
+            model.from_page({"scenario": scenario, "sets": [], "overrides": []})
+    assert len(attacks) == 13
+
+
+def test_files_only_inside_the_allowed_directory(tmp_path: Path) -> None:
+    import shutil
+
+    data = Path(__file__).parents[1] / "data" / "fis"
+    allowed = tmp_path / "allowed"
+    allowed.mkdir()
+    shutil.copy(data / "servo_3x3.fis", allowed / "mine.fis")
+    (allowed / "escape.fis").symlink_to(data / "servo_3x3.fis")  # inside by name, outside in fact
+    key = "controller.fuzzy-pi.system"
+    closed = Model(SCENARIO)
+    assert key not in {c.key for c in closed.controls(SCENARIO)}
+    with pytest.raises(ConfigError, match="not a control"):
+        closed.settings(SCENARIO, "", {key: "mine.fis"})
+    m = Model(SCENARIO, policy=Policy(files_dir=allowed))
+    assert m.controls(SCENARIO)[0].key != key and key in {c.key for c in m.controls(SCENARIO)}
+    s = m.settings(SCENARIO, "", {key: "mine.fis"})
+    assert s.overrides == ((key, str((allowed / "mine.fis").resolve())),)
+    assert m.scenario(s).controller.law("fuzzy-pi").system_name
+    messages = set()
+    for outside in (str(data / "servo_3x3.fis"), "../allowed/../../etc/passwd", "escape.fis", "missing.fis",
+                    "/etc/hostname"):
+        with pytest.raises(ConfigError) as err:
+            m.settings(SCENARIO, "", {key: outside})
+        messages.add(str(err.value))
+    assert messages == {f"{key}: must be an existing file inside the directory the server allows (--allow-files)"}
+    assert m.settings(SCENARIO, "", {key: "paper"}).overrides == ()  # the built-in name is no file
+    with pytest.raises(ConfigError, match="--allow-files: must be an existing directory"):
+        Policy(files_dir=tmp_path / "nope")
+
+
+def test_work_limits_are_checked_before_anything_runs(tmp_path: Path) -> None:
+    import time
+
+    limits = Limits(max_sim_time=10.0, max_steps=200_000, max_rows=20_000, max_pins=2, max_mc_runs=50,
+                    max_mc_steps=1_000_000)
+    m = Model(SCENARIO, policy=Policy(limits=limits))
+    cases = [({"sim.t_end": "600"}, "sim.t_end", "--max-sim-time"),
+             ({"sim.t_end": "5.0", "sim.h": "1e-5"}, "sim.h", "--max-steps"),  # 500 000 steps
+             ({"sim.log_every": "1"}, "sim.log_every", "--max-rows")]  # 25 000 rows
+    for values, key, flag in cases:
+        t0 = time.perf_counter()
+        with pytest.raises(ConfigError) as err:
+            m.settings(SCENARIO, "", values)
+        assert err.value.key == key and flag in str(err.value)
+        assert time.perf_counter() - t0 < 0.5  # refused from the numbers alone
+    # a hand-made record is refused in run() too, not only where the page's values are read
+    with pytest.raises(ConfigError, match="--max-sim-time"):
+        m.run(Settings(SCENARIO, (), (("sim.t_end", 600.0),)))
+    assert not m.is_cached(Settings(SCENARIO, (), (("sim.t_end", 600.0),)))
+    ok = m.settings(SCENARIO, "", {"sim.t_end": "3.0"})
+    assert m.scenario(ok).sim.t_end == 3.0  # under the limits: the page may lengthen the run
+    # pins: counted before any pinned run is rebuilt or run
+    pin = {"label": "x", "settings": m.settings(SCENARIO, "", {"controller.smc.K": "3001.0"}).to_json()}
+    with pytest.raises(ConfigError, match=r"3 pinned runs is over this dashboard's limit of 2.*--max-pins"):
+        C.run_outputs(m, SCENARIO, "", [], [], [pin, pin, pin])
+    assert not m.is_cached(Settings.from_json(pin["settings"]))
+    with pytest.raises(ConfigError, match="--max-pins"):
+        C.pins_after(m, L.PIN, ok.to_json(), [pin, pin])
+    with pytest.raises(ConfigError, match="cannot read"):
+        C.run_outputs(m, SCENARIO, "", [], [], ["not a pin"])  # type: ignore[list-item]  # as a page may send
+    # Monte Carlo: runs, and runs x steps (25 000 steps per paper-nominal run)
+    with pytest.raises(ConfigError, match=r"--n: must be an integer in \[1, 50\]"):
+        m.start_monte_carlo(ok, "51", "1", "0.5", "")
+    with pytest.raises(ConfigError, match="--max-mc-steps"):
+        m.start_monte_carlo(m.settings(SCENARIO, "", {}), "41", "1", "0.5", "")
+    for vary in ("sim.t_end=uniform:1:100", "plant.file=choice:/etc/passwd", "reference.path=choice:a,b"):
+        with pytest.raises(ConfigError, match="--vary: may vary"):
+            m.start_monte_carlo(ok, "2", "1", "0.5", vary)
+    assert not m.jobs
+    # the server's own scenario over a limit: refused at start, naming the flag to raise
+    with pytest.raises(ConfigError, match=r"the scenario paper-nominal.*--max-sim-time"):
+        Model(SCENARIO, policy=Policy(limits=Limits(max_sim_time=1.0)))
+
+
+def test_overflowing_values_are_one_line_errors(model: Model) -> None:
+    """plant.k_v=1e308 (an OverflowError in the page's slider, issue 20) and its kin: one line, or a run."""
+    tiny = math.ulp(0.0)
+    wide = Model(SCENARIO, ["plant.k_v=1e308"])  # was an OverflowError while building the page
+    k_v = next(c for c in wide.controls(SCENARIO) if c.key == "plant.k_v")
+    assert k_v.value == 1e308 and k_v.slider is None
+    assert wide.run(Settings(SCENARIO, ("plant.k_v=1e308",))).worst == "diverged"
+    with pytest.raises(ConfigError, match=r"plant\.A: the model's numbers cannot be computed with plant\.A=1e\+?308"):
+        Model(SCENARIO, ["plant.A=1e308"]).warm()
+    outcomes: dict[str, int] = {}
+    for c in model.controls(SCENARIO):
+        if c.section not in (SECTION_PLANT, SECTION_DESIGN) or c.kind != "float":
+            continue
+        for value in ("1e308", repr(tiny)):
+            try:
+                view = model.run(model.settings(SCENARIO, "", {c.key: value}))
+                outcome = view.worst
+            except ConfigError as exc:  # naming the key, or what it breaks (sim.h: the step is unstable, ...)
+                assert "\n" not in str(exc) and re.match(r"[\w.-]+: ", str(exc)), str(exc)
+                outcome = "refused"
+            outcomes[outcome] = outcomes.get(outcome, 0) + 1
+    assert outcomes.get("refused", 0) > 5 and sum(outcomes.values()) > 60, outcomes
+
+
+def test_error_text_is_one_line_without_paths() -> None:
+    from ehservo.dashboard.security import one_line
+
+    shown = one_line("reference.path: cannot read '/home/me/.ssh/id_rsa' (see ~/notes/x.txt, ./a/b, "
+                     "C:\\Users\\me\\t.csv)\nline two\x1b[31m")
+    assert shown == "reference.path: cannot read '<path>' (see <path>, <path>, <path>) line two [31m"
+    for keep in ("controller.smc.K: must be a finite number in [0, inf) m/s^3, got -1.0",
+                 "controller.Ts: must be an integer multiple of sim.h (Ts/h = 1.5); |λ| = 3e4 1/s, N/(m/s)"):
+        assert one_line(keep) == keep  # units and ratios are no paths
+    assert len(one_line("x" * 10_000)) == 400
+
+
+def test_host_and_origin_are_checked() -> None:
+    from ehservo.dashboard.security import allowed_hosts, host_allowed, origin_allowed
+
+    local = allowed_hosts("127.0.0.1")
+    assert local == {"localhost", "127.0.0.1", "::1"}
+    for host in ("127.0.0.1:8050", "localhost:1", "LOCALHOST.", "[::1]:8050", "::1"):
+        assert host_allowed(host, local), host
+    for bad in (None, "", "evil.example", "evil.example:8050", "127.0.0.1.evil.example", "localhost.evil.example",
+                 "10.0.0.5:8050", "[::2]:1"):
+        assert not host_allowed(bad, local), bad
+    lan = allowed_hosts("0.0.0.0", ["rig-pc", "10.0.0.5"])
+    assert lan == {"localhost", "127.0.0.1", "::1", "rig-pc", "10.0.0.5"}  # a wildcard is no name
+    assert allowed_hosts("10.0.0.5") == local | {"10.0.0.5"}
+    assert origin_allowed(None, local) and origin_allowed("http://127.0.0.1:8050", local)
+    for origin in ("null", "http://evil.example", "https://127.0.0.1.evil.example", "file://", "javascript:1"):
+        assert not origin_allowed(origin, local), origin
+    with pytest.raises(ConfigError, match="--allow-host"):
+        allowed_hosts("127.0.0.1", ["http://x/"])
+
+
+def test_the_app_refuses_other_hosts_and_unreadable_requests(model: Model) -> None:
+    import json
+
+    from ehservo.dashboard.application import create_app
+
+    client = create_app(model=model, warm=False).server.test_client()
+    assert client.get("/", headers={"Host": "127.0.0.1:8050"}).status_code == 200
+    for headers in ({"Host": "evil.example:8050"}, {"Host": "127.0.0.1", "Origin": "http://evil.example"}):
+        r = client.get("/", headers=headers)
+        assert r.status_code == 403 and r.get_data(as_text=True).count("\n") == 1
+        r = client.post("/_dash-update-component", headers=headers, json={"output": "pin-list.children"})
+        assert r.status_code == 403
+    ok = {"Host": "127.0.0.1:8050", "Origin": "http://127.0.0.1:8050"}
+    for body in ({}, {"output": "no-such.children", "outputs": [], "inputs": []}, [1, 2]):
+        r = client.post("/_dash-update-component", headers=ok, data=json.dumps(body), content_type="application/json")
+        text = r.get_data(as_text=True)
+        assert r.status_code == 400 and "Traceback" not in text and text.count("\n") == 1, text
+    big = client.post("/_dash-update-component", headers=ok, data=b"x" * (3 * 1024 * 1024),
+                      content_type="application/json")
+    assert big.status_code == 413
+    r = client.post("/_dash-update-component", headers=ok, json={
+        "output": "pin-list.children", "outputs": {"id": "pin-list", "property": "children"},
+        "inputs": [{"id": "pins", "property": "data", "value": []}], "changedPropIds": ["pins.data"]})
+    assert r.status_code == 200  # the page's own requests pass
+
+
+def test_the_command_checks_its_security_flags(capsys: pytest.CaptureFixture[str]) -> None:
+    for args, message in ((["--max-steps", "lots"], "--max-steps: must be an integer, got 'lots'"),
+                          (["--max-sim-time", "inf"], "--max-sim-time: must be a finite number"),
+                          (["--max-pins", "-1"], "--max-pins: must be an integer in [0, 1e15]"),
+                          (["--allow-files", "/no/such/dir"], "--allow-files: must be an existing directory"),
+                          (["--allow-host", "a b"], "--allow-host: must be a host name"),
+                          (["--max-sim-time", "1"], "over this dashboard's limit of 1 s"),
+                          (["--set", "plant.A=1e308", "--port", "0"], "plant.A: the model's numbers cannot")):
+        assert cli(["dashboard", *args]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1 and "Traceback" not in err, err

@@ -1,8 +1,9 @@
 """``ehservo dashboard [SCENARIO]``: the interactive design dashboard, served on this machine.
 
-Binds 127.0.0.1 by default (the page can run simulations and read scenario files: it is
-for the person at this computer) on a free port, or the one given; prints the address and
-serves until Ctrl-C. Needs the ``dashboard`` extra. See docs/dashboard.md.
+Binds 127.0.0.1 by default (the page has no login: it is for the person at this computer)
+on a free port, or the one given; prints the address and serves until Ctrl-C. The page may
+choose only what the server offers, within per-request limits; the flags here widen that
+(docs/dashboard.md, "Security model"). Needs the ``dashboard`` extra.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import sys
 from typing import Any
 
 from ehservo.cli import codes
+from ehservo.dashboard.security import DEFAULT_LIMITS, Limits, Policy, allowed_hosts
 from ehservo.errors import ConfigError
 
 DEFAULT_HOST = "127.0.0.1"
@@ -23,11 +25,22 @@ MAX_PORT = 65535
 #: pending connections the socket queues (a browser opens a handful at once)
 LISTEN_BACKLOG = 64
 
+_D = DEFAULT_LIMITS
+_LIMITS = (f"--max-sim-time {_D.max_sim_time:g} s, --max-steps {_D.max_steps:,},\n  --max-rows {_D.max_rows:,}, "
+           f"--max-pins {_D.max_pins}, --max-mc-runs {_D.max_mc_runs:,}, --max-mc-steps {_D.max_mc_steps:,}")
+
 EPILOG = f"""\
 exit status:
   {codes.OK}    the server was stopped (Ctrl-C or SIGTERM)
-  {codes.USAGE}    bad input (scenario, --set, --host, --port in use) or the dashboard extra is missing:
-       one line names it; nothing is served
+  {codes.USAGE}    bad input (scenario, --set, --host, --port in use, a limit flag, the scenario over a
+       limit) or the dashboard extra is missing: one line names it; nothing is served
+
+security (docs/dashboard.md, "Security model"):
+  the page may choose the scenarios the server offers (the one given here and the built-in
+  ones), registered laws and composites, and keys of the parameter metadata within their
+  ranges; a request naming anything else (an import path, a file, another key) is refused
+  in one line. Requests whose Host header is not this server's (DNS rebinding) get 403.
+  Limits per request (defaults; each a flag below): {_LIMITS}.
 """
 
 
@@ -49,7 +62,57 @@ def register(subparsers: Any) -> None:
                    help=f"address to bind (default {DEFAULT_HOST}: this machine only; the page has no login)")
     p.add_argument("--port", default=str(DEFAULT_PORT),
                    help="port to listen on (default 0: a free port, printed)")
+    p.add_argument("--allow-host", action="append", default=[], metavar="NAME",
+                   help="a further name the page may be opened by (the Host header), e.g. the machine's name "
+                        "when --host binds another address; repeatable")
+    p.add_argument("--allow-imports", action="store_true",
+                   help="let the page name a law by import path 'package.module:Class' (the server imports it: "
+                        "only where everyone who reaches the page may run code as you)")
+    p.add_argument("--allow-files", metavar="DIR", default=None,
+                   help="let the page name files (a fuzzy system .fis, an open-loop CSV) inside DIR only")
+    d = DEFAULT_LIMITS
+    p.add_argument("--max-sim-time", metavar="S", default=None,
+                   help=f"most simulated time of one run [s] (default {d.max_sim_time:g})")
+    p.add_argument("--max-steps", metavar="N", default=None,
+                   help=f"most integration steps (t_end/h) of one run (default {d.max_steps:,})")
+    p.add_argument("--max-rows", metavar="N", default=None,
+                   help=f"most logged rows of one run (default {d.max_rows:,})")
+    p.add_argument("--max-pins", metavar="N", default=None,
+                   help=f"most pinned runs drawn over the current one (default {d.max_pins})")
+    p.add_argument("--max-mc-runs", metavar="N", default=None,
+                   help=f"most runs of a Monte Carlo started from the page (default {d.max_mc_runs:,})")
+    p.add_argument("--max-mc-steps", metavar="N", default=None,
+                   help=f"most integration steps of one such study, runs x steps (default {d.max_mc_steps:,})")
     p.set_defaults(func=run)
+
+
+def _number(flag: str, text: Any, integer: bool) -> Any:
+    """A limit flag's value: an integer (1e6 accepted when it is whole) or a finite number."""
+    import math
+
+    try:
+        value = float(str(text).strip().replace("_", ""))
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or (integer and not value.is_integer()) or abs(value) > 1e15:
+        kind = "an integer" if integer else "a finite number"
+        raise ConfigError(flag, f"must be {kind}, got {text!r}")
+    return int(value) if integer else value
+
+
+def policy_of(args: argparse.Namespace) -> Policy:
+    """The trust policy and limits the flags ask for (a bad flag: ConfigError naming it)."""
+    from pathlib import Path
+
+    limits: dict[str, Any] = {}
+    for name, integer in (("max_sim_time", False), ("max_steps", True), ("max_rows", True), ("max_pins", True),
+                          ("max_mc_runs", True), ("max_mc_steps", True)):
+        text = getattr(args, name, None)
+        if text is not None:
+            limits[name] = _number("--" + name.replace("_", "-"), text, integer)
+    files = getattr(args, "allow_files", None)
+    return Policy(allow_imports=bool(getattr(args, "allow_imports", False)),
+                  files_dir=Path(files) if files is not None else None, limits=Limits(**limits))
 
 
 def parse_port(text: str) -> int:
@@ -92,6 +155,9 @@ def run(args: argparse.Namespace) -> int:
     require_dash()
     port = parse_port(args.port)
     host = check_host(args.host)
+    policy = policy_of(args)
+    allow_hosts = tuple(args.allow_host)
+    allowed_hosts(host, allow_hosts)  # a bad --allow-host: one line before the scenario is loaded
     import logging
 
     from werkzeug.serving import make_server
@@ -99,12 +165,12 @@ def run(args: argparse.Namespace) -> int:
     from ehservo.dashboard.application import create_app
     from ehservo.dashboard.model import Model
 
-    model = Model(args.scenario, args.set)  # a bad scenario or --set: one line, nothing served
+    model = Model(args.scenario, args.set, policy=policy)  # a bad scenario, --set or limit: one line
     # the port is taken before the warm-up run, so a port in use costs one line and no compile
     sock = listening_socket(host, port)
     try:
         print(f"ehservo dashboard: warming up {args.scenario} (compiling or loading its kernel) …", flush=True)
-        app = create_app(model=model)
+        app = create_app(model=model, host=host, allow_hosts=allow_hosts)
         server = make_server(host, port, app.server, threaded=True, fd=sock.fileno())
     finally:
         sock.close()  # the server holds its own duplicate of the socket
@@ -112,7 +178,14 @@ def run(args: argparse.Namespace) -> int:
     shown = f"[{host}]" if ":" in host else host
     if not ipaddress.ip_address("127.0.0.1" if host == "localhost" else host).is_loopback:
         print(f"ehservo: warning: serving on {host}: anyone who reaches this address can run simulations "
-              "(the page has no login)", file=sys.stderr)
+              "within the limits (the page has no login); it answers only requests naming "
+              f"{', '.join(sorted(allowed_hosts(host, allow_hosts)))} (--allow-host adds names)", file=sys.stderr)
+    if policy.allow_imports:
+        print("ehservo: warning: --allow-imports: a request may make this server import any module it can find",
+              file=sys.stderr)
+    if policy.files_dir is not None:
+        print(f"ehservo: warning: --allow-files: a request may read files inside {policy.files_dir}",
+              file=sys.stderr)
     print(f"ehservo dashboard: serving {args.scenario} at http://{shown}:{server.socket.getsockname()[1]}/ "
           "(Ctrl-C stops)",
           flush=True)

@@ -3,7 +3,12 @@
 Every callback runs inside :func:`_guarded`: an :class:`~ehservo.errors.EhservoError` (a
 rejected value: its message names the key and the allowed range) becomes the text of a
 visible alert, and any other exception becomes a one-line "internal error" alert with the
-traceback in the server's log — never a traceback in the page or a broken page.
+traceback in the server's log — never a traceback in the page or a broken page. Every
+message goes through :func:`~ehservo.dashboard.security.one_line`: one line, no filesystem path.
+
+Everything a callback receives is the browser's, so untrusted: the settings records the
+page keeps (current run, pins) are rebuilt by :meth:`Model.from_page` before they are used,
+and the number of pins is checked against the server's limit before anything runs.
 """
 
 from __future__ import annotations
@@ -23,7 +28,6 @@ from ehservo.analysis.metrics import METRICS
 from ehservo.dashboard import figures
 from ehservo.dashboard import layout as L
 from ehservo.dashboard.model import (
-    MAX_PINS,
     SLIDER_DIGITS,
     Model,
     RunView,
@@ -35,6 +39,7 @@ from ehservo.dashboard.model import (
     scenario_toml,
     shown_signals_csv,
 )
+from ehservo.dashboard.security import one_line
 from ehservo.errors import ConfigError, EhservoError
 
 NO = dash.no_update
@@ -109,13 +114,15 @@ def run_outputs(model: Model, scenario: str, controller: str | None, ids: Sequen
                 pins: Sequence[Mapping[str, Any]] | None) -> dict[str, Any]:
     """Read the page, run, and build everything shown about the run (raises ConfigError for a bad value)."""
     t0 = time.perf_counter()
+    if not isinstance(ids, Sequence) or not isinstance(values, Sequence) or len(ids) != len(values):
+        raise ConfigError("page", "sent inputs the server cannot read; reload the page")
+    pin_list_ = _pins(pins)
+    model.limits.check_pins(len(pin_list_))  # before any run: 20 pins cost nothing to refuse
     settings = model.settings(scenario, controller, check_values(zip(ids, values)))
+    pinned_settings = [model.from_page(p.get("settings")) for p in pin_list_]  # all checked before any runs
     cached = model.is_cached(settings)
     view = model.run(settings)
-    pinned = []
-    for p in pins or []:
-        ps = Settings.from_json(p.get("settings"))
-        pinned.append((str(p.get("label", "")), model.run(ps)))
+    pinned = [(ps.changes(), model.run(ps)) for ps in pinned_settings]
     figure = figures.signals_figure(view, pinned)
     text, css = status_line(view)
     total = time.perf_counter() - t0
@@ -128,31 +135,39 @@ def run_outputs(model: Model, scenario: str, controller: str | None, ids: Sequen
     }
 
 
-def pins_after(trigger: str | None, settings: Any, pins: list[dict[str, Any]] | None) -> list[dict[str, Any]]:
-    pins = list(pins or [])
+def _pins(pins: Any) -> list[Mapping[str, Any]]:
+    if pins is None:
+        return []
+    if not isinstance(pins, list) or not all(isinstance(p, Mapping) for p in pins):
+        raise ConfigError("pin", "the page sent pins the server cannot read; clear the pins")
+    return pins
+
+
+def pins_after(model: Model, trigger: str | None, settings: Any, pins: Any) -> list[dict[str, Any]]:
+    """The pins after a click on Pin (the current run added) or Clear; at most the server's limit."""
     if trigger == L.CLEAR_PINS:
         return []
+    current = [dict(p) for p in _pins(pins)]
     if trigger != L.PIN:
-        return pins
+        return current
     if settings is None:
         raise ConfigError("pin", "there is no valid run to pin: fix the rejected value first")
-    s = Settings.from_json(settings)
-    if len(pins) >= MAX_PINS:
-        raise ConfigError("pin", f"at most {MAX_PINS} pinned runs; clear the pins first")
-    return [*pins, {"label": s.changes(), "settings": s.to_json()}]
+    model.limits.check_pins(len(current) + 1)
+    s = model.from_page(settings)
+    return [*current, {"label": s.changes(), "settings": s.to_json()}]
 
 
 def pin_list(pins: Sequence[Mapping[str, Any]] | None) -> list[Any]:
     if not pins:
         return []
-    return ["pinned (dotted): "] + [html.Span(f"#{i + 1} {p['label']}   ", style={
+    return ["pinned (dotted): "] + [html.Span(f"#{i + 1} {p.get('label', '')}   ", style={
         "color": figures.PIN_COLOURS[i % len(figures.PIN_COLOURS)], "fontWeight": 600}) for i, p in enumerate(pins)]
 
 
 def _current(model: Model, settings: Any) -> tuple[Settings, RunView]:
     if settings is None:
         raise ConfigError("export", "there is no valid run to export: fix the rejected value first")
-    s = Settings.from_json(settings)
+    s = model.from_page(settings)
     return s, model.run(s)
 
 
@@ -173,7 +188,7 @@ def export_csv(model: Model, settings: Any) -> dict[str, Any]:
 def start_mc(model: Model, settings: Any, n: Any, seed: Any, delta: Any, vary: Any) -> str:
     if settings is None:
         raise ConfigError("montecarlo", "the current settings are not valid: fix the rejected value first")
-    return model.start_monte_carlo(Settings.from_json(settings), n, seed, delta, vary)
+    return model.start_monte_carlo(model.from_page(settings), n, seed, delta, vary)
 
 
 def poll_mc(model: Model, job_id: Any) -> dict[str, Any]:
@@ -218,7 +233,7 @@ def _fuzzy_figures(law: str, system: Any) -> tuple[dict[str, Any], dict[str, Any
 def fuzzy_view(model: Model, settings: Any) -> list[Any]:
     if settings is None:
         return [html.Div("the current settings are not valid: fix the rejected value first", className="muted")]
-    sc = model.scenario(Settings.from_json(settings))
+    sc = model.scenario(model.from_page(settings))
     systems = fuzzy_systems(sc)
     if not systems:
         return [html.Div(f"the controller {sc.controller.type} has no fuzzy system", className="card muted")]
@@ -276,11 +291,14 @@ function(settings, tab) {
 
 # ----------------------------------------------------------------------------- wiring
 def _message(exc: BaseException) -> str:
-    return str(exc).replace("\r", " ").replace("\n", " ")
+    return one_line(exc)
 
 
 def _guarded(func: Callable[..., Any], on_error: Callable[[str], Any]) -> Callable[..., Any]:
-    """Run a callback; a rejected value or any failure becomes ``on_error(message)``, never a traceback."""
+    """Run a callback; a rejected value or any failure becomes ``on_error(message)``, never a traceback.
+
+    An unexpected exception's text stays in the server's log: it may quote a path or data.
+    """
 
     @functools.wraps(func)
     def wrapper(*args: Any) -> Any:
@@ -290,7 +308,7 @@ def _guarded(func: Callable[..., Any], on_error: Callable[[str], Any]) -> Callab
             return on_error(_message(exc))
         except Exception as exc:
             traceback.print_exc(file=sys.stderr)
-            return on_error(f"internal error ({type(exc).__name__}: {_message(exc)}); the server log has the details")
+            return on_error(f"internal error ({type(exc).__name__}); the server log has the details")
 
     return wrapper
 
@@ -343,7 +361,7 @@ def register(app: dash.Dash, model: Model) -> None:
                   Input(L.PIN, "n_clicks"), Input(L.CLEAR_PINS, "n_clicks"),
                   State(L.SETTINGS, "data"), State(L.PINS, "data"), prevent_initial_call=True)
     def _pins(_a: Any, _b: Any, settings: Any, pins: Any) -> Any:
-        return _guarded(lambda: (pins_after(ctx.triggered_id, settings, pins), "", True),
+        return _guarded(lambda: (pins_after(model, ctx.triggered_id, settings, pins), "", True),
                         lambda m: (NO, m, False))()
 
     @app.callback(Output(L.PIN_LIST, "children"), Input(L.PINS, "data"))

@@ -19,6 +19,7 @@ from ehservo.dashboard.model import (
     SECTION_DESIGN,
     SECTION_GAINS,
     SECTION_PLANT,
+    SECTION_SIM,
     Control,
     Model,
     controller_choices,
@@ -79,10 +80,12 @@ SECTION_TITLES = {
     SECTION_CONTROLLER: "Controller: sample time and sensor (controller.*)",
     SECTION_PLANT: "Plant — the SIMULATED plant (plant.*)",
     SECTION_DESIGN: "Design model — what the controller is DESIGNED on (design.*)",
+    SECTION_SIM: "Simulation: duration, step, method (sim.*)",
 }
 SECTION_NOTES = {
     SECTION_PLANT: "Changes the plant only: the controller keeps its design (robustness).",
     SECTION_DESIGN: "Changes the model the controller's gains are computed from; the simulated plant stays.",
+    SECTION_SIM: "The server limits the simulated time, integration steps (t_end/h) and logged rows of a run.",
 }
 
 CSS = """
@@ -189,9 +192,9 @@ def control_row(c: Control) -> html.Div:
 
 
 def param_panel(controls: Sequence[Control]) -> list[Any]:
-    """The four sections of controls, each grouped by its table (law, valve, cylinder, ...)."""
+    """The sections of controls, each grouped by its table (law, valve, cylinder, ...)."""
     out: list[Any] = []
-    for section in (SECTION_GAINS, SECTION_CONTROLLER, SECTION_PLANT, SECTION_DESIGN):
+    for section in (SECTION_GAINS, SECTION_CONTROLLER, SECTION_PLANT, SECTION_DESIGN, SECTION_SIM):
         rows: list[Any] = []
         if section in SECTION_NOTES:
             rows.append(html.Div(SECTION_NOTES[section], className="note"))

@@ -6,17 +6,24 @@ and goes through :meth:`Scenario.with_overrides`, the one variant builder: ``pla
 simulated plant, ``design.*`` the model the controller is designed on, exactly as on the
 command line. A bad value raises :class:`~ehservo.errors.ConfigError` naming the key and the
 allowed range; the callbacks show that message on the page.
+
+The page is untrusted (:mod:`ehservo.dashboard.security`): :meth:`Model.settings` accepts
+only the keys of the controls the server built from the parameter metadata, and
+:meth:`Model.from_page` rebuilds every settings record the page sends back (pins, exports,
+Monte Carlo) through it, so a hand-crafted request can name no other key, scenario, law,
+import path or file, and no run over the server's :class:`~ehservo.dashboard.security.Limits`.
 """
 
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import json
 import math
 import threading
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -27,11 +34,12 @@ from ehservo.analysis.diagnostics import CODES, DIAGNOSTIC_COLUMNS, Diagnostic, 
 from ehservo.analysis.metrics import scalar_metrics
 from ehservo.config.fields import FieldInfo, fields_of, parse_override
 from ehservo.control.base import LAWS, law_class
-from ehservo.control.composite import COMPOSITES, SENSOR_TABLE, SamplingConfig
-from ehservo.control.sensor import SensorConfig
+from ehservo.control.composite import COMPOSITES, SamplingConfig
+from ehservo.dashboard.security import DEFAULT_LIMITS, Limits, Policy, RunWork
 from ehservo.errors import ConfigError, EhservoError
 from ehservo.fuzzy.system import MamdaniSystem
 from ehservo.scenario import Scenario, builtin_names, load_scenario
+from ehservo.sim.engine import SimConfig
 from ehservo.sim.result import Result
 from ehservo.study.execution import Progress
 from ehservo.study.montecarlo import DISTRIBUTION_FORMS, MAX_SEED, MonteCarloConfig, input_units, parse_vary
@@ -73,12 +81,24 @@ SLIDER_DIGITS = 4
 GRID_TOL = 1e-9
 #: Most integer values an integer slider offers (wider integer ranges get the text box only).
 MAX_INT_SLIDER = 1000
-#: Pinned runs drawn over the current one (each is a run kept in the cache).
-MAX_PINS = 6
+#: Pinned runs drawn over the current one by default (each is a run kept in the cache; ``--max-pins``).
+MAX_PINS = DEFAULT_LIMITS.max_pins
 #: Runs kept in memory (~0.5 MB each for a paper scenario) for pins, exports and repeats.
 RUN_CACHE = 32
-#: Largest Monte Carlo the page starts: it runs in the server process on one core.
-MAX_MC_RUNS = 2000
+#: ... and at most this many bytes of their signals: runs at the row limit are ~20 MB each.
+RUN_CACHE_BYTES = 512 * 1024 * 1024
+#: Largest Monte Carlo the page starts by default: it runs in the server process on one core (``--max-mc-runs``).
+MAX_MC_RUNS = DEFAULT_LIMITS.max_mc_runs
+#: Finished Monte Carlo studies kept for the page to read (each holds its table).
+MAX_JOBS = 8
+#: Simulations running at once in the server (one per core of a small machine); more requests wait.
+MAX_CONCURRENT_RUNS = 2
+#: How long a request waits for a free simulation slot [s] before it is refused as "busy".
+BUSY_TIMEOUT_S = 60.0
+#: Longest key a message repeats back (longer ones are no key of the panel: the message says "page").
+MAX_KEY_CHARS = 80
+#: Largest integer the page may send for a number (JSON has no bound; a float field converts it).
+MAX_PAGE_INT = 2**63
 #: Signals the page plots and exports as CSV (those the run has, in this order).
 SHOWN_SIGNALS = ("t", "x_ref", "x", "e1", "u", "u_cmd", "S", "x_v", "p_L")
 
@@ -87,6 +107,7 @@ SECTION_GAINS = "gains"
 SECTION_CONTROLLER = "controller"
 SECTION_PLANT = "plant"
 SECTION_DESIGN = "design"
+SECTION_SIM = "sim"
 
 
 # ----------------------------------------------------------------------------- controls
@@ -175,8 +196,8 @@ def _slider(info: FieldInfo, value: Any) -> Slider | None:
     if value <= 0.0:
         return None  # a zero (ideal sensor, no leakage) has no scale to span: the text box only
     a, b = max(value / LOG_SPAN, lo), min(value * LOG_SPAN, hi)
-    if not (a > 0.0 and b > a):
-        return None
+    if not (a > 0.0 and b > a and math.isfinite(b)):
+        return None  # e.g. plant.k_v=1e308: ten times it is no float; such a value gets the text box only
     step = 2.0 * math.log10(LOG_SPAN) / SLIDER_STEPS
     # the ends on the grid of whole steps (sliders snap to it, counted from 0 or from min, by version),
     # inward where an end is a bound of the field (an open bound one step further in)
@@ -193,32 +214,49 @@ def _control(key: str, section: str, group: str, info: FieldInfo, value: Any) ->
     return Control(key, section, group, info, value, _slider(info, value))
 
 
-def _editable(info: FieldInfo) -> bool:
-    """Numbers, switches and choices; free text (file paths, recorded hashes) stays in the scenario file."""
+def _editable(info: FieldInfo, files: bool = False) -> bool:
+    """Numbers, switches and choices; file paths only where the server allows files (``--allow-files``);
+    other free text (recorded hashes and names) stays in the scenario file."""
+    if info.path:
+        return files
     return info.choices is not None or info.kind in (float, int, bool)
 
 
-def controls_for(sc: Scenario) -> list[Control]:
-    """Every control of the panel for a scenario: the laws' gains, the controller's own keys, plant, design."""
+def controls_for(sc: Scenario, files: bool = False) -> list[Control]:
+    """Every control of the panel for a scenario: the laws' gains, the controller's own keys, plant, design, sim.
+
+    These are all the keys the page may set (:meth:`Model.settings` refuses any other);
+    ``files``: the fields that name a file too (the server allows files from the page).
+    """
     out: list[Control] = []
     for spec in sc.controller.laws:
         prefix = f"controller.{spec.law.name}"
         for info in fields_of(spec.law.Config):
-            if _editable(info):
+            if _editable(info, files):
                 out.append(_control(f"{prefix}.{info.key}", SECTION_GAINS, prefix, info,
                                     getattr(spec.config, info.name)))
     for info in fields_of(SamplingConfig):
         out.append(_control(f"controller.{info.key}", SECTION_CONTROLLER, "controller", info,
                             getattr(sc.controller.sampling, info.name)))
-    for info in fields_of(SensorConfig):
+    est = sc.controller.estimator
+    for info in fields_of(est.config):
         if _editable(info):
-            out.append(_control(f"controller.{SENSOR_TABLE}.{info.key}", SECTION_CONTROLLER,
-                                f"controller.{SENSOR_TABLE}", info, getattr(sc.controller.sensor, info.name)))
+            out.append(_control(f"controller.estimator.{info.key}", SECTION_CONTROLLER,
+                                "controller.estimator", info, getattr(est.config, info.name)))
+    for table in ("position", "pressure"):
+        channel = getattr(sc.sensing, table)
+        for info in fields_of(channel):
+            if _editable(info):
+                out.append(_control(f"sensing.{table}.{info.key}", SECTION_CONTROLLER, f"sensing.{table}", info,
+                                    getattr(channel, info.name)))
     for section, params in ((SECTION_PLANT, sc.plant), (SECTION_DESIGN, sc.design)):
         for group, cls in type(params).GROUPS.items():
             for info in fields_of(cls):
                 if _editable(info):
                     out.append(_control(f"{section}.{info.key}", section, group, info, params[info.key]))
+    for info in fields_of(SimConfig):
+        if _editable(info):
+            out.append(_control(f"sim.{info.key}", SECTION_SIM, "sim", info, getattr(sc.sim, info.name)))
     return out
 
 
@@ -231,16 +269,42 @@ def controller_choices(sc: Scenario) -> list[tuple[str, str]]:
     return out
 
 
-def controller_override(choice: str | None) -> dict[str, Any]:
-    """The override that selects a controller choice ("" = the scenario's own: none)."""
+def controller_override(choice: str | None, policy: Policy | None = None) -> dict[str, Any]:
+    """The override that selects a controller choice ("" = the scenario's own: none).
+
+    Only a registered composite or law is accepted; an import path ``"module:Class"`` only
+    where ``policy.allow_imports`` (the check comes before anything is imported).
+    """
     if not choice:
         return {}
     if not isinstance(choice, str):
-        raise ConfigError("controller", f"must be a composite or law name, got {choice!r}")
+        raise ConfigError("controller", "must be a composite or law name")
     if choice in COMPOSITES:
         return {"controller.type": choice}
-    law_class(choice, "controller.laws")  # an unknown name: one line naming the valid ones
+    if choice not in LAWS:
+        if ":" not in choice:
+            law_class(choice, "controller.laws")  # an unknown name: one line naming the valid ones
+        (policy or Policy()).check_import(choice, "controller.laws")
+    law_class(choice, "controller.laws")
     return {"controller.laws": [choice]}
+
+
+def controller_of(overrides: Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
+    """The controller choice recorded in settings' overrides (as :func:`controller_override` wrote it), and the rest."""
+    rest = dict(overrides)
+    ctype = rest.pop("controller.type", None)
+    laws = rest.pop("controller.laws", None)
+    if ctype is not None and laws is not None:
+        raise ConfigError("settings", "the page sent settings the server cannot read; reload the page")
+    if laws is not None:
+        if not (isinstance(laws, list) and len(laws) == 1 and isinstance(laws[0], str) and laws[0]):
+            raise ConfigError("controller.laws", "must be one law chosen in the controller menu")
+        return laws[0], rest
+    if ctype is not None:
+        if not isinstance(ctype, str) or ctype not in COMPOSITES:
+            raise ConfigError("controller.type", "must be a composite chosen in the controller menu")
+        return ctype, rest
+    return "", rest
 
 
 def parse_page_value(control: Control, raw: Any) -> Any:
@@ -259,6 +323,12 @@ def parse_page_value(control: Control, raw: Any) -> Any:
         return raw if isinstance(raw, str) else parse_override(f"{key}={raw}")[1]
     if isinstance(raw, bool) or raw is None or (isinstance(raw, str) and not raw.strip()):
         raise ConfigError(key, f"is empty; must be {control.info.range_text()}")
+    if kind == "str":  # a file path (only offered with --allow-files; Model.settings checks where it points)
+        if not isinstance(raw, str):
+            raise ConfigError(key, "must be a file name")
+        return raw.strip()
+    if isinstance(raw, int) and abs(raw) > MAX_PAGE_INT:  # JSON integers are unbounded; float() would overflow
+        raise ConfigError(key, f"must be {control.info.range_text()}, got a {len(str(abs(raw)))}-digit integer")
     if isinstance(raw, int | float):
         return raw
     if not isinstance(raw, str):
@@ -526,9 +596,10 @@ def _integer(value: Any, key: str, lo: int, hi: int) -> int:
     return value
 
 
-def monte_carlo_config(settings: Settings, n: Any, seed: Any, uncertainty: Any, vary: Any) -> MonteCarloConfig:
+def monte_carlo_config(settings: Settings, n: Any, seed: Any, uncertainty: Any, vary: Any,
+                       max_runs: int = MAX_MC_RUNS) -> MonteCarloConfig:
     """The study the page asks for, validated (a bad N, seed, δ or vary line: ConfigError naming it)."""
-    n_runs = _integer(n, "--n", 1, min(MAX_MC_RUNS, MAX_ROWS))
+    n_runs = _integer(n, "--n", 1, min(max_runs, MAX_ROWS))
     seed_value = _integer(seed, "--seed", 0, MAX_SEED)
     delta = uncertainty
     if isinstance(delta, str):
@@ -556,74 +627,119 @@ class Model:
     Parameters
     ----------
     scenario:
-        The scenario shown first (built-in name or TOML file).
+        The scenario shown first (built-in name or TOML file): it and the built-in ones are
+        the scenarios the page may choose.
     sets:
         ``--set`` lines applied to that scenario (the page's overrides come on top).
+    policy:
+        What the page may choose beyond registered names and metadata keys, and the work
+        limits (:class:`~ehservo.dashboard.security.Policy`; default: nothing more, default limits).
+
+    Raises
+    ------
+    ConfigError
+        For a bad scenario or ``--set``, or a scenario already over the limits (naming the flag).
     """
 
-    def __init__(self, scenario: str = "paper-nominal", sets: Sequence[str] = ()) -> None:
+    def __init__(self, scenario: str = "paper-nominal", sets: Sequence[str] = (), *,
+                 policy: Policy | None = None) -> None:
         self.initial = str(scenario)
         self.initial_sets = tuple(sets)
+        self.policy = policy if policy is not None else Policy()
         self._runs: collections.OrderedDict[str, RunView] = collections.OrderedDict()
         self._lock = threading.Lock()
+        self._slots = threading.BoundedSemaphore(MAX_CONCURRENT_RUNS)
         self._bases: dict[tuple[str, str], Scenario] = {}
         self.jobs: dict[str, MonteCarloJob] = {}
+        self._job_count = 0
         names = builtin_names()
         self.scenarios = names if self.initial in names else [self.initial, *names]
-        self.base(self.initial)  # a bad scenario or --set: one line before anything is served
+        sc = self.base(self.initial)  # a bad scenario or --set: one line before anything is served
+        self.policy.limits.check_run(RunWork.of(sc), f"the scenario {self.initial}")
+
+    @property
+    def limits(self) -> Limits:
+        return self.policy.limits
 
     def sets_for(self, scenario: str) -> tuple[str, ...]:
         return self.initial_sets if scenario == self.initial else ()
 
     def base(self, scenario: str, controller: str | None = "") -> Scenario:
         """The scenario with its start-up ``--set`` lines and the controller choice (cached)."""
-        if not isinstance(scenario, str) or not scenario:
-            raise ConfigError("scenario", f"must be a scenario name, got {scenario!r}")
-        if scenario not in self.scenarios:
-            raise ConfigError("scenario", f"{scenario!r} is not offered by this dashboard; one of "
-                              + ", ".join(self.scenarios))
+        if not isinstance(scenario, str) or not scenario or scenario not in self.scenarios:
+            # the value sent is not echoed: it may be a path the page probes for
+            raise ConfigError("scenario", "is not one this dashboard offers; one of " + ", ".join(self.scenarios))
         key = (scenario, controller or "")
         with self._lock:
             cached = self._bases.get(key)
         if cached is not None:
             return cached
-        sc = load_scenario(scenario, self.sets_for(scenario)).with_overrides(controller_override(controller))
+        with _computable((), self.sets_for(scenario)):
+            sc = load_scenario(scenario, self.sets_for(scenario)).with_overrides(
+                controller_override(controller, self.policy))
         with self._lock:
             self._bases[key] = sc
         return sc
 
     def controls(self, scenario: str, controller: str | None = "") -> list[Control]:
-        return controls_for(self.base(scenario, controller))
+        return controls_for(self.base(scenario, controller), files=self.policy.files_dir is not None)
 
     def settings(self, scenario: str, controller: str | None, values: Mapping[str, Any]) -> Settings:
         """The page's values as settings: each read like ``--set``, kept where it differs from the scenario.
 
-        Raises ConfigError (naming the key and its range) for a value the scenario rejects.
+        Only the keys of :meth:`controls` are accepted, each within its declared range, and
+        the run they make must be within the limits. Raises ConfigError (naming the key and
+        its range, or the limit) otherwise.
         """
         base = self.base(scenario, controller)
-        by_key = {c.key: c for c in controls_for(base)}
-        overrides: dict[str, Any] = dict(controller_override(controller))
+        by_key = {c.key: c for c in controls_for(base, files=self.policy.files_dir is not None)}
+        overrides: dict[str, Any] = dict(controller_override(controller, self.policy))
         for key, raw in values.items():
-            control = by_key.get(key)
+            control = by_key.get(key) if isinstance(key, str) else None
             if control is None:
-                raise ConfigError(str(key), "is not a control of this scenario and controller; reload the page")
+                shown = key if isinstance(key, str) and key.isprintable() and len(key) <= MAX_KEY_CHARS else "page"
+                raise ConfigError(shown, "is not a control of this scenario and controller (the page may set only "
+                                  "the keys of its panel); reload the page")
             value = parse_page_value(control, raw)
-            if not _same(value, control.value):
-                overrides[key] = value
+            if _same(value, control.value):
+                continue
+            if control.info.path and value != control.info.default:  # a built-in name ("paper") is no file
+                value = self.policy.file_value(key, value)
+                if _same(value, control.value):
+                    continue
+            overrides[key] = value
         settings = Settings(scenario, self.sets_for(scenario), tuple(overrides.items()))
-        self.scenario(settings)  # validate now: the message names the key
+        self.check(self.scenario(settings))  # validate now: the message names the key
         return settings
+
+    def from_page(self, data: Any) -> Settings:
+        """Settings the page sends back (its store, a pin, an export or Monte Carlo request), rebuilt.
+
+        The record is the page's, so untrusted: it is read back through :meth:`settings`
+        (offered scenario, controller menu choice, control keys within range, limits) and
+        the server's own ``--set`` lines replace whatever it says about them.
+        """
+        s = Settings.from_json(data)
+        if len({k for k, _ in s.overrides}) != len(s.overrides):  # a key twice: not a record this server wrote
+            raise ConfigError("settings", "the page sent settings the server cannot read; reload the page")
+        controller, values = controller_of(dict(s.overrides))
+        return self.settings(s.scenario, controller, values)
+
+    def check(self, sc: Scenario, what: str = "a run") -> None:
+        """Raise ConfigError if a run of ``sc`` is over the limits (before anything runs)."""
+        self.limits.check_run(RunWork.of(sc), what)
 
     def scenario(self, settings: Settings) -> Scenario:
         root = self.base(settings.scenario, "")
-        return root.with_overrides(dict(settings.overrides))
+        with _computable(settings.overrides, settings.sets):
+            return root.with_overrides(dict(settings.overrides))
 
     def is_cached(self, settings: Settings) -> bool:
         with self._lock:
             return settings.cache_key() in self._runs
 
     def run(self, settings: Settings) -> RunView:
-        """The run of these settings (from the cache when it was run before)."""
+        """The run of these settings (from the cache when it was run before); within the limits."""
         key = settings.cache_key()
         with self._lock:
             hit = self._runs.get(key)
@@ -631,14 +747,24 @@ class Model:
                 self._runs.move_to_end(key)
                 return hit
         sc = self.scenario(settings)
-        t0 = time.perf_counter()
-        result = sc.run()
-        run_time = time.perf_counter() - t0
-        ctx = sc.context()
-        view = RunView(settings, sc, result, ctx, scalar_metrics(result, ctx), diagnose(result, ctx), run_time)
+        self.check(sc)
+        if not self._slots.acquire(timeout=BUSY_TIMEOUT_S):
+            raise ConfigError("server", f"busy: {MAX_CONCURRENT_RUNS} runs have been going for over "
+                              f"{BUSY_TIMEOUT_S:g} s; try again")
+        try:
+            t0 = time.perf_counter()
+            with _computable(settings.overrides, settings.sets):
+                result = sc.run()
+            run_time = time.perf_counter() - t0
+        finally:
+            self._slots.release()
+        with _computable(settings.overrides, settings.sets):
+            ctx = sc.context()
+            view = RunView(settings, sc, result, ctx, scalar_metrics(result, ctx), diagnose(result, ctx), run_time)
         with self._lock:
             self._runs[key] = view
-            while len(self._runs) > RUN_CACHE:
+            while len(self._runs) > 1 and (len(self._runs) > RUN_CACHE or sum(
+                    _nbytes(v.result) for v in self._runs.values()) > RUN_CACHE_BYTES):
                 self._runs.popitem(last=False)
         return view
 
@@ -650,15 +776,36 @@ class Model:
 
     # -- Monte Carlo ----------------------------------------------------------------
     def start_monte_carlo(self, settings: Settings, n: Any, seed: Any, uncertainty: Any, vary: Any) -> str:
-        """Start a study of the current settings in a thread; returns its id. One study at a time."""
+        """Start a study of the current settings in a thread; returns its id. One study at a time.
+
+        ``settings`` must come from :meth:`settings` or :meth:`from_page`; the vary lines may
+        name the numeric and choice controls of the plant, design and controller (not sim.*,
+        which would change the work per run, and no file), and the study must be within the
+        limits on runs and total integration steps.
+        """
         with self._lock:
             if any(j.running for j in self.jobs.values()):
                 raise ConfigError("montecarlo", "a Monte Carlo study is already running; wait for it to finish")
-        config = monte_carlo_config(settings, n, seed, uncertainty, vary)
+        config = monte_carlo_config(settings, n, seed, uncertainty, vary, max_runs=self.limits.max_mc_runs)
+        controller, _ = controller_of(dict(settings.overrides))
+        varied = {c.key: c for c in self.controls(settings.scenario, controller)
+                  if c.section != SECTION_SIM and not c.info.path and c.kind in ("float", "int", "bool", "choice")}
+        for key, _dist in config.vary:
+            if key not in varied:
+                raise ConfigError("--vary", "may vary the numeric and choice controls of the plant, design and "
+                                  "controller shown in the panel; this key is not one of them")
+        sc = self.scenario(settings)
+        work = RunWork.of(sc)
+        self.limits.check_run(work, "a run of the study")
+        self.limits.check_study(config.n, work)
         base = config.base()  # checks the perturbation against the scenario: one line, before any run
-        job_id = f"mc{len(self.jobs) + 1}"
         with self._lock:
+            self._job_count += 1
+            job_id = f"mc{self._job_count}"
             self.jobs[job_id] = MonteCarloJob(config, base).start()
+            finished = [k for k, j in self.jobs.items() if not j.running]
+            for k in finished[: max(0, len(self.jobs) - MAX_JOBS)]:
+                del self.jobs[k]  # the oldest finished studies: their tables are what holds the memory
         return job_id
 
     def job(self, job_id: Any) -> MonteCarloJob:
@@ -666,6 +813,32 @@ class Model:
         if job is None:
             raise ConfigError("montecarlo", "no such study on this server (was it restarted?); start it again")
         return job
+
+
+#: What the model's numerics raise for values inside their declared ranges that still cannot be
+#: computed (plant.A = 1e308 overflows a product, design.m = 5e-324 divides by zero, an eigenvalue
+#: solver meets an inf): bad input from the page's point of view, not a bug of the page.
+NUMERIC_FAILURES: tuple[type[Exception], ...] = (ArithmeticError, np.linalg.LinAlgError)
+
+
+@contextlib.contextmanager
+def _computable(overrides: Sequence[tuple[str, Any]], sets: Sequence[str] = ()) -> Iterator[None]:
+    """Turn a numeric failure of building or running a variant into one ConfigError naming what was changed."""
+    try:
+        with np.errstate(all="ignore"):  # the run's own divergence check reports non-finite states
+            yield
+    except NUMERIC_FAILURES as exc:
+        # the page's changes, or (for the server's own scenario) its --set lines
+        keys = [k for k, _ in overrides] or [str(line).split("=", 1)[0].strip() for line in sets]
+        key = keys[0] if len(keys) == 1 else "values"
+        what = ", ".join(f"{k}={_toml_value(v)}" for k, v in overrides) or ", ".join(map(str, sets)) or "the scenario"
+        raise ConfigError(key, f"the model's numbers cannot be computed with {what} ({type(exc).__name__}: an "
+                          "overflow, a division by zero or a non-finite matrix); choose values nearer the "
+                          "scenario's") from None
+
+
+def _nbytes(result: Result) -> int:
+    return int(sum(np.asarray(v).nbytes for v in result.signals.values()))
 
 
 def _same(a: Any, b: Any) -> bool:
