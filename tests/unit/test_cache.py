@@ -137,15 +137,17 @@ NOT_COMPILED = ("analysis", "cli", "figures", "study", "dashboard", "scenario", 
 
 def test_no_registered_plant_or_law_depends_on_metrics_cli_or_help_files() -> None:
     """Editing a metric, a CLI command or a help text can change no kernel's name."""
-    import ehservo.control  # noqa: F401 - registers the laws
-    import ehservo.plant  # noqa: F401 - registers the plants
     from ehservo.control.base import LAWS
-    from ehservo.control.sensor import measure
+    from ehservo.control.smc import SMC
     from ehservo.plant.base import PLANTS
+    from ehservo.plant.symmetric import Symmetric
+    from ehservo.sim.integrators import RK4
+    from ehservo.sim.kernel import generate_source
 
     parts: list[Any] = [PLANTS.get(n, "plant.model") for n in PLANTS.names()]
     parts += [LAWS.get(n, "controller.laws") for n in LAWS.names()]
-    parts.append(measure)
+    # and whatever a generated kernel imports besides them (the sensor stage, estimators, ...)
+    parts += cache._text_imports(generate_source(Symmetric, (SMC,), RK4))
     assert len(parts) > 10
     for part in parts:
         files = cache.dependencies([part]).files
@@ -288,7 +290,7 @@ def _fresh_load_flow() -> Any:
     from ehservo._jit import jit
     from ehservo.plant import valve
 
-    return jit(valve.load_flow.py_func)
+    return jit(getattr(valve.load_flow, "py_func"))  # noqa: B009 - py_func exists only when compiled
 
 
 def _index_path(root: Path, func: Any) -> Path:
