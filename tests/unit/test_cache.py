@@ -147,7 +147,8 @@ def test_no_registered_plant_or_law_depends_on_metrics_cli_or_help_files() -> No
     parts: list[Any] = [PLANTS.get(n, "plant.model") for n in PLANTS.names()]
     parts += [LAWS.get(n, "controller.laws") for n in LAWS.names()]
     # and whatever a generated kernel imports besides them (the sensor stage, estimators, ...)
-    parts += cache._text_imports(generate_source(Symmetric, (SMC,), RK4))
+    parts += [o for o in cache._text_imports(generate_source(Symmetric, (SMC,), RK4))
+              if isinstance(o, type) or hasattr(o, "py_func")]  # not the decorators, not numpy
     assert len(parts) > 10
     for part in parts:
         files = cache.dependencies([part]).files
