@@ -372,7 +372,176 @@ ECHO_CASES = [
                          "s.toml": scenario_text('[reference]\ntype = "csv"\npath = "secret.csv"\n')})),
 ]
 
-CASES: list[Case] = [*_output_cases(), *INPUT_CASES, *SIZE_CASES, *SILENT_CASES, *ECHO_CASES]
+# ----------------------------------------------------------------------------- issue 20: the newer commands
+#: a user law (the template of test_user_law.py): ``BODY`` is its step's return expression
+USER_LAW = """
+import dataclasses
+from typing import NamedTuple
+from ehservo._jit import jit
+from ehservo.config.fields import param, validate
+from ehservo.control.base import Law
+
+@dataclasses.dataclass(frozen=True)
+class Cfg:
+    level: float = param(0.0, unit="V", doc="constant output")
+    def __post_init__(self):
+        validate(self, "controller.const")
+
+class P(NamedTuple):
+    level: float
+
+@jit
+def step(p, state, m, sig):
+    return BODY
+
+class Const(Law):
+    name = "const"
+    Config = Cfg
+    step = step
+
+    @classmethod
+    def compile(cls, config, ctx):
+        return P(config.level)
+"""
+#: what is wrong with each broken user-law module, and a needle of its one line
+BROKEN_LAWS = {
+    "raises": ("raise RuntimeError('no licence server')\n" + USER_LAW.replace("BODY", "p.level"),
+               "no licence server"),
+    "syntax": (USER_LAW.replace("BODY", "p.level") + "\ndef broken(:\n", "syntax error"),
+    "numba": (USER_LAW.replace("BODY", '"abc" + p.level'), "numba"),
+}
+TUNE = ("tune", "smc+fuzzy", "--scenarios", "paper-nominal", "--draws", "1", "--maxiter", "1", "--popsize", "1",
+        "--validate", "0", "--workers", "1", "--no-progress")
+COMPARE = ("compare", "--laws", "smc", "--scenarios", "paper-nominal", "--workers", "1", "--no-progress",
+           "--no-figures", *SHORT)
+NO_DASK = "tcp://127.0.0.1:9"  # the discard port: nothing listens, the connection is refused at once
+
+
+def _experiment(t_header: str = "t", dt: float = 1e-3, n: int = 2501) -> str:
+    """A valid identify experiment (t, u, x), sampled every ``dt`` in the unit of ``t_header``."""
+    return f"{t_header},u,x\n" + "".join(f"{i * dt!r},0.0,0.0\n" for i in range(n))
+
+
+def _fis(n_mfs: int = 3, n_rules: int = 3, declared_rules: int | None = None, pad: int = 0) -> str:
+    """A two-input .fis file (``pad`` bytes of comment make it large)."""
+    def var(kind: str, name: str) -> str:
+        mfs = "".join(f"MF{j + 1}='m{j}':'trimf',[{j - 1} {j} {j + 1}]\n" for j in range(n_mfs))
+        return f"[{kind}]\nName='{name}'\nRange=[0 {n_mfs - 1}]\nNumMFs={n_mfs}\n{mfs}\n"
+    rules = "".join(f"{i % n_mfs + 1} {(i // n_mfs) % n_mfs + 1}, 1 (1) : 1\n" for i in range(n_rules))
+    head = (f"[System]\nName='f'\nType='mamdani'\nVersion=2.0\nNumInputs=2\nNumOutputs=1\n"
+            f"NumRules={declared_rules if declared_rules is not None else n_rules}\nAndMethod='min'\nOrMethod='max'\n"
+            "ImpMethod='min'\nAggMethod='max'\nDefuzzMethod='centroid'\n\n")
+    return ("%" + "x" * (pad - 2) + "\n" if pad else "") + head + var("Input1", "e") + var("Input2", "de") \
+        + var("Output1", "du") + "[Rules]\n" + rules
+
+
+def _law_cases() -> list[Case]:
+    cases = []
+    for kind, (source, needle) in BROKEN_LAWS.items():
+        for cmd in ("run", "montecarlo", "compare"):
+            module = f"userlaw_{kind}_{cmd}"
+            law = f"{module}:Const"
+            argv: tuple[str, ...]
+            if cmd == "compare":
+                argv = ("compare", "--laws", law, "--scenarios", "paper-nominal", "--workers", "1", "--no-progress",
+                        *SHORT, "--out", "{d}/out")
+            else:
+                base = RUN if cmd == "run" else MC
+                argv = (*base, "--set", f'controller.laws=["{law}"]', "--out", "{d}/out")
+            cases.append(Case(f"law-{kind}-{cmd}", "user code", argv, (module, needle),
+                              setup=_files(**{f"{module}.py": source})))
+    return cases
+
+
+NEW_COMMAND_CASES = [
+    # tune: checked before the optimiser starts (these were scipy RuntimeError tracebacks)
+    Case("tune-set-typo", "newer commands", (*TUNE, "--set", "plant.mm=3", "--out", "{d}/out"), ("plant.mm",)),
+    Case("tune-uncertainty-1", "newer commands", (*TUNE, "--uncertainty", "1", "--out", "{d}/out"),
+         ("--uncertainty", "(0, 1)")),
+    Case("tune-uncertainty-nan", "newer commands", (*TUNE, "--uncertainty", "nan", "--out", "{d}/out"),
+         ("--uncertainty",)),
+    Case("tune-gain-typo", "newer commands", (*TUNE, "--gain", "Q=1:2", "--out", "{d}/out"), ("Q",)),
+    Case("tune-gain-bound-out-of-range", "newer commands", (*TUNE, "--gain", "K=-5:10", "--out", "{d}/out"),
+         ("controller.smc.K",)),
+    Case("tune-resume-non-utf8", "newer commands", (*TUNE, "--resume", "--out", "{d}/out"),
+         ("--resume", "evaluations.csv", "UTF-8"),
+         setup=_files(**{"out__evaluations.csv": b"# ehservo-tune \xff\xfe\xfa\n\x00\x01"})),
+    Case("tune-resume-fifo", "newer commands", (*TUNE, "--resume", "--out", "{d}/out"),
+         ("--resume", "evaluations.csv", "FIFO"), setup=_all(lambda d: (d / "out").mkdir(),
+                                                             _fifo("out/evaluations.csv"))),
+    Case("tune-resume-other-file", "newer commands", (*TUNE, "--resume", "--out", "{d}/out"),
+         ("--resume", "evaluations.csv", "another tuning configuration"),
+         setup=_files(**{"out__evaluations.csv": "key,n_fail\nabc,1\n"})),
+    Case("tune-dask-refused", "newer commands", (*TUNE, "--dask", NO_DASK, "--out", "{d}/out"), ("--dask",)),
+    Case("tune-law-os-system", "newer commands", ("tune", "os:system", "--out", "{d}/out"), ("os:system",)),
+    # compare
+    Case("compare-dask-refused", "newer commands", (*COMPARE, "--dask", NO_DASK, "--out", "{d}/out"), ("--dask",)),
+    Case("compare-law-not-a-law-class", "newer commands",
+         ("compare", "--laws", "collections:OrderedDict", "--out", "{d}/out"), ("collections:OrderedDict", "Law")),
+    Case("compare-scenario-missing", "newer commands",
+         ("compare", "--laws", "smc", "--scenarios", "{d}/nope.toml", "--out", "{d}/out"), ("nope.toml",)),
+    # import paths of every registry: the form and the kind of the object
+    Case("import-disturbance-os-system", "newer commands",
+         (*RUN, "--set", 'disturbance.type="os:system"', "--out", "{d}/out"), ("disturbance.type", "os:system")),
+    Case("import-reference-os-getcwd", "newer commands",
+         (*RUN, "--set", 'reference.type="os:getcwd"', "--out", "{d}/out"), ("reference.type", "os:getcwd")),
+    Case("import-law-empty-module", "newer commands",
+         (*RUN, "--set", 'controller.laws=[":POnly"]', "--out", "{d}/out"), ("controller.laws", ":POnly")),
+    Case("import-law-empty-attribute", "newer commands",
+         (*RUN, "--set", 'controller.laws=["os:"]', "--out", "{d}/out"), ("controller.laws", "os:")),
+    Case("import-law-a-function", "newer commands",
+         (*RUN, "--set", 'controller.laws=["os.path:join"]', "--out", "{d}/out"), ("controller.laws", "function")),
+    Case("import-law-missing-module", "newer commands",
+         (*RUN, "--set", 'controller.laws=["no_such_module_x:Law"]', "--out", "{d}/out"),
+         ("controller.laws", "no_such_module_x")),
+    Case("import-plant-not-a-plant", "newer commands",
+         (*RUN, "--set", 'plant.model="collections:OrderedDict"', "--out", "{d}/out"), ("plant.model",)),
+    # identify: units, the time grid and the work a fit asks for, checked before --out exists
+    Case("identify-ms-at-h-1e-8", "newer commands",
+         ("identify", "{d}/ms.csv", "--fit", "beta_e", "--h", "1e-8", "--out", "{d}/out"),
+         ("--h", "2.5 s", "integration steps"), setup=_files(**{"ms.csv": _experiment("t [ms]", 1.0)})),
+    Case("identify-ms-read-as-seconds", "newer commands",
+         ("identify", "{d}/ms.csv", "--fit", "beta_e", "--out", "{d}/out"), ("ms.csv", "sample time", "t [ms]"),
+         setup=_files(**{"ms.csv": _experiment("t", 1.0)})),
+    Case("identify-unknown-time-unit", "newer commands",
+         ("identify", "{d}/e.csv", "--fit", "beta_e", "--out", "{d}/out"), ("e.csv", "min"),
+         setup=_files(**{"e.csv": _experiment("t [min]", 1e-3, 50)})),
+    Case("identify-unknown-position-unit", "newer commands",
+         ("identify", "{d}/e.csv", "--fit", "beta_e", "--out", "{d}/out"), ("e.csv", "inch"),
+         setup=_files(**{"e.csv": _experiment(n=50).replace(",x\n", ",x [inch]\n", 1)})),
+    Case("identify-h-1e-8", "newer commands",
+         ("identify", "{d}/e.csv", "--fit", "beta_e", "--h", "1e-8", "--out", "{d}/out"), ("--h", "steps"),
+         setup=_files(**{"e.csv": _experiment()})),
+    Case("identify-fit-unknown", "newer commands", ("identify", "{d}/e.csv", "--fit", "nope", "--out", "{d}/out"),
+         ("nope",), setup=_files(**{"e.csv": _experiment(n=50)})),
+    # linearize: errors found after --out was checked (it used to stay behind, empty)
+    *(Case(f"linearize-{name}", "newer commands", ("linearize", "paper-nominal", *args, "--out", "{d}/out"), needles)
+      for name, args, needles in (
+          ("no-sliding-point", ("--at", "x=1,v=0.01"), ("at",)),
+          ("time-beyond-run", ("--at-time", "100"), ("at", "sim.t_end")),
+          ("negative-time", ("--at-time", "-1"), ("at",)),
+          ("unknown-state", ("--at", "v=0.02,x=0,foo=1"), ("at.foo",)),
+          ("zero-velocity", ("--at", "x=0,v=0"), ("at.v",)),
+          ("rel-step-0", ("--rel-step", "0"), ("rel_step",)),
+          ("rel-step-1", ("--rel-step", "1"), ("rel_step",)),
+          ("set-typo", ("--set", "plant.mm=1"), ("plant.mm",)),
+      )),
+    # export on a full disk: no empty --out left
+    Case("export-c-full-disk", "newer commands", ("export", "c", "--scenario", "paper-nominal", "--out", "{d}/out"),
+         ("--out",), fsize=4096),
+    # fuzzy: the work a .fis file asks for is bounded (a 1 MiB file took 239 s in 'fuzzy table')
+    Case("fis-300-kib", "newer commands", ("fuzzy", "table", "{d}/big.fis", "--out", "{d}/out/t.csv"),
+         ("big.fis", "bytes"), setup=_files(**{"big.fis": _fis(pad=300 * 1024)})),
+    Case("fis-300-rules", "newer commands", ("fuzzy", "table", "{d}/r.fis", "--out", "{d}/out/t.csv"),
+         ("r.fis", "NumRules=300", "256"), setup=_files(**{"r.fis": _fis(n_mfs=20, n_rules=300)})),
+    Case("fis-40-mfs", "newer commands", ("fuzzy", "table", "{d}/m.fis", "--out", "{d}/out/t.csv"),
+         ("m.fis", "NumMFs=40", "32"), setup=_files(**{"m.fis": _fis(n_mfs=40, n_rules=4)})),
+    Case("fis-rules-miscounted", "newer commands", ("fuzzy", "table", "{d}/c.fis", "--out", "{d}/out/t.csv"),
+         ("c.fis", "NumRules=3"), setup=_files(**{"c.fis": _fis(n_rules=200, declared_rules=3)})),
+]
+
+CASES: list[Case] = [*_output_cases(), *INPUT_CASES, *SIZE_CASES, *SILENT_CASES, *ECHO_CASES,
+                     *_law_cases(), *NEW_COMMAND_CASES]
 BY_ID = {c.id: c for c in CASES}
 assert len(BY_ID) == len(CASES), "case ids must be unique"
 
@@ -1039,4 +1208,5 @@ def test_a_hand_edited_chunk_is_not_reused(tmp_path: Path, warm_cache: None) -> 
 
 def test_every_family_has_cases() -> None:
     families = {c.family for c in CASES}
-    assert families == {"output paths", "input files", "sizes", "silently accepted", "file contents never echoed"}
+    assert families == {"output paths", "input files", "sizes", "silently accepted", "file contents never echoed",
+                        "user code", "newer commands"}

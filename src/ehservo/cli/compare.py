@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import time
+from pathlib import Path
 from typing import Any
 
 from ehservo.cli import codes
@@ -76,31 +77,36 @@ def run(args: argparse.Namespace) -> int:
                            seed=args.seed, sets=tuple(args.set), uncertainty=args.uncertainty)
     from ehservo.scenario import load_scenario
 
-    for scenario in config.scenarios:
-        base = config.montecarlo(scenario).base() if config.mc else load_scenario(scenario, list(config.sets))
-        for choice in config.choices():
-            warm_up(base.with_overrides(choice.overrides()))  # a law that does not compile: one line, up front
+    bases = [config.montecarlo(s).base() if config.mc else load_scenario(s, list(config.sets))
+             for s in config.scenarios]
     names = directory_names(config.scenarios)
     # connect before the output directory is created, and hold the one study lock of --out
     # while writing (a montecarlo and a compare into one --out no longer replace each other's table)
-    with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client, \
-            output_directory(args.out, lock=True) as out:
-        t0 = time.perf_counter()
-        result = run_compare(config, workers=args.workers, dask=client, chunk_size=args.chunk_size, out_dir=out,
-                             progress=not args.no_progress)
-        wall = time.perf_counter() - t0
-        md = markdown_table(result.table)
-        files: dict[str, str | bytes] = {
-            "table.csv": result.table.csv_text(),
-            "table.md": md,
-            "compare.json": summary_json({"configuration": config.to_config(), "wall_time_s": wall,
-                                          "units": dict(result.table.units)}),
-        }
-        runs_files = {f"{names[scenario]}.csv": table.csv_text() for scenario, table in result.runs.items()}
-        if not args.no_figures:
-            files.update(_figures(config, result, names))
-        write_files_atomically(out / "runs", runs_files)
-        write_files_atomically(out, files)
+    with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client:
+        for base in bases:
+            for choice in config.choices():
+                warm_up(base.with_overrides(choice.overrides()))  # a law that does not compile: one line, up front
+        with output_directory(args.out, lock=True) as out:
+            return _compare(args, config, names, client, out)
+
+
+def _compare(args: argparse.Namespace, config: CompareConfig, names: dict[str, str], client: Any, out: Path) -> int:
+    t0 = time.perf_counter()
+    result = run_compare(config, workers=args.workers, dask=client, chunk_size=args.chunk_size, out_dir=out,
+                         progress=not args.no_progress)
+    wall = time.perf_counter() - t0
+    md = markdown_table(result.table)
+    files: dict[str, str | bytes] = {
+        "table.csv": result.table.csv_text(),
+        "table.md": md,
+        "compare.json": summary_json({"configuration": config.to_config(), "wall_time_s": wall,
+                                      "units": dict(result.table.units)}),
+    }
+    runs_files = {f"{names[scenario]}.csv": table.csv_text() for scenario, table in result.runs.items()}
+    if not args.no_figures:
+        files.update(_figures(config, result, names))
+    write_files_atomically(out / "runs", runs_files)
+    write_files_atomically(out, files)
     print(md, end="")
     n_runs = sum(len(t) for t in result.runs.values())
     print(f"{NAME}: {len(config.laws)} laws x {len(config.scenarios)} scenarios, {n_runs} runs in {wall:.1f} s; "

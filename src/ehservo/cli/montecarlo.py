@@ -102,10 +102,11 @@ def run(args: argparse.Namespace) -> int:
         return _replay(args)
     config = _config_from_args(args)
     base = config.base()  # a bad scenario, key or uncertainty: one line, before anything is written
-    warm_up(base)  # and a law that does not compile (not 10,000 rows that each say so)
     # connect before the output directory is created: a wrong --dask address writes nothing
     with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client, \
-            output_directory(args.out, lock=True) as out:
+            contextlib.ExitStack() as stack:
+        warm_up(base)  # a law that does not compile: one line (not 10,000 rows that each say so)
+        out = stack.enter_context(output_directory(args.out, lock=True))
         print(f"{NAME}: {base.design_rule()}")
         if args.seed is None:
             print(f"{NAME}: seed {config.seed} (drawn at random; pass --seed {config.seed} to repeat)")

@@ -77,9 +77,10 @@ def run(args: argparse.Namespace) -> int:
     options = RunOptions(auto_step=args.auto_step, snap_ts=args.snap_ts)
     check_base(base, options, [a.key for a in axes])  # an error every point would have: one line
     # connect before the output directory is created: a wrong --dask address writes nothing
-    warm_up(base)  # a law that does not compile: one line, not a table of rows that each say so
     with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client, \
-            output_directory(args.out, lock=True) as out:
+            contextlib.ExitStack() as stack:
+        warm_up(base)  # a law that does not compile: one line, not a table of rows that each say so
+        out = stack.enter_context(output_directory(args.out, lock=True))
         print(f"{NAME}: {base.design_rule()}")
         t0 = time.perf_counter()
         table = run_sweep(

@@ -47,6 +47,7 @@ from ehservo.study.tune import (
     Validation,
     check_config,
     check_fronts_comparable,
+    check_resume,
     front_points,
     gains_toml,
     load_front,
@@ -192,13 +193,15 @@ def run(args: argparse.Namespace) -> int:
     # the other fronts must be comparable with this one: checked before any simulation
     check_fronts_comparable([{"directory": "this run", "scenarios": list(config.scenarios),
                               "uncertainty": config.uncertainty}, *others])
-    check_config(config)  # a --set typo, an unrealisable --uncertainty, a law that does not compile: one line
     if args.dask is not None:
         parse_dask_address(args.dask)
     # connect before the output directory is created; hold the one study lock of --out
-    with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client, \
-            output_directory(args.out, lock=True) as out:
-        return _tune(args, config, choice, others, n_val, n_front, val_seed, out, client)
+    with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client:
+        check_config(config)  # a --set typo, an unrealisable --uncertainty, a law that does not compile: one line
+        if args.resume:
+            check_resume(config, args.out)  # a damaged evaluations.csv: one line, and --out left as it is
+        with output_directory(args.out, lock=True) as out:
+            return _tune(args, config, choice, others, n_val, n_front, val_seed, out, client)
 
 
 def _tune(args: argparse.Namespace, config: TuneConfig, choice: Any, others: list[dict[str, Any]], n_val: int,

@@ -742,6 +742,7 @@ class StudyLock:
         self.directory = Path(directory)
         self.key = key
         self._real = ""
+        self.created_file = False  # this lock made OUT/.ehservo.lock (an error exit may remove it again)
 
     def __enter__(self) -> StudyLock:
         try:
@@ -756,7 +757,9 @@ class StudyLock:
                 return self
             path = self.directory / LOCK_NAME
             try:
+                existed = os.path.lexists(path)
                 fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+                self.created_file = not existed
             except OSError as exc:
                 raise ConfigError(self.key, f"cannot create the lock file {path}: {exc.strerror}") from None
             try:
@@ -798,8 +801,8 @@ def output_directory(path: str | os.PathLike[str], key: str = "--out", *, lock: 
 
     With ``lock`` the directory is a study's: :class:`StudyLock` is held for the block
     (every command that writes a study takes this one lock on its ``--out``). On failure
-    the lock file of a directory this call created is removed too, while still held, so
-    an error exit does not leave an ``--out`` that holds only ``.ehservo.lock``.
+    a lock file this call created is removed again, while still held, so an error exit
+    leaves ``--out`` as it was (not a directory holding only ``.ehservo.lock``).
     """
     from ehservo.outputs import check_output_dir
 
@@ -811,14 +814,15 @@ def output_directory(path: str | os.PathLike[str], key: str = "--out", *, lock: 
             candidate = candidate.parent if candidate.parent != candidate else None
     out = check_output_dir(path, key=key)
     try:
-        with StudyLock(out, key) if lock else contextlib.nullcontext():
+        study = StudyLock(out, key) if lock else None
+        with study if study is not None else contextlib.nullcontext():
             try:
                 yield out
             except BaseException:
-                if lock and created:
+                # still held, so nobody else can have taken it: an error exit writes nothing, no lock file either
+                if study is not None and study.created_file:
                     with contextlib.suppress(OSError):
-                        if os.listdir(out) == [LOCK_NAME]:
-                            os.unlink(out / LOCK_NAME)
+                        os.unlink(out / LOCK_NAME)
                 raise
     except BaseException:
         for directory in created:  # deepest first

@@ -86,6 +86,7 @@ __all__ = [
     "Weights",
     "check_config",
     "check_fronts_comparable",
+    "check_resume",
     "default_gains",
     "failure_profile",
     "front_picks",
@@ -470,6 +471,11 @@ def check_config(config: TuneConfig) -> None:
         for corner in ("lo", "hi"):
             base.with_overrides({**laws, **{g.key: getattr(g, corner) for g in config.gains}})
         warm_up(base.with_overrides(laws))
+
+
+def check_resume(config: TuneConfig, out_dir: str | Path) -> None:
+    """Read ``out_dir/evaluations.csv`` as ``--resume`` will (damaged or foreign: ConfigError); writes nothing."""
+    _Cache(config, Path(out_dir) / EVALUATIONS, resume=True)
 
 
 def tune(
