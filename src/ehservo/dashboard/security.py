@@ -290,7 +290,10 @@ def install_guard(server: Any, allowed: frozenset[str]) -> None:
 
     def unreadable(exc: Exception) -> Any:
         if isinstance(exc, HTTPException):
-            return exc
+            if exc.code is None or exc.code < 400:
+                return exc  # a redirect of the routing: not an error
+            # werkzeug's own page is HTML over several lines; the same status in one line of text
+            return Response(f"ehservo dashboard: {exc.code} {exc.name}\n", status=exc.code, mimetype="text/plain")
         # our callbacks catch their own errors (callbacks._guarded); this is Dash refusing the request itself
         print(f"ehservo dashboard: refused a request it cannot read ({type(exc).__name__})", file=sys.stderr,
               flush=True)
