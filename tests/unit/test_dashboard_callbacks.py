@@ -394,6 +394,27 @@ def test_an_import_path_from_the_page_is_refused_before_anything_is_imported(
     assert hit.exists()
 
 
+def test_with_allow_imports_the_page_may_name_a_law_by_import_path(model: Model) -> None:
+    from ehservo.control.base import LAWS
+    from ehservo.dashboard.application import create_app
+
+    smc = LAWS.get("smc", "controller.laws")
+    path = f"{smc.__module__}:{smc.__qualname__}"
+    menu = [{"value": "", "label": "as in the scenario"}]
+    with pytest.raises(ConfigError, match="import paths"):
+        C.add_import_path(model, SCENARIO, path, menu)
+    assert f"'{L.CONTROLLER_PATH}'" not in str(create_app(model=model, warm=False).layout)
+    open_model = Model(SCENARIO, policy=Policy(allow_imports=True))
+    assert f"'{L.CONTROLLER_PATH}'" in str(create_app(model=open_model, warm=False).layout)
+    options, value = C.add_import_path(open_model, SCENARIO, f" {path} ", menu)
+    assert value == path and options == [*menu, {"value": path, "label": f"{path} (import path)"}]
+    settings = open_model.settings(SCENARIO, path, {f"controller.{smc.name}.K": "3000"})
+    assert open_model.from_page(settings.to_json()) == settings
+    assert open_model.scenario(settings).controller.laws[0].law is smc
+    with pytest.raises(ConfigError, match="not a control law"):
+        C.add_import_path(open_model, SCENARIO, "os:getcwd", menu)
+
+
 def test_the_page_may_set_only_the_keys_of_its_panel(model: Model, tmp_path: Path) -> None:
     secret = tmp_path / "token.csv"
     secret.write_text("t,x\nTOKEN-4711,0\n")

@@ -105,6 +105,21 @@ def controller_menu(model: Model, scenario: str) -> tuple[list[dict[str, str]], 
     return [{"value": v, "label": t} for v, t in controller_choices(sc)], "", sc.description
 
 
+def add_import_path(model: Model, scenario: str, path: Any, options: Any) -> tuple[list[dict[str, str]], str]:
+    """The controller menu with a law named by import path added and chosen (``--allow-imports`` only).
+
+    The path is imported and checked here (:func:`controller_override` refuses it unless the
+    server allows imports), so a path that is no law is a one-line error, not a menu entry.
+    """
+    if not isinstance(path, str) or not path.strip():
+        raise ConfigError("controller.laws", "type an import path package.module:Class and press Enter")
+    path = path.strip()
+    model.base(scenario, path)
+    shown = [{"value": str(o.get("value", "")), "label": str(o.get("label", ""))} for o in options
+             if isinstance(o, Mapping) and o.get("value") != path] if isinstance(options, list) else []
+    return [*shown, {"value": path, "label": f"{path} (import path)"}], path
+
+
 def panel(model: Model, scenario: str, controller: str | None) -> tuple[list[Any], dict[str, Any]]:
     controls = model.controls(scenario, controller)
     return L.param_panel(controls), L.slider_specs(controls)
@@ -320,6 +335,16 @@ def register(app: dash.Dash, model: Model) -> None:
                   Input(L.SCENARIO, "value"), prevent_initial_call=True)
     def _menu(scenario: str) -> Any:
         return _guarded(lambda: controller_menu(model, scenario), lambda m: (NO, NO, m))()
+
+    if model.policy.allow_imports:
+        @app.callback(Output(L.CONTROLLER, "options", allow_duplicate=True),
+                      Output(L.CONTROLLER, "value", allow_duplicate=True),
+                      Output(L.DESCRIPTION, "children", allow_duplicate=True),
+                      Input(L.CONTROLLER_PATH, "value"), State(L.SCENARIO, "value"), State(L.CONTROLLER, "options"),
+                      prevent_initial_call=True)
+        def _import_path(path: Any, scenario: str, options: Any) -> Any:
+            return _guarded(lambda: (*add_import_path(model, scenario, path, options), NO),
+                            lambda m: (NO, NO, m))()
 
     @app.callback(Output(L.PANEL, "children"), Output(L.SLIDER_SPECS, "data"),
                   Input(L.SCENARIO, "value"), Input(L.CONTROLLER, "value"), prevent_initial_call=True)

@@ -30,6 +30,8 @@ SLIDER = "slider"
 
 SCENARIO = "scenario"
 CONTROLLER = "controller"
+#: the import-path box beside the controller menu (only with ``ehservo dashboard --allow-imports``)
+CONTROLLER_PATH = "controller-path"
 DESCRIPTION = "description"
 PANEL = "panel"
 SLIDER_SPECS = "slider-specs"
@@ -226,6 +228,9 @@ def page(model: Model) -> html.Div:
                    htmlFor=CONTROLLER),
         dcc.Dropdown(id=CONTROLLER, options=[{"value": v, "label": t} for v, t in controller_choices(sc)], value="",
                      clearable=False),
+        *([dcc.Input(id=CONTROLLER_PATH, type="text", debounce=True, spellCheck=False, style={"width": "100%"},
+                     placeholder="or a law by import path: package.module:Class (Enter)")]
+          if model.policy.allow_imports else []),
         html.Div("Hover a name for its meaning, range and source. Text boxes read values like --set "
                  "(3e3, 0.5); press Enter or leave the box to apply.", className="note"),
         html.Div(param_panel(controls), id=PANEL),
