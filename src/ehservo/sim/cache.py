@@ -344,7 +344,11 @@ class Dependencies:
     def _function(self, f: FunctionType, compiled: bool = True) -> None:
         kind = module_kind(f.__module__)
         if kind == "user":
-            self._module(sys.modules[f.__module__])
+            mod = sys.modules.get(f.__module__)
+            if mod is not None:
+                self._module(mod)
+            else:  # a function whose module is gone (exec'd code): its file at least
+                self.files.add(f.__code__.co_filename)
             return
         if not compiled:
             return  # interpreted package or library code is not compiled into anything
@@ -412,9 +416,10 @@ class Dependencies:
         kind = module_kind(c.__module__)
         if kind == "library":
             return
-        if kind == "user":
-            self._module(sys.modules[c.__module__])
-        f = _module_file(sys.modules.get(c.__module__))
+        home = sys.modules.get(c.__module__)
+        if kind == "user" and home is not None:
+            self._module(home)
+        f = _module_file(home)
         if f:
             self.files.add(f)  # the definition (a NamedTuple's fields, a class constant)
         # compiled code reached through the class (a law's ``step``, a plant's ``derivatives``,
