@@ -274,6 +274,25 @@ def test_the_page_polls_a_running_study(model: Model) -> None:
         C.poll_mc(model, "mc999")
 
 
+def test_a_failed_study_shows_one_line_without_its_text(monkeypatch: pytest.MonkeyPatch) -> None:
+    import ehservo.dashboard.model as M
+
+    m = Model(SCENARIO)
+    settings = m.settings(SCENARIO, "", {}).to_json()
+    for raised, shown in ((FileNotFoundError("/home/me/.token"), "internal error (FileNotFoundError); the server "
+                                                                  "log has the details"),
+                          (ConfigError("reference.path", "cannot read /home/me/.token"),
+                           "reference.path: cannot read <path>")):
+        def fail(*_a: object, exc: Exception = raised, **_k: object) -> None:
+            raise exc
+
+        monkeypatch.setattr(M, "run_batch", fail)
+        job_id = C.start_mc(m, settings, "2", "1", "0.5", "")
+        m.job(job_id)._thread.join(timeout=60)
+        out = C.poll_mc(m, job_id)
+        assert out["done"] and out["error"] == shown
+
+
 def test_the_fuzzy_map_is_the_controllers(model: Model) -> None:
     sc = model.scenario(model.settings(SCENARIO, "", {}))
     [(law, system)] = fuzzy_systems(sc)

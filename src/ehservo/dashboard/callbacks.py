@@ -216,7 +216,7 @@ def poll_mc(model: Model, job_id: Any) -> dict[str, Any]:
     if job.running:
         return out
     if job.table is None:
-        out["error"] = job.error or "the study did not finish"
+        out["error"] = one_line(job.error or "the study did not finish")  # shown as returned, not via _guarded
         return out
     s = mc_summary(job.table)
     lo, hi = s["pass_rate_ci95"]

@@ -548,7 +548,7 @@ class MonteCarloJob:
             import traceback
 
             traceback.print_exc()
-            self.error = f"internal error ({type(exc).__name__}: {exc}); the server log has the details"
+            self.error = f"internal error ({type(exc).__name__}); the server log has the details"  # text: log only
         finally:
             self.wall = time.perf_counter() - self.t0
 
