@@ -9,11 +9,14 @@ exported TOML rebuilds the same scenario, the page's Monte Carlo is ``run_montec
 from __future__ import annotations
 
 import base64
+import functools
 import math
 import re
 import socket
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -635,3 +638,52 @@ def test_the_command_checks_its_security_flags(capsys: pytest.CaptureFixture[str
         assert cli(["dashboard", *args]) == 2
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1 and "Traceback" not in err, err
+
+
+def test_any_json_in_any_argument_is_a_one_line_refusal(model: Model) -> None:
+    """What a hand-crafted request can put in each argument of each callback: never an exception of another kind
+    (which would be an "internal error" and a traceback in the server's log)."""
+    S = SCENARIO
+    valid = model.settings(S, "", {}).to_json()
+    weird: list[object] = [
+        None, 1, -1.5, True, "", "x", S, [], [1], {}, {"a": 1}, [{"key": 1}], [{"type": "value", "key": "plant/m"}],
+        {"scenario": S, "sets": "x", "overrides": "y"}, {"scenario": S, "sets": [], "overrides": [[1, 2]]},
+        {"scenario": S, "sets": [], "overrides": [["plant.m"]]}, {"scenario": [S], "sets": [], "overrides": []},
+        {"scenario": S, "sets": [], "overrides": [["plant.m", [1]]]},
+        {"scenario": S, "sets": [], "overrides": [["controller.smc.switching", 3]]},
+        {"scenario": S, "sets": [], "overrides": [["controller.laws", "smc"]]},
+        {"scenario": S, "sets": [], "overrides": [["controller.type", ["smc"]]]},
+        "a" * 100_000, 10**400, math.nan, math.inf,
+    ]
+    calls: list[tuple[str, Callable[[], object]]] = []
+    for a in weird:
+        calls += [("menu", lambda a=a: C.controller_menu(model, a)), ("panel", lambda a=a: C.panel(model, a, "")),
+                  ("controller", lambda a=a: C.panel(model, S, a)),
+                  ("pin", lambda a=a: C.pins_after(model, L.PIN, a, [])),
+                  ("pins", lambda a=a: C.pins_after(model, L.PIN, None, a)), ("pin list", lambda a=a: C.pin_list(a)),
+                  ("toml", lambda a=a: C.export_toml(model, a)), ("csv", lambda a=a: C.export_csv(model, a)),
+                  ("fuzzy", lambda a=a: C.fuzzy_view(model, a)), ("poll", lambda a=a: C.poll_mc(model, a)),
+                  ("import", lambda a=a: C.add_import_path(model, S, a, a)),
+                  ("value", lambda a=a: C.run_outputs(model, S, "", [{"type": "value", "key": "plant/m"}], [a], [])),
+                  ("id", lambda a=a: C.run_outputs(model, S, "", [a], ["24"], [])),
+                  ("pinned", lambda a=a: C.run_outputs(model, S, "", [], [], [{"label": a, "settings": a}]))]
+        for pos in range(5):
+            run_args: list[Any] = [S, "", [], [], []]
+            run_args[pos] = a
+            calls.append((f"run[{pos}]", functools.partial(C.run_outputs, model, *run_args)))
+        for pos in (1, 2, 3):  # N, seed, δ (a valid study runs: 2 runs)
+            mc_args: list[Any] = [valid, "2", "1", "0.5", ""]
+            mc_args[pos] = a
+            calls.append((f"mc[{pos}]", functools.partial(C.start_mc, model, *mc_args)))
+    failures = []
+    for name, call in calls:
+        try:
+            call()
+        except ConfigError as exc:
+            assert "\n" not in C._message(exc)
+        except Exception as exc:
+            failures.append((name, type(exc).__name__))
+        for job in list(model.jobs.values()):  # one study at a time: let a started one finish
+            job._thread.join(timeout=60)
+            assert job.error is None or not job.error.startswith("internal"), (name, job.error)
+    assert not failures and len(calls) == 25 * 22

@@ -172,7 +172,8 @@ def pins_after(model: Model, trigger: str | None, settings: Any, pins: Any) -> l
     return [*current, {"label": s.changes(), "settings": s.to_json()}]
 
 
-def pin_list(pins: Sequence[Mapping[str, Any]] | None) -> list[Any]:
+def pin_list(pins: Any) -> list[Any]:
+    pins = _pins(pins)
     if not pins:
         return []
     return ["pinned (dotted): "] + [html.Span(f"#{i + 1} {p.get('label', '')}   ", style={

@@ -607,8 +607,9 @@ def monte_carlo_config(settings: Settings, n: Any, seed: Any, uncertainty: Any, 
             delta = float(delta.strip())
         except ValueError:
             delta = None
-    if isinstance(delta, bool) or not isinstance(delta, int | float):
-        raise ConfigError("--uncertainty", f"must be a number in (0, 1), got {uncertainty!r}")
+    if isinstance(delta, bool) or not isinstance(delta, int | float) or (
+            isinstance(delta, int) and abs(delta) > MAX_PAGE_INT):  # float() of a 400-digit integer overflows
+        raise ConfigError("--uncertainty", f"must be a number in (0, 1), got {str(uncertainty)[:40]!r}")
     if vary is None:
         vary = ""
     if not isinstance(vary, str):
@@ -669,6 +670,8 @@ class Model:
         if not isinstance(scenario, str) or not scenario or scenario not in self.scenarios:
             # the value sent is not echoed: it may be a path the page probes for
             raise ConfigError("scenario", "is not one this dashboard offers; one of " + ", ".join(self.scenarios))
+        if controller is not None and not isinstance(controller, str):
+            raise ConfigError("controller", "must be a composite or law name chosen in the controller menu")
         key = (scenario, controller or "")
         with self._lock:
             cached = self._bases.get(key)
