@@ -256,9 +256,25 @@ def _is_package(py_func: Any) -> bool:
 _CACHE_CLASS: type | None = None if _DISABLED else _private_cache_class()
 
 
+#: (mtime_ns, size) of each source file when its first compiled function was defined, i.e. when
+#: the module was being imported: the stamp is computed later, from the file, so a file edited in
+#: between (a long-running process) must not stamp the older code that is in memory
+_LOADED: dict[str, tuple[int, int]] = {}
+
+
+def loaded_stat(path: str) -> tuple[int, int] | None:
+    """(mtime_ns, size) of ``path`` when the code compiled from it was imported, if recorded."""
+    return _LOADED.get(os.path.realpath(path))
+
+
 def _attach_cache(dispatcher: Any) -> Any:
     """Give one dispatcher ehservo's disk cache (what ``cache=True`` does, with our location and key)."""
     if _CACHE_CLASS is not None:
+        with contextlib.suppress(TypeError, OSError):
+            source = os.path.realpath(inspect.getfile(dispatcher.py_func))
+            if source not in _LOADED:
+                st = os.stat(source)
+                _LOADED[source] = (st.st_mtime_ns, st.st_size)
         dispatcher._cache = _CACHE_CLASS(dispatcher.py_func)
     return dispatcher
 

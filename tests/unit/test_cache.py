@@ -32,6 +32,7 @@ from typing import Any
 
 import pytest
 
+from ehservo import _jit
 from ehservo.sim import cache
 
 PKG = Path(cache.__file__).resolve().parents[1]
@@ -129,7 +130,23 @@ def test_a_digest_follows_content_not_modification_time(user_modules: Path) -> N
     helper = user_modules / "myhelpers.py"
     st = helper.stat()
     os.utime(helper, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    _jit._LOADED.pop(os.path.realpath(helper))  # as a new process, importing the touched file, records it
     assert cache.kernel_digest("A = 1", [law]) == before
+
+
+def test_a_file_edited_after_import_never_stamps_the_older_code(user_modules: Path, root: Path) -> None:
+    """A long-running process has the old code in memory: neither its kernel nor its functions
+    may be keyed by the edited file (another process would then load the old code for it)."""
+    mods = _import_fresh(user_modules, ["mylaws"])
+    law = mods["mylaws"].Const
+    gain = mods["mylaws"].myhelpers.gain
+    assert cache.function_location(gain.py_func) is not None
+    helper = user_modules / "myhelpers.py"
+    helper.write_text(helper.read_text(encoding="utf-8").replace("K * x", "K * x + 1.0"), encoding="utf-8")
+    in_old_process = cache.kernel_digest("A = 1", [law])
+    assert cache.function_location(gain.py_func) is None  # compiled, not cached
+    _jit._LOADED.pop(os.path.realpath(helper))  # a new process imports the edited file
+    assert cache.kernel_digest("A = 1", [law]) != in_old_process
 
 
 NOT_COMPILED = ("analysis", "cli", "figures", "study", "dashboard", "scenario", "export", "config")

@@ -120,7 +120,7 @@ def _ancestor_reason(path: Path) -> str | None:
             return f"its parent {parent} is owned by {_owner(st.st_uid)}"
         if st.st_mode & 0o022 and not st.st_mode & stat.S_ISVTX:
             mode = stat.S_IMODE(st.st_mode)
-            return f"its parent {parent} is writable by others without the sticky bit (mode {mode:04o})"
+            return f"its parent {parent} is writable by group or others without the sticky bit (mode {mode:04o})"
     return None
 
 
@@ -164,8 +164,6 @@ def secure_dir(path: Path, what: str = "ehservo cache directory") -> Path:
 
 def _prepare_root(path: Path, what: str) -> None:
     """Create the root 0700 (parents as needed) and check it and its parents; OSError if unwritable."""
-    if not path.is_absolute():
-        raise CacheDirError(f"the {what} {path} must be an absolute path")
     missing = [p for p in (path, *path.parents) if not os.path.lexists(p)]
     for p in reversed(missing):
         os.mkdir(p, 0o700)
@@ -180,7 +178,7 @@ def root_candidates() -> list[tuple[Path, str]]:
     """The cache roots in order of preference, with what each is (for messages)."""
     env = os.environ.get(CACHE_ENV)
     if env:
-        return [(Path(env).expanduser(), f"cache directory {CACHE_ENV}={env}")]
+        return [(Path(env).expanduser().absolute(), f"cache directory {CACHE_ENV}={env}")]
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return [
         (Path(base) / "ehservo", "ehservo cache directory"),
@@ -489,6 +487,20 @@ def file_hash(path: str) -> str:
     return _content_hash(path, st.st_mtime_ns, st.st_size)
 
 
+def changed_since_import(path: str) -> bool:
+    """Whether a source file differs from the one its compiled functions were imported from."""
+    from ehservo._jit import loaded_stat
+
+    loaded = loaded_stat(path)
+    if loaded is None:
+        return False
+    try:
+        st = os.stat(path)
+    except OSError:
+        return True
+    return (st.st_mtime_ns, st.st_size) != loaded
+
+
 def _display(path: str) -> str:
     """Package files by their place in the package (two identical checkouts share keys)."""
     real = os.path.realpath(path)
@@ -504,7 +516,10 @@ def digest(deps: Dependencies, *extra: str) -> str:
         h.update(e.encode())
         h.update(b"\0")
     for f in sorted(deps.files, key=_display):
-        h.update(f"{_display(f)}\0{file_hash(f)}\n".encode())
+        # a file edited after its code was imported describes code this process does not have:
+        # a key no other process computes (an orphan entry), never the edited file's key
+        content = f"edited after import, process {os.getpid()}" if changed_since_import(f) else file_hash(f)
+        h.update(f"{_display(f)}\0{content}\n".encode())
     for v in sorted(deps.values):
         h.update(v.encode())
         h.update(b"\n")
@@ -582,6 +597,8 @@ def function_location(py_func: FunctionType) -> tuple[Path, str] | None:
         mod = sys.modules.get(py_func.__module__)
         deps.add(mod if mod is not None else py_func)
         deps.files.add(source)
+    if any(changed_since_import(f) for f in deps.files):
+        return None  # the code in memory is older than its file: compiled here, not cached
     return secure_dir(where, "numba cache directory"), digest(deps)
 
 
