@@ -30,7 +30,9 @@ So every function compiled here gets its own cache (:func:`_attach_cache`):
   a help text recompiles nothing; for a user's function, the closure of its module; for a
   generated kernel, its content (its name already covers its closure);
 - computed lazily, at the function's first compilation, when every module it names has
-  been imported;
+  been imported; if a file of the closure changed since its code was imported (an edit
+  during a long-running process), the function is compiled but not cached, so the older
+  code in memory is never stored under the edited file's key;
 - refusing to *store* a package function's specialisation whose signature names a type
   from outside the package and its libraries (a user's NamedTuple): that specialisation is
   compiled in the process (and, called from a kernel, linked into the kernel, whose cache
