@@ -592,7 +592,7 @@ def test_host_and_origin_are_checked() -> None:
                  "10.0.0.5:8050", "[::2]:1"):
         assert not host_allowed(bad, local), bad
     lan = allowed_hosts("0.0.0.0", ["rig-pc", "10.0.0.5"])
-    assert lan == {"localhost", "127.0.0.1", "::1", "rig-pc", "10.0.0.5"}  # a wildcard is no name
+    assert lan == {"localhost", "127.0.0.1", "::1", "0.0.0.0", "rig-pc", "10.0.0.5"}  # not every name of the host
     assert allowed_hosts("10.0.0.5") == local | {"10.0.0.5"}
     assert origin_allowed(None, local) and origin_allowed("http://127.0.0.1:8050", local)
     for origin in ("null", "http://evil.example", "https://127.0.0.1.evil.example", "file://", "javascript:1"):

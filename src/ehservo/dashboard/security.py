@@ -25,7 +25,6 @@ so all of it is tested without a server; docs/dashboard.md ("Security model") de
 from __future__ import annotations
 
 import dataclasses
-import ipaddress
 import math
 import re
 import sys
@@ -233,16 +232,12 @@ def _host_name(value: str) -> str:
 def allowed_hosts(bound: str, extra: Iterable[str] = ()) -> frozenset[str]:
     """The Host names this server answers: the loopback names, the bound address, and ``extra`` names.
 
-    A wildcard bind (0.0.0.0, ::) is no name a browser sends; whoever binds it names the
-    host's addresses or names with ``--allow-host``.
+    A wildcard bind (0.0.0.0, ::) admits itself (the address the server prints) but not the
+    machine's other addresses and names: whoever binds it names those with ``--allow-host``.
     """
     names = set(LOOPBACK_NAMES)
     b = _host_name(bound)
-    try:
-        wildcard = ipaddress.ip_address(b).is_unspecified
-    except ValueError:
-        wildcard = False
-    if b and not wildcard:
+    if b:
         names.add(b)
     for name in extra:
         n = _host_name(str(name))
