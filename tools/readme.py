@@ -149,7 +149,8 @@ def section_sensing() -> str:
             "1 kN: max \|e1\| | warnings |", "|---|---|---|---|---|---|---|---|---|"]
     for label, laws, rig_est in SENSED:
         for profile in PROFILES:
-            est = "eso" if "adrc" in laws else ("direct" if profile == "ideal" else rig_est)
+            needs_d = "adrc" in laws or "disturbance observer" in label
+            est = "eso" if needs_d else ("direct" if profile == "ideal" else rig_est)
             sets = [laws, f"sensing.profile={profile}", f"controller.estimator.type={est}"]
             if "disturbance observer" in label:
                 sets.append("controller.smc.disturbance_observer=true")

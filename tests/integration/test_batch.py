@@ -653,3 +653,17 @@ def test_replay_variant_result_has_full_signals(base: Scenario) -> None:
     r = replay_variant(base, {"controller.smc.K": 3000.0})
     assert r.ok and r.t.size == 1201 and "u_fb" in r
     assert r.meta["config"]["controller"]["smc"]["K"] == 3000.0
+
+
+def test_noisy_rig_runs_are_the_same_for_any_worker_count() -> None:
+    """Seeded sensor noise is drawn per run from the scenario: a rig Monte Carlo equals itself on 1 or 2 workers."""
+    cfg = MonteCarloConfig("paper-disturbance", n=6, seed=77, sets=(*SHORT, "sensing.profile=rig",
+                                                                    "controller.estimator.type=eso"))
+    one = run_montecarlo(cfg, workers=1, chunk_size=6)
+    two = run_montecarlo(cfg, workers=2, chunk_size=2)
+    assert two.equals(one)
+    # and the noise matters: the same draws without noise give other numbers
+    quiet = run_montecarlo(MonteCarloConfig("paper-disturbance", n=6, seed=77, sets=(
+        *SHORT, "sensing.profile=rig", "controller.estimator.type=eso", "sensing.position.noise_std=0")),
+        workers=1, chunk_size=6)
+    assert not quiet.equals(one)

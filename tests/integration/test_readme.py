@@ -32,3 +32,10 @@ def test_readme_montecarlo_matches_a_fresh_run() -> None:
     tool = _tool()
     have = tool.current(tool.README.read_text(encoding="utf-8"))
     assert have["montecarlo"] == tool.section_montecarlo()
+
+
+@pytest.mark.slow
+def test_readme_sensing_matches_a_fresh_run() -> None:
+    tool = _tool()
+    have = tool.current(tool.README.read_text(encoding="utf-8"))
+    assert have["sensing"] == tool.section_sensing(), "README section 'sensing' is stale: run tools/readme.py"

@@ -211,6 +211,7 @@ class ADRC(Law):
     """Linear ADRC with bandwidth parametrisation on the estimates of an ESO (Gao 2003)."""
 
     name = "adrc"
+    default_estimator = "eso"  # ADRC is defined with its extended state observer
     Config = ADRCConfig
     signals = (
         Signal("u_fb", "V", "state feedback -(k1 e1 + k2 e2 + k3 e3)/b_hat"),

@@ -127,6 +127,9 @@ class Law:
     #: estimated quantities the law reads from Meas (ehservo.estimators.base.QUANTITIES); the
     #: controller refuses an estimator/sensing combination that does not provide them
     needs: ClassVar[frozenset[str]] = frozenset({"x", "v", "a", "p_L"})
+    #: the estimator the law runs with when the scenario names none (None: the controller's default,
+    #: "direct"); a law that needs an observer's output (ADRC: the disturbance) names its observer
+    default_estimator: ClassVar[str | None] = None
     #: gains a tuner may vary by default: key -> (low, high, log scale?)
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {}
 

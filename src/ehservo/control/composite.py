@@ -113,7 +113,12 @@ class ControllerSpec:
             law_specs.append(LawSpec(law, ref, config))
         sampling_keys = {i.key for i in fields_of(SamplingConfig)}
         sampling = from_mapping(SamplingConfig, {k: v for k, v in table.items() if k in sampling_keys}, prefix)
-        estimator = EstimatorSpec.from_config(table.get(ESTIMATOR_TABLE, {}), f"{prefix}.{ESTIMATOR_TABLE}")
+        est_table = table.get(ESTIMATOR_TABLE, {})
+        if isinstance(est_table, Mapping) and "type" not in est_table:
+            default = next((s.law.default_estimator for s in law_specs if s.law.default_estimator), None)
+            if default is not None:
+                est_table = {"type": default, **est_table}
+        estimator = EstimatorSpec.from_config(est_table, f"{prefix}.{ESTIMATOR_TABLE}")
         estimator.check(sampling.Ts, f"{prefix}.{ESTIMATOR_TABLE}")
         for spec in law_specs:
             spec.law.check(spec.config, sampling.Ts, f"{prefix}.{spec.law.name}")
