@@ -40,7 +40,7 @@ security (docs/dashboard.md, "Security model"):
   ones), registered laws and composites, and keys of the parameter metadata within their
   ranges; a request naming anything else (an import path, a file, another key) is refused
   in one line. Requests whose Host header is not this server's (DNS rebinding) get 403.
-  Limits per request (defaults; each a flag below): {_LIMITS}.
+  Limits per request (defaults; each a flag above): {_LIMITS}.
 """
 
 
