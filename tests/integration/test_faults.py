@@ -1186,6 +1186,58 @@ def test_two_studies_into_one_out_do_not_mix(tmp_path: Path, warm_cache: None) -
     assert again.returncode == 0, again.stderr
 
 
+#: the other commands that write a study, each quick, into the --out of a running Monte Carlo
+OTHER_STUDIES = {
+    "compare": ("compare", "--laws", "smc+fuzzy", "--scenarios", "paper-nominal", "--workers", "1", "--no-progress",
+                "--no-figures", "--set", "sim.t_end=0.02"),
+    "tune": ("tune", "smc+fuzzy", "--scenarios", "paper-nominal", "--draws", "0", "--maxiter", "1", "--popsize", "1",
+             "--validate", "0", "--workers", "1", "--no-progress", "--set", "sim.t_end=0.02"),
+    "sweep": ("sweep", "paper-nominal", "--grid", "plant.m=20:30:2", "--workers", "1", "--no-progress",
+              "--set", "sim.t_end=0.02"),
+}
+
+
+@pytestmark_linux
+@pytest.mark.parametrize("command", list(OTHER_STUDIES))
+def test_every_study_command_takes_the_one_lock(command: str, tmp_path: Path, warm_cache: None) -> None:
+    """A compare, tune or sweep into the --out of a running Monte Carlo is refused (compare's table.csv once
+    silently replaced the Monte Carlo's, both exiting 0), and nothing of it is written."""
+    out = tmp_path / "out"
+    first, _workers = _start_slow_study(tmp_path)
+    try:
+        before = snapshot(out)
+        second = subprocess.run([PYTHON, "-m", MODULE, *OTHER_STUDIES[command], "--out", str(out)], cwd=tmp_path,
+                                capture_output=True, text=True, timeout=120, env=child_env())
+        assert second.returncode == 2, second.stderr
+        line = error_line(second.stderr)
+        assert "--out" in line and str(first.pid) in line, line
+        after = snapshot(out)
+        theirs = {k for k in before.keys() | after.keys() if not k.startswith("chunks")}
+        assert {k: after.get(k) for k in theirs} == {k: before.get(k) for k in theirs}, "written into a locked --out"
+    finally:
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=30)
+        kill_group(first.pid)
+
+
+def test_compare_and_tune_write_nothing_outside_out(tmp_path: Path, warm_cache: None) -> None:
+    """Chunks go under --out whatever the scenario is called (``../x.txt`` once put them beside it)."""
+    work = tmp_path / "a" / "b"
+    work.mkdir(parents=True)
+    (tmp_path / "a" / "s.txt").write_text(scenario_text(), encoding="utf-8")
+    outside_before = {p for p in tmp_path.rglob("*") if not str(p).startswith(str(work / "out"))}
+    for cmd in (("compare", "--laws", "smc+fuzzy", "--scenarios", "../s.txt", "--workers", "1", "--no-progress",
+                 "--no-figures"),
+                ("tune", "smc+fuzzy", "--scenarios", "../s.txt", "--draws", "0", "--maxiter", "1", "--popsize", "1",
+                 "--validate", "0", "--workers", "1", "--no-progress")):
+        done = subprocess.run([PYTHON, "-m", MODULE, *cmd, "--out", "out"], cwd=work, capture_output=True, text=True,
+                              timeout=300, env=child_env())
+        assert done.returncode == 0, done.stderr
+        shutil.rmtree(work / "out")
+    outside_after = {p for p in tmp_path.rglob("*") if not str(p).startswith(str(work / "out"))}
+    assert outside_after == outside_before, sorted(map(str, outside_after - outside_before))
+
+
 @pytestmark_linux
 def test_a_hand_edited_chunk_is_not_reused(tmp_path: Path, warm_cache: None) -> None:
     out = tmp_path / "out"

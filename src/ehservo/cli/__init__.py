@@ -61,6 +61,24 @@ def _one_line(exc: BaseException) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit status.
+
+    Called without ``argv`` (the ``ehservo`` command itself), the process ignores Ctrl-C
+    and SIGTERM from the moment the command has finished: the interpreter's shutdown
+    (joining threads, unloading numba) takes a while, and a signal then used to end a
+    finished command by SIGTERM's default action (exit -15) instead of its own status.
+    """
+    try:
+        return _main(argv)
+    finally:
+        if argv is None:
+            import signal
+
+            for s in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(s, signal.SIG_IGN)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     from ehservo.cli._signals import sigterm_as_interrupt
 
     try:
