@@ -45,7 +45,7 @@ RIG = SensingSummary(frozenset({"x", "p_L"}), {"x": STD_X, "p_L": STD_P})
 POSITION_ONLY = SensingSummary(frozenset({"x"}), {"x": STD_X})
 SENSINGS = {"x+p_L": RIG, "x": POSITION_ONLY}
 #: NEES Monte Carlo: runs, samples counted, samples of burn-in before them (the slowest error mode of the
-#: position-only filter decays by e⁻¹ in ≈ 20 samples: 200 samples leave < 1e-4 of the start-up error)
+#: position-only filter decays by e⁻¹ in ≈ 10 samples: 200 samples leave < 1e-8 of the start-up error)
 N_RUNS, N_COUNTED, N_BURN = 50, 300, 200
 N_STATES = 4
 #: two-sided 95 % band of the run-averaged NEES
@@ -221,7 +221,7 @@ def test_nees_leaves_the_band_when_q_is_wrong(channels: str, factor: float) -> N
 # (2) without noise it converges to the true states
 # --------------------------------------------------------------------------------------------------------------
 #: start-up transient allowed [samples]: the position-only filter's slowest error mode decays by e⁻¹ in
-#: ≈ 21 samples, so 700 samples take a 300 N start-up error of F̂ to ≈ 1e-12 N
+#: ≈ 10 samples at the defaults, so 700 samples take a 300 N start-up error of F̂ to round-off
 N_TRANSIENT = 700
 N_CONVERGE = 1000
 
@@ -237,9 +237,8 @@ def test_noise_free_estimate_converges_to_the_true_states(sensing: SensingSummar
     z, y_x, y_p = simulate(ss, N_CONVERGE, None, z0, u)
     assert np.max(np.abs(z @ pressure_row(DESIGN))) < 0.5 * DESIGN.P_s  # b varies, stays off its floor
     est, post, sigs = run_filter(cfg, ctx_of(sensing), y_x, y_p, u)
-    # k = 0: x̂ from the measurement (a measured p_L moves it by less than the sensor's error), F̂ far off
-    assert abs(est[0, 0] - y_x[0]) < 3.0 * math.sqrt(ss.R[0, 0])
-    assert abs(post[0, 3] - z[0, 3]) > 100.0
+    # k = 0: x̂ from the measurement, v̂ = â = F̂ = 0 (no correction yet)
+    np.testing.assert_array_equal(post[0], [y_x[0], 0.0, 0.0, 0.0])
     err = np.abs(post - z)[N_TRANSIENT:]
     # round-off of each state, relative to its range over the run
     tol = 1e-9 * np.ptp(z, axis=0) + np.array([1e-15, 1e-12, 1e-9, 1e-6])
@@ -252,7 +251,8 @@ def test_noise_free_estimate_converges_to_the_true_states(sensing: SensingSummar
 
 def test_b_held_over_the_sample_costs_little_against_the_continuous_model() -> None:
     """The filter holds b(p̂_L, sgn u) over each interval; the continuous (5) lets b follow P_L(t) within it
-    (RK4, Ts/10). Noise-free, after the transient the estimate stays within 1e-4 m/s² and 0.1 N of it."""
+    (RK4, Ts/10). Noise-free, after the transient the estimate stays within 1 nm, 1 µm/s, 1e-4 m/s² and 0.1 N
+    of it (measured: 0.2 nm, 0.11 µm/s, 6e-5 m/s², 2e-3 N)."""
     A_c, B, _ = continuous_model(DESIGN)
     d = DESIGN.vector()
     n, n_sub = N_CONVERGE, 10
@@ -274,16 +274,23 @@ def test_b_held_over_the_sample_costs_little_against_the_continuous_model() -> N
     for sensing in (RIG, POSITION_ONLY):
         _, post, _ = run_filter(KalmanConfig(), ctx_of(sensing), truth[:, 0], truth @ pressure_row(DESIGN), u)
         err = np.abs(post - truth)[N_TRANSIENT:].max(axis=0)
-        assert np.all(err < [1e-10, 1e-7, 1e-4, 0.1]), err
+        assert np.all(err < [1e-9, 1e-6, 1e-4, 0.1]), err
 
 
 # --------------------------------------------------------------------------------------------------------------
 # (3) a measured load pressure lowers the velocity and acceleration error
 # --------------------------------------------------------------------------------------------------------------
-def test_pressure_lowers_velocity_and_acceleration_error_variance() -> None:
-    """The same noisy runs (process noise of the model, a moving axis, rig measurement errors) filtered with
-    x alone and with x + p_L; the empirical error variances agree with the filters' own P⁺ (within 15 %)."""
-    cfg = KalmanConfig()
+#: model error of the jerk equation where the pressure's benefit is large [m²/s⁵] (100× the default)
+Q_J_LARGE = 1e3
+
+
+@pytest.mark.parametrize("q_j", [KalmanConfig().q_j, Q_J_LARGE], ids=["default-q_j", "large-q_j"])
+def test_pressure_lowers_velocity_and_acceleration_error_variance(q_j: float) -> None:
+    """The same noisy runs (the model's process noise, a moving axis, rig measurement errors) filtered with x
+    alone and with x + p_L. The variance ratio is what the two filters' P⁺ predict: 0.92 (v) and 0.93 (a) at
+    the default q_j, where the model already predicts p_L well; 0.35 and 0.13 when the jerk equation carries
+    100× more model error (the pressure then measures what the model cannot predict)."""
+    cfg = KalmanConfig(q_j=q_j)
     ss_p = Kalman.steady_state(cfg, ctx_of(RIG))
     ss_x = Kalman.steady_state(cfg, ctx_of(POSITION_ONLY))
     rng = np.random.default_rng(2024)
@@ -297,9 +304,10 @@ def test_pressure_lowers_velocity_and_acceleration_error_variance() -> None:
     var_p, var_x = np.var(np.concatenate(err_p), axis=0), np.var(np.concatenate(err_x), axis=0)
     for j in (1, 2):  # velocity, acceleration
         assert var_p[j] < var_x[j]
-        assert var_p[j] == pytest.approx(ss_p.P_post[j, j], rel=0.15)
-        assert var_x[j] == pytest.approx(ss_x.P_post[j, j], rel=0.15)
-    assert var_p[2] < 0.6 * var_x[2]  # the pressure's main gain: the acceleration
+        # the same data through both filters: the ratio is sharper than either variance (seeds 1-3: ±0.01)
+        assert var_p[j] / var_x[j] == pytest.approx(ss_p.P_post[j, j] / ss_x.P_post[j, j], abs=0.03)
+        assert var_p[j] == pytest.approx(ss_p.P_post[j, j], rel=0.1)
+        assert var_x[j] == pytest.approx(ss_x.P_post[j, j], rel=0.1)
 
 
 def test_unmeasured_or_unused_pressure_is_never_read() -> None:

@@ -39,13 +39,14 @@ gain unchanged. At sample k the step
    (the ``u`` the kernel passes: after saturation, DAC and delay):
    z⁻_k = Φ·ẑ_{k−1} + Γ·b(p̂_L,k−1, sgn u)·u;
 2. corrects with the measurements of sample k: ẑ_k = z⁻_k + K·(y_k − H·z⁻_k);
-3. returns ẑ_k (so the laws act on a estimate that has seen y_k: the *current* form,
+3. returns ẑ_k (so the laws act on an estimate that has seen y_k: the *current* form,
    one sample fresher than a predictor).
 
 This is the textbook "correct, output, predict with the applied u" loop with the
 prediction done at the start of the next sample, when that u is known. At k = 0 the
-prior is x from the first measurement and v = a = F = 0 (then corrected as usual: the x
-innovation is zero, a measured p_L updates a and F). Outputs: x̂, v̂, â,
+estimate is x from the first measurement and v = a = F = 0, not corrected: the
+steady-state gain belongs to the steady-state prior, and applied to this one a measured
+p_L (which at start-up carries the whole unknown F) would move x̂ by several µm. Outputs: x̂, v̂, â,
 p̂_L = (m·â + k·x̂ + F̂)/A and d̂ = −(a3/m)·F̂ (the random walk has E[Ḟ] = 0).
 """
 
@@ -73,19 +74,22 @@ N_STATE = N_Z + 1
 #: measurement rows: position, load pressure (the gain has a zero column when p_L is unused)
 N_Y = 2
 
-#: Default force-walk density [N²/s]: F spreads by √(q_F·t), 1 kN in 10 s. The trade-off
-#: (docs/estimators.md, measured on the paper axis with a 0.58 µm position and 20 kPa
-#: pressure error): â is limited by the walk itself, which moves a by −w_F/m. At 1e5 the
-#: posterior std of â is 0.65 m/s² (x + p_L) and the estimate of a 1 kN load step is within
-#: 10 % for good after 4 samples (40 with x only); the "1 kN per 1 ms sample" walk (1e9) would track
-#: a step in one sample but leaves â 34 m/s² of noise, useless to a law.
-Q_F_DEFAULT = 1.0e5
+#: Default force-walk density [N²/s]: F spreads by √(q_F·t), 1 kN in 100 s. The walk moves
+#: the acceleration by −w_F/m, so it sets the floor of the â error; at 1e4 the posterior std
+#: of â is 0.21 m/s² (x + p_L, 0.58 µm and 20 kPa errors, paper axis) and a 1 kN load step
+#: is within 10 % after 5 samples (12 with x only). The "1 kN per 1 ms sample" walk (1e9)
+#: would track a step at once but leaves 34 m/s² of noise on â. Chosen in closed loop on the
+#: full plant (LuGre friction, valve dynamics, the rig chain; docs/estimators.md): against
+#: 1e5 with q_j = 1e3 it cut the paper-nominal RMS e1 of smc-integral under rig sensing from
+#: 58 to 10 µm and the command's total variation from 71 to 2 V/s.
+Q_F_DEFAULT = 1.0e4
 #: Default white jerk model-error density [m²/s⁵]: an acceleration random walk of
-#: √(q_j·Ts) = 1 m/s² per 1 ms sample, i.e. a load-pressure rate error of (m/A)·√(q_j·Ts)
-#: = 73 kPa per sample on the paper axis = a white flow error of ≈ 1.6 % of the valve's full
-#: flow (q_per_volt·u_max): flow-gain errors and the valve lag (5) neglects. Slow model
-#: error is absorbed by the force walk F.
-Q_J_DEFAULT = 1.0e3
+#: √(q_j·Ts) = 0.1 m/s² per 1 ms sample (a load-pressure rate error of (m/A)·√(q_j·Ts) =
+#: 7 kPa per sample on the paper axis). Kept small: slow model error is absorbed by the
+#: force walk F, and a large q_j lets the fast model error of (5) (the valve lag it
+#: neglects, seen in the load-pressure innovation) through to â, which the laws then
+#: amplify (measured with q_j = 1e3: 153 kPa p_L innovations, 4× the sensor's).
+Q_J_DEFAULT = 10.0
 #: Floor of the position variance [m²]: (10 nm)², a decade below the finest transducers'
 #: resolution (0.1 µm, issue 17), so an ideal sensor (std 0) still gives a positive R.
 R_X_MIN_DEFAULT = 1.0e-16
@@ -95,6 +99,8 @@ R_P_MIN_DEFAULT = 1.0e2
 #: the steady-state error dynamics (I − K·H)·Φ must contract at least this much per sample:
 #: a spectral radius closer to 1 means a mode the measurements do not see
 MAX_ERROR_RADIUS = 1.0 - 1e-9
+#: largest residual of the Riccati equation accepted, relative to √(P_ii·P_jj)
+RICCATI_TOL = 1e-6
 SOURCE = "ehservo.estimators.kalman (docs/estimators.md)"
 
 
@@ -214,8 +220,15 @@ def steady_state(config: KalmanConfig, ctx: EstimatorContext) -> KalmanDesign:
         "measure the load pressure (a sensing profile with p_L) and set "
         f"{PREFIX}.use_pressure = true, or raise {PREFIX}.q_F"
     )
+    # Solved in units of the measurement: x in σ_x, v in σ_x/Ts, a in σ_x/Ts², F in m·σ_x/Ts², each
+    # measurement in its own σ. In SI the problem spans ~30 decades (R_x = 1e-16 m² against F in kN),
+    # and scipy's QZ reordering then fails or loses digits (residual 1e-5 at the ideal floors).
+    sx = math.sqrt(R[0, 0])
+    t = np.array([sx, sx / ctx.Ts, sx / ctx.Ts**2, d.m * sx / ctx.Ts**2])
+    r = np.sqrt(np.diag(R))
+    Phi_s, H_s, Q_s = Phi * t[None, :] / t[:, None], H * t[None, :] / r[:, None], Q / np.outer(t, t)
     try:
-        P = scipy.linalg.solve_discrete_are(Phi.T, H.T, Q, R)
+        P = np.outer(t, t) * scipy.linalg.solve_discrete_are(Phi_s.T, H_s.T, Q_s, np.eye(r.size))
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ConfigError(
             PREFIX,
@@ -223,6 +236,16 @@ def steady_state(config: KalmanConfig, ctx: EstimatorContext) -> KalmanDesign:
             f"from the measured channels; {hint}",
         ) from exc
     P = 0.5 * (P + P.T)
+    if np.all(np.isfinite(P)):
+        residual = Phi @ P @ Phi.T - Phi @ P @ H.T @ np.linalg.solve(H @ P @ H.T + R, H @ P @ Phi.T) + Q - P
+        scale = np.sqrt(np.abs(np.outer(np.diag(P), np.diag(P))))
+        worst = float(np.max(np.abs(residual) / np.where(scale > 0.0, scale, 1.0)))
+        if not worst <= RICCATI_TOL:
+            raise ConfigError(
+                PREFIX,
+                f"the Kalman filter's Riccati equation is ill-conditioned here (relative residual {worst:.2g}); "
+                f"raise {PREFIX}.r_x_min or {PREFIX}.r_p_min",
+            )
     S = H @ P @ H.T + R
     K = np.linalg.solve(S, H @ P).T  # P·Hᵀ·S⁻¹ (S, P symmetric)
     I_KH = np.eye(N_Z) - K @ H
@@ -251,8 +274,12 @@ def step(p: KalmanParams, s: np.ndarray, c: Channels, u: float, sig: np.ndarray)
     [Pa] (0 when p_L is not used).
     """
     h = p.h_p
-    if s[STARTED] == 0.0:  # k = 0: prior x from the measurement, v = a = F = 0
+    # k = 0: x from the measurement, v = a = F = 0, output as they are (no correction: the
+    # steady-state gain belongs to the steady-state prior, not to this one)
+    w = 1.0
+    if s[STARTED] == 0.0:
         z0, z1, z2, z3 = c.x, 0.0, 0.0, 0.0
+        w = 0.0
     else:
         x, v, a, F = s[0], s[1], s[2], s[3]
         p_L = h[0] * x + h[1] * v + h[2] * a + h[3] * F
@@ -268,10 +295,10 @@ def step(p: KalmanParams, s: np.ndarray, c: Channels, u: float, sig: np.ndarray)
     if p.use_p != 0.0:
         innov_p = c.p_L - (h[0] * z0 + h[1] * z1 + h[2] * z2 + h[3] * z3)
     k = p.gain
-    s[0] = z0 + k[0] * innov_x + k[1] * innov_p
-    s[1] = z1 + k[2] * innov_x + k[3] * innov_p
-    s[2] = z2 + k[4] * innov_x + k[5] * innov_p
-    s[3] = z3 + k[6] * innov_x + k[7] * innov_p
+    s[0] = z0 + w * (k[0] * innov_x + k[1] * innov_p)
+    s[1] = z1 + w * (k[2] * innov_x + k[3] * innov_p)
+    s[2] = z2 + w * (k[4] * innov_x + k[5] * innov_p)
+    s[3] = z3 + w * (k[6] * innov_x + k[7] * innov_p)
     s[STARTED] = 1.0
     p_L_hat = h[0] * s[0] + h[1] * s[1] + h[2] * s[2] + h[3] * s[3]
     d_hat = p.d_per_F * s[3]
