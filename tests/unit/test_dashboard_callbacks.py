@@ -504,11 +504,12 @@ def test_files_only_inside_the_allowed_directory(tmp_path: Path) -> None:
 def test_work_limits_are_checked_before_anything_runs(tmp_path: Path) -> None:
     import time
 
-    limits = Limits(max_sim_time=10.0, max_steps=200_000, max_rows=20_000, max_pins=2, max_mc_runs=50,
-                    max_mc_steps=1_000_000)
+    limits = Limits(max_sim_time=10.0, max_steps=200_000, max_samples=20_000, max_rows=20_000, max_pins=2,
+                    max_mc_runs=50, max_mc_steps=1_000_000)
     m = Model(SCENARIO, policy=Policy(limits=limits))
     cases = [({"sim.t_end": "600"}, "sim.t_end", "--max-sim-time"),
              ({"sim.t_end": "5.0", "sim.h": "1e-5"}, "sim.h", "--max-steps"),  # 500 000 steps
+             ({"sim.t_end": "5.0", "controller.Ts": "1e-4"}, "controller.Ts", "--max-samples"),  # 50 000
              ({"sim.log_every": "1"}, "sim.log_every", "--max-rows")]  # 25 000 rows
     for values, key, flag in cases:
         t0 = time.perf_counter()

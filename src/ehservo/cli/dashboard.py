@@ -26,8 +26,9 @@ MAX_PORT = 65535
 LISTEN_BACKLOG = 64
 
 _D = DEFAULT_LIMITS
-_LIMITS = (f"--max-sim-time {_D.max_sim_time:g} s, --max-steps {_D.max_steps:,},\n  --max-rows {_D.max_rows:,}, "
-           f"--max-pins {_D.max_pins}, --max-mc-runs {_D.max_mc_runs:,}, --max-mc-steps {_D.max_mc_steps:,}")
+_LIMITS = (f"--max-sim-time {_D.max_sim_time:g} s, --max-steps {_D.max_steps:,},\n  --max-samples "
+           f"{_D.max_samples:,}, --max-rows {_D.max_rows:,}, --max-pins {_D.max_pins}, --max-mc-runs "
+           f"{_D.max_mc_runs:,},\n  --max-mc-steps {_D.max_mc_steps:,}")
 
 EPILOG = f"""\
 exit status:
@@ -75,6 +76,8 @@ def register(subparsers: Any) -> None:
                    help=f"most simulated time of one run [s] (default {d.max_sim_time:g})")
     p.add_argument("--max-steps", metavar="N", default=None,
                    help=f"most integration steps (t_end/h) of one run (default {d.max_steps:,})")
+    p.add_argument("--max-samples", metavar="N", default=None,
+                   help=f"most controller samples (t_end/Ts) of one run (default {d.max_samples:,})")
     p.add_argument("--max-rows", metavar="N", default=None,
                    help=f"most logged rows of one run (default {d.max_rows:,})")
     p.add_argument("--max-pins", metavar="N", default=None,
@@ -105,8 +108,8 @@ def policy_of(args: argparse.Namespace) -> Policy:
     from pathlib import Path
 
     limits: dict[str, Any] = {}
-    for name, integer in (("max_sim_time", False), ("max_steps", True), ("max_rows", True), ("max_pins", True),
-                          ("max_mc_runs", True), ("max_mc_steps", True)):
+    for name, integer in (("max_sim_time", False), ("max_steps", True), ("max_samples", True), ("max_rows", True),
+                          ("max_pins", True), ("max_mc_runs", True), ("max_mc_steps", True)):
         text = getattr(args, name, None)
         if text is not None:
             limits[name] = _number("--" + name.replace("_", "-"), text, integer)

@@ -10,8 +10,8 @@ decides, on its side, for every request:
   import path (``"module:Class"``) unless the server was started with ``--allow-imports``;
   no file path unless it was started with ``--allow-files DIR``, and then only files
   inside DIR (checked after resolving symbolic links and ``..``);
-- **how much work** (:class:`Limits`): simulated time, integration steps and logged rows
-  of a run, pinned runs per update, runs and total steps of a Monte Carlo study;
+- **how much work** (:class:`Limits`): simulated time, integration steps, controller
+  samples and logged rows of a run, pinned runs per update, runs and total steps of a Monte Carlo study;
 - **who is asking** (:func:`host_allowed`, :func:`install_guard`): the ``Host`` header must
   name this server (loopback names, or the address it was bound to, or a name the person
   who started it allowed), and a cross-site ``Origin`` is refused;
@@ -82,6 +82,8 @@ class Limits:
     max_sim_time: float = 60.0
     #: integration steps of one run, t_end/h (``--max-steps``; ~0.35 µs each for a paper run)
     max_steps: int = 2_000_000
+    #: controller samples of one run, t_end/Ts (``--max-samples``; a fuzzy law's sample costs ~3 µs)
+    max_samples: int = 200_000
     #: logged rows of one run (``--max-rows``): each is plotted and kept in the run cache
     max_rows: int = 100_000
     #: runs pinned over the current one (``--max-pins``); each pin is run again when not cached
@@ -95,7 +97,8 @@ class Limits:
         if not (isinstance(self.max_sim_time, int | float) and not isinstance(self.max_sim_time, bool)
                 and math.isfinite(self.max_sim_time) and self.max_sim_time > 0):
             raise ConfigError("--max-sim-time", f"must be a finite number of seconds > 0, got {self.max_sim_time!r}")
-        for flag, value in (("--max-steps", self.max_steps), ("--max-rows", self.max_rows),
+        for flag, value in (("--max-steps", self.max_steps), ("--max-samples", self.max_samples),
+                            ("--max-rows", self.max_rows),
                             ("--max-pins", self.max_pins), ("--max-mc-runs", self.max_mc_runs),
                             ("--max-mc-steps", self.max_mc_steps)):
             low = 0 if flag == "--max-pins" else 1
@@ -110,6 +113,9 @@ class Limits:
         if work.steps > self.max_steps:
             raise ConfigError("sim.h", f"{what} of {work.steps:,} integration steps (t_end/h) is over this "
                               f"dashboard's limit of {self.max_steps:,} (server flag --max-steps)")
+        if work.samples > self.max_samples:
+            raise ConfigError("controller.Ts", f"{what} of {work.samples:,} controller samples (t_end/Ts) is over this "
+                              f"dashboard's limit of {self.max_samples:,} (server flag --max-samples)")
         if work.rows > self.max_rows:
             raise ConfigError("sim.log_every", f"{what} logging {work.rows:,} rows is over this dashboard's limit of "
                               f"{self.max_rows:,} (log less often: sim.log_every or controller.Ts; server flag "
@@ -137,10 +143,12 @@ DEFAULT_LIMITS = Limits()
 
 @dataclasses.dataclass(frozen=True)
 class RunWork:
-    """What one run costs, known before it runs: simulated time [s], integration steps, logged rows."""
+    """What one run costs, known before it runs: simulated time [s], integration steps, controller samples,
+    logged rows."""
 
     t_end: float
     steps: int
+    samples: int
     rows: int
 
     @classmethod
@@ -156,7 +164,7 @@ class RunWork:
         n_samples = max(1, round(sim.t_end / ts))
         steps = n_samples * n_sub
         log_every = sim.log_every or n_sub
-        return cls(float(sim.t_end), int(steps), int(steps // log_every + 1))
+        return cls(float(sim.t_end), int(steps), int(n_samples), int(steps // log_every + 1))
 
 
 # ----------------------------------------------------------------------------- what may be chosen
