@@ -197,14 +197,41 @@ def test_directories_are_created_0700(root: Path) -> None:
     assert cache.cache_root() == root
 
 
+def _shared_group() -> int:
+    import grp
+
+    for name in ("users", "nogroup", "staff"):
+        try:
+            return grp.getgrnam(name).gr_gid
+        except KeyError:
+            continue
+    pytest.skip("no shared group to test with")
+
+
 @pytest.mark.parametrize("mode", [0o777, 0o770, 0o722])
 def test_a_root_others_can_write_is_refused(root: Path, mode: int) -> None:
     root.mkdir(mode=0o700)
+    if mode & 0o020:
+        os.chown(root, -1, _shared_group())  # a group others belong to
     root.chmod(mode)
     with pytest.raises(cache.CacheDirError) as err:
         cache.kernel_dir()
     msg = str(err.value)
     assert "\n" not in msg and f"{mode:04o}" in msg and str(root) in msg
+
+
+def test_group_writable_is_accepted_when_the_group_is_the_owners_own(root: Path) -> None:
+    """umask 002 on a user-private-group system: writable by a group of one is writable by you only."""
+    me = pwd.getpwuid(os.geteuid())
+    import grp
+
+    group = grp.getgrgid(me.pw_gid)
+    if group.gr_name != me.pw_name or set(group.gr_mem) - {me.pw_name}:
+        pytest.skip("this user has no private group")
+    root.mkdir(mode=0o700)
+    os.chown(root, -1, me.pw_gid)
+    root.chmod(0o775)
+    assert cache.cache_root() == root
 
 
 def test_a_root_owned_by_another_user_is_refused(root: Path) -> None:

@@ -88,6 +88,31 @@ def _owner(uid: int) -> str:
         return f"uid {uid}"
 
 
+def _private_group(st: os.stat_result) -> bool:
+    """Whether a directory's group is its owner's private group (a user-private-group system).
+
+    With ``umask 002`` (Debian, Ubuntu) directories come out group-writable, but the group is
+    the owner's own: named like the owner, their primary group, no other members. Writable by
+    that group is writable by no one else.
+    """
+    import grp
+
+    try:
+        owner = pwd.getpwuid(st.st_uid)
+        group = grp.getgrgid(st.st_gid)
+    except KeyError:
+        return False
+    return owner.pw_gid == st.st_gid and group.gr_name == owner.pw_name and not set(group.gr_mem) - {owner.pw_name}
+
+
+def _writable_by_others(st: os.stat_result) -> str | None:
+    if st.st_mode & 0o002:
+        return "others"
+    if st.st_mode & 0o020 and not _private_group(st):
+        return "its group"
+    return None
+
+
 def unsafe_reason(path: Path) -> str | None:
     """Why ``path`` (an existing directory) may not hold code we load, or None if it may."""
     me = os.geteuid()
@@ -102,8 +127,8 @@ def unsafe_reason(path: Path) -> str | None:
         return f"{path} is not a directory"
     if st.st_uid != me:
         return f"{path} is owned by {_owner(st.st_uid)}, not by you"
-    if st.st_mode & 0o022:
-        who = "others" if st.st_mode & 0o002 else "its group"
+    who = _writable_by_others(st)
+    if who:
         return f"{path} is writable by {who} (mode {stat.S_IMODE(st.st_mode):04o})"
     return None
 
@@ -118,7 +143,7 @@ def _ancestor_reason(path: Path) -> str | None:
             continue
         if st.st_uid not in (0, me):
             return f"its parent {parent} is owned by {_owner(st.st_uid)}"
-        if st.st_mode & 0o022 and not st.st_mode & stat.S_ISVTX:
+        if _writable_by_others(st) and not st.st_mode & stat.S_ISVTX:
             mode = stat.S_IMODE(st.st_mode)
             return f"its parent {parent} is writable by group or others without the sticky bit (mode {mode:04o})"
     return None
