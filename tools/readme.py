@@ -146,7 +146,7 @@ def section_sensing() -> str:
     from ehservo.scenario import load_scenario
 
     rows = ["| design | sensing | estimator | RMS e1 | steady state (last rest) | chattering | 1 kN: recovery | "
-            "1 kN: max \|e1\| | warnings |", "|---|---|---|---|---|---|---|---|---|"]
+            "1 kN: max \\|e1\\| | warnings |", "|---|---|---|---|---|---|---|---|---|"]
     for label, laws, rig_est in SENSED:
         for profile in PROFILES:
             needs_d = "adrc" in laws or "disturbance observer" in label
@@ -173,8 +173,34 @@ def section_sensing() -> str:
     return "\n".join(rows) + "\n"
 
 
+#: the estimators that give a sliding-mode law its x, v, a from the rig's measurements
+RIG_ESTIMATORS = ("differentiator", "levant", "kalman", "eso")
+ESTIMATED_DESIGN = 'controller.laws=["smc-integral"]'
+
+
+def section_estimators() -> str:
+    """Each estimator's error against the plant's true states, in the loop, under the rig profile."""
+    from ehservo.scenario import load_scenario
+
+    def rms(x: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(np.square(x))))
+
+    rows = ["| estimator | scenario | RMS x̂ − x | RMS v̂ − v | RMS â − a | max \\|â − a\\| | RMS e1 of the loop |",
+            "|---|---|---|---|---|---|---|"]
+    for est in RIG_ESTIMATORS:
+        for name, label in SCENARIOS:
+            r = load_scenario(name, [ESTIMATED_DESIGN, "sensing.profile=rig", f"controller.estimator.type={est}"]).run()
+            dx = r["e1"] + r["x_ref"] - r["x"]
+            dv = r["e2"] + r["v_ref"] - r["v"]
+            da = r["e3"] + r["a_ref"] - r["a"]
+            rows.append(f"| {est} | {label} | {eng(rms(dx))} | {rms(dv) * 1e3:.3g} mm/s | {rms(da):.3g} m/s² | "
+                        f"{float(np.max(np.abs(da))):.3g} m/s² | {eng(rms(r['x'] - r['x_ref']))} |")
+    return "\n".join(rows) + "\n"
+
+
 SECTIONS: dict[str, Callable[[], str]] = {
     "sensing": section_sensing,
+    "estimators": section_estimators,
     "claims": section_claims,
     "compare": section_compare,
     "montecarlo": section_montecarlo,

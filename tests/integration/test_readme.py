@@ -35,7 +35,8 @@ def test_readme_montecarlo_matches_a_fresh_run() -> None:
 
 
 @pytest.mark.slow
-def test_readme_sensing_matches_a_fresh_run() -> None:
+@pytest.mark.parametrize("section", ["sensing", "estimators"])
+def test_readme_sensing_sections_match_a_fresh_run(section: str) -> None:
     tool = _tool()
     have = tool.current(tool.README.read_text(encoding="utf-8"))
-    assert have["sensing"] == tool.section_sensing(), "README section 'sensing' is stale: run tools/readme.py"
+    assert have[section] == tool.SECTIONS[section](), f"README section {section!r} is stale: run tools/readme.py"

@@ -122,7 +122,8 @@ def sensing_lines(sc: Any) -> list[str]:
         cfg = getattr(se, name)
         for info in fields_of(cls):
             value = getattr(cfg, info.name)
-            shown = str(value).lower() if isinstance(value, bool) else value if isinstance(value, str) else f"{value:.6g}"
+            shown = (str(value).lower() if isinstance(value, bool)
+                     else value if isinstance(value, str) else f"{value:.6g}")
             table.append([f"sensing.{name}.{info.key}", shown,
                           info.unit, info.range_text(), info.doc])
     width = [max(len(str(r[i])) for r in table) for i in range(4)]

@@ -22,10 +22,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ehservo.config.fields import from_mapping, to_mapping
-from ehservo.errors import ConfigError
 from ehservo._jit import jit
+from ehservo.config.fields import from_mapping, to_mapping
 from ehservo.control.base import Meas
+from ehservo.errors import ConfigError
 from ehservo.estimators.base import (
     Channels,
     Estimate,
@@ -74,7 +74,7 @@ class EstimatorSpec:
         if not isinstance(ref, str) or not ref:
             raise ConfigError(f"{prefix}.type", f"must be an estimator name or import path, got {ref!r}")
         est = estimator_class(ref, f"{prefix}.type")
-        config = from_mapping(est.Config, {k: v for k, v in table.items() if k != "type"}, prefix)
+        config: Any = from_mapping(est.Config, {k: v for k, v in table.items() if k != "type"}, prefix)
         return cls(est, ref, config)
 
     def to_config(self) -> dict[str, Any]:

@@ -42,8 +42,8 @@ from ehservo.control.base import Law
 from ehservo.control.sensor import MEAS_SIGNALS
 from ehservo.estimators.base import Estimator
 from ehservo.estimators.direct import Direct
-from ehservo.sensing.chain import N_CHAIN_STATE
 from ehservo.plant.base import MEASURED, PlantModel
+from ehservo.sensing.chain import N_CHAIN_STATE
 from ehservo.sim.cache import KERNEL_PREFIX, kernel_digest, write_once
 from ehservo.sim.integrators import ButcherTableau
 
