@@ -28,8 +28,8 @@ import numpy as np
 
 from ehservo.config.fields import closest, fields_of, from_mapping, param, to_mapping, validate
 from ehservo.control.base import LAWS, CompileContext, Law, law_class
-from ehservo.control.sensor import TABLE as ESTIMATOR_TABLE
 from ehservo.control.sensor import MOVED, EstimatorSpec, SensorParams, check_needs, compile_stage, moved_error
+from ehservo.control.sensor import TABLE as ESTIMATOR_TABLE
 from ehservo.errors import ConfigError
 from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignModel
