@@ -14,6 +14,7 @@ import math
 import re
 import socket
 import tomllib
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -552,7 +553,11 @@ def test_overflowing_values_are_one_line_errors(model: Model) -> None:
     wide = Model(SCENARIO, ["plant.k_v=1e308"])  # was an OverflowError while building the page
     k_v = next(c for c in wide.controls(SCENARIO) if c.key == "plant.k_v")
     assert k_v.value == 1e308 and k_v.slider is None
-    assert wide.run(Settings(SCENARIO, ("plant.k_v=1e308",))).worst == "diverged"
+    view = wide.run(Settings(SCENARIO, ("plant.k_v=1e308",)))
+    assert view.worst == "diverged"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # its huge last values overflow when scaled: no warning in the server's log
+        assert F.signals_figure(view)["data"]
     with pytest.raises(ConfigError, match=r"plant\.A: the model's numbers cannot be computed with plant\.A=1e\+?308"):
         Model(SCENARIO, ["plant.A=1e308"]).warm()
     outcomes: dict[str, int] = {}

@@ -131,6 +131,13 @@ def _supply_pressure(view: RunView) -> float | None:
 
 def signals_figure(view: RunView, pins: Sequence[tuple[str, RunView]] = ()) -> dict[str, Any]:
     """The six panels of one run, with pinned runs drawn dotted over it."""
+    # a diverged run's last values may be ±1e308 or inf: scaled for display they overflow to inf, which
+    # plotly leaves out; numpy's warning about it would only fill the server's log
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _signals_figure(view, pins)
+
+
+def _signals_figure(view: RunView, pins: Sequence[tuple[str, RunView]]) -> dict[str, Any]:
     r = view.result
     # e1 in µm while it stays below a millimetre (the paper's runs), in mm when a run loses track
     e1_scale, e1_unit = (1e3, "mm") if "e1" in r and r["e1"].size and np.max(np.abs(r["e1"])) >= 1e-3 else (
