@@ -540,8 +540,11 @@ NEW_COMMAND_CASES = [
          ("c.fis", "NumRules=3"), setup=_files(**{"c.fis": _fis(n_rules=200, declared_rules=3)})),
 ]
 
+#: a law numba cannot type compiles for seconds before it fails: alone, not among the concurrent cases
+#: (there, on a loaded machine, they passed the case timeout)
+NUMBA_CASES = {c.id: c for c in _law_cases() if c.id.startswith("law-numba-")}
 CASES: list[Case] = [*_output_cases(), *INPUT_CASES, *SIZE_CASES, *SILENT_CASES, *ECHO_CASES,
-                     *_law_cases(), *NEW_COMMAND_CASES]
+                     *(c for c in _law_cases() if c.id not in NUMBA_CASES), *NEW_COMMAND_CASES]
 BY_ID = {c.id: c for c in CASES}
 assert len(BY_ID) == len(CASES), "case ids must be unique"
 
@@ -870,6 +873,13 @@ def judge(o: Outcome) -> None:
 @pytest.mark.parametrize("case_id", list(BY_ID))
 def test_fault(case_id: str, outcomes: dict[str, Outcome]) -> None:
     judge(outcomes[case_id])
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not POSIX, reason="POSIX devices, FIFOs and signals")
+@pytest.mark.parametrize("case_id", list(NUMBA_CASES))
+def test_a_law_numba_cannot_compile_is_one_line(case_id: str, tmp_path: Path, warm_cache: None) -> None:
+    judge(run_cases([NUMBA_CASES[case_id]], tmp_path)[case_id])
 
 
 # ----------------------------------------------------------------------------- Python API
