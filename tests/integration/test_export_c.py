@@ -1,21 +1,22 @@
-"""``ehservo export c``: the generated C controller compiles cleanly and reproduces the simulation.
+"""``ehservo export c``: the C assembled from each unit's own C compiles cleanly and reproduces the simulation.
 
 For each case the export is compiled with the system ``cc`` (``-std=c99 -Wall -Wextra -Werror
 -pedantic -O2 -fPIC -shared``), loaded with ctypes (structs mirrored from the same member lists
 the header is written from, checked against the compiler's sizeof/offsetof), and
 
-1. driven open loop with the measurements of a full compiled Python run (the plant outputs
-   x, v, a, p_L and the reference x_d..j_d of every sample): u_cmd, u and every controller
-   signal agree sample by sample (required ≤ 1e-12 V; measured: bit for bit);
-2. closed loop: the C controller drives the simulated plant
-   (``simulate_reference(sc, solver="fixed", controller=...)``): the states and every
-   registered metric agree with the compiled Python run (required 1e-9 relative; measured:
-   identical).
+1. driven open loop with the *measured channels* of a full compiled Python run (the logged plant
+   outputs passed through the rig's measurement chain, :func:`ehservo.sensing.chain.acquire`, which
+   is deterministic given the seeded noise table) and the reference x_d..j_d of every sample:
+   u_cmd, the applied voltage and every controller signal agree sample by sample (required
+   ≤ 1e-12 V; measured: bit for bit);
+2. closed loop: the C controller, behind the same measurement chain, drives the simulated plant
+   (``simulate_reference(sc, solver="fixed", controller=...)``): the states and every registered
+   metric agree with the compiled Python run (required 1e-9 relative; measured: identical).
 
-Also: every file compiles under a stricter warning set, the host example program gives the same
-commands, a user law exports through a registered emitter, a law without one fails with a
-message saying how to add one, the fuzzy engine's other operators match the Python engine, and
-the command line writes all files or none.
+The matrix of every law and every estimator under both sensing profiles is in
+test_export_c_units.py. Here also: strict warnings, the host example program, a user law with its
+own C (in a temporary directory), the one-line refusal of a unit without C, the fuzzy engine's
+other operators against the Python engine, and the command line writing all files or none.
 """
 
 from __future__ import annotations
@@ -23,18 +24,19 @@ from __future__ import annotations
 import dataclasses
 import shutil
 import subprocess
+import sys
+import textwrap
+import uuid
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import pytest
 
-from ehservo._jit import jit
 from ehservo.analysis.metrics import scalar_metrics
 from ehservo.cli import codes, main
-from ehservo.config.fields import param, validate
-from ehservo.control.base import CompileContext, Law, Meas
 from ehservo.errors import ConfigError
+from ehservo.estimators.direct import Direct
 from ehservo.export import c as cexport
 from ehservo.fuzzy import (
     Gaussian,
@@ -49,8 +51,8 @@ from ehservo.fuzzy import (
     infer2,
 )
 from ehservo.fuzzy.membership import Bell, Gaussian2, PiShape, Sigmoid, SShape, ZShape
-from ehservo.plant.base import Signal
 from ehservo.scenario import load_scenario
+from ehservo.sensing.chain import N_CHAIN_STATE, acquire
 from ehservo.sim.engine import simulate_reference
 from ehservo.sim.result import Result
 
@@ -68,7 +70,7 @@ CASES: dict[str, tuple[str, tuple[str, ...]]] = {
     "disturbance-smc": ("paper-disturbance", ("controller.type=smc",)),
     "disturbance-pid": ("paper-disturbance", ("controller.type=pid",)),
     "chirp-open-loop": ("chirp-open-loop", ()),
-    # the sensor stage's other sources, quantisation, the other switching functions and b_hat rule
+    # the pressure estimator, the other switching functions and b_hat rule, the fuzzy update period
     "pressure-sat-every3": ("paper-disturbance", ("controller.estimator.type=pressure",
                                                   "controller.smc.switching=sat", "controller.fuzzy-pi.fuzzy_every=3")),
     # the fuzzy PI with the lookup table the scenario configures (what a PLC would run)
@@ -77,10 +79,16 @@ CASES: dict[str, tuple[str, tuple[str, ...]]] = {
                                                            "sensing.position.resolution=1e-6",
                                                            "controller.smc.switching=sgn",
                                                            "controller.smc.b_hat=geometric-mean")),
+    # the rig profile (noise, counts, 16-bit ADC and DAC, 1 kHz pressure transducers, one sample of
+    # delay): the paper's SMC+FB with its disturbance observer on a Kalman filter
+    "disturbance-smc+fb-rig-kalman-dob": ("paper-disturbance", ("sensing.profile=rig",
+                                                                "controller.estimator.type=kalman",
+                                                                "controller.smc.disturbance_observer=true")),
 }
 #: cases also run closed loop (the open-loop chirp's loop is trivially the same; the others cover every law)
 CLOSED = ("nominal-smc+fb", "disturbance-smc+fb", "nominal-smc", "disturbance-smc", "disturbance-pid",
-          pytest.param("chirp-open-loop", marks=pytest.mark.slow), "fuzzy-table-21", "differentiator-quantised-sgn")
+          pytest.param("chirp-open-loop", marks=pytest.mark.slow), "fuzzy-table-21", "differentiator-quantised-sgn",
+          "disturbance-smc+fb-rig-kalman-dob")
 
 
 @dataclasses.dataclass
@@ -92,35 +100,79 @@ class Built:
     run: Result
 
 
-def _build(tmp: Path, scenario: str, sets: tuple[str, ...], prefix: str = cexport.DEFAULT_PREFIX) -> Built:
+def build(tmp: Path, scenario: str, sets: tuple[str, ...], prefix: str = cexport.DEFAULT_PREFIX,
+          precision: str = "double", run: Result | None = None) -> Built:
+    """Export, write, compile (a library of its own name: dlopen caches by path) and run the scenario."""
     sc = load_scenario(scenario, sets)
-    ex = cexport.generate(sc, prefix=prefix)
-    src = tmp / "src"
+    ex = cexport.generate(sc, prefix=prefix, precision=precision)
+    src = tmp / f"src-{precision}"
     cexport.write(ex, src)
-    lib = cexport.compile_shared(src, ex, tmp / f"lib{prefix}.so")
-    return Built(sc, ex, src, lib, sc.run())
+    lib = cexport.compile_shared(src, ex, tmp / f"lib{prefix}-{uuid.uuid4().hex[:8]}.so")
+    return Built(sc, ex, src, lib, run if run is not None else sc.run())
+
+
 
 
 @pytest.fixture(scope="module", params=sorted(CASES))
 def built(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Built:
     scenario, sets = CASES[request.param]
-    return _build(tmp_path_factory.mktemp(request.param), scenario, sets)
+    return build(tmp_path_factory.mktemp(request.param), scenario, sets)
 
 
-def _inputs(b: Built) -> np.ndarray:
-    """Per sample: x, v, a, p_L of the run and x_d, v_d, a_d, j_d (rows of the engine's reference table)."""
+def compiled_chain(sc: Any) -> Any:
+    """The scenario's compiled measurement chain (what the simulation's kernel acquires with)."""
+    n_samples = round(sc.sim.t_end / sc.controller.Ts)
+    return sc.controller.compile(sc.design_model_numbers(), n_samples + 1, sc.sensing,
+                                 *sc.sensing_plant_figures()).sensor.chain
+
+
+def inputs(b: Built) -> np.ndarray:
+    """Per sample: the measured channels x, v, a, p_L and x_d, v_d, a_d, j_d.
+
+    The channels are the logged plant outputs through the scenario's measurement chain
+    (``acquire`` from Python: the same compiled function, the same seeded noise table), the
+    reference the rows of the engine's reference table.
+    """
     r = b.run
     n = r["t"].size
     ref = np.asarray(b.sc.reference.evaluate(np.arange(n) * b.sc.controller.Ts), float)
     assert np.array_equal(ref[0], r["x_ref"]) and np.array_equal(ref[1], r["v_ref"])
-    return np.column_stack([r["x"], r["v"], r["a"], r["p_L"], *ref])
+    chain = compiled_chain(b.sc)
+    cs = np.zeros(N_CHAIN_STATE)
+    outs = np.column_stack([r[o.name] for o in b.sc.plant_model.outputs])
+    ch = np.empty((n, 4))
+    for k in range(n):
+        c = acquire(chain, cs, k, tuple(float(v) for v in outs[k]))
+        ch[k] = (c.x, c.v, c.a, c.p_L)
+    assert np.array_equal(ch[:, 0], r["x_meas"])
+    return np.column_stack([ch, ref.T])
 
 
-def _drive(b: Built) -> dict[str, np.ndarray]:
+
+
+def drive(b: Built) -> dict[str, np.ndarray]:
     ctrl = cexport.CController(b.lib, b.export, record=True)
-    for row in _inputs(b):
+    for row in inputs(b):
         ctrl.step_inputs(*row)
     return ctrl.recorded()
+
+
+
+
+def compare(b: Built, got: dict[str, np.ndarray], tol: float = U_TOL) -> float:
+    """max |Δu_cmd| [V]; asserts u_cmd, the applied voltage and every shared signal within ``tol`` (scaled)."""
+    r = b.run
+    assert got["u_cmd"].size == r["t"].size
+    du = float(np.max(np.abs(got["u_cmd"] - r["u_cmd"])))
+    assert du <= tol, f"max |du_cmd| = {du:.3g} V"
+    assert np.max(np.abs(got["u_applied"] - r["u"])) <= tol  # the logged u is what the valve got
+    for name in got:
+        if name in r.signals and name != "u":
+            scale = max(1.0, float(np.nanmax(np.abs(r[name]))))
+            diff = np.abs(got[name] - r[name])
+            assert np.array_equal(np.isnan(got[name]), np.isnan(r[name])), name
+            assert np.nanmax(diff, initial=0.0) <= tol * scale, name
+    return du
 
 
 def test_generated_files_and_api(built: Built) -> None:
@@ -156,25 +208,13 @@ def test_strict_warnings(built: Built) -> None:
 
 
 def test_u_matches_the_python_run_sample_by_sample(built: Built) -> None:
-    got = _drive(built)
-    r = built.run
-    assert got["u_cmd"].size == r["t"].size
-    du = float(np.max(np.abs(got["u_cmd"] - r["u_cmd"])))
-    assert du <= U_TOL, f"max |du_cmd| = {du:.3g} V"
-    assert np.max(np.abs(got["u"] - r["u"])) <= U_TOL
-    # every controller signal the simulation logs, to the last bit on this host
-    for name in got:
-        if name in r.signals:
-            scale = max(1.0, float(np.max(np.abs(r[name]))))
-            assert np.max(np.abs(got[name] - r[name])) <= U_TOL * scale, name
+    du = compare(built, drive(built))
     print(f"\nmax |du_cmd| = {du:.3g} V")  # reported with -s
 
 
-@pytest.mark.parametrize("case", CLOSED)
-def test_closed_loop_with_the_c_controller(case: str, tmp_path: Path) -> None:
-    scenario, sets = CASES[case]
-    b = _build(tmp_path, scenario, sets)
-    ctrl = cexport.CController(b.lib, b.export, record=True)
+def closed_loop(b: Built) -> tuple[Result, cexport.CController]:
+    """The C controller behind the scenario's measurement chain driving the simulated plant."""
+    ctrl = cexport.CController(b.lib, b.export, record=True, chain=compiled_chain(b.sc))
     rc = simulate_reference(b.sc, solver="fixed", controller=ctrl)
     assert rc.ok, rc.message
     # simulate_reference logs a Python controller's u_cmd only: take its other signals from the C outputs
@@ -182,7 +222,14 @@ def test_closed_loop_with_the_c_controller(case: str, tmp_path: Path) -> None:
     for name, values in ctrl.recorded().items():
         if name in signals and name != "u":
             signals[name] = values
-    rc = Result.create(signals, rc.units, b.sc, rc.status, rc.message)
+    return Result.create(signals, rc.units, b.sc, rc.status, rc.message), ctrl
+
+
+@pytest.mark.parametrize("case", CLOSED)
+def test_closed_loop_with_the_c_controller(case: str, tmp_path: Path) -> None:
+    scenario, sets = CASES[case]
+    b = build(tmp_path, scenario, sets)
+    rc, _ = closed_loop(b)
     r = b.run
     for name in ("x", "v", "p_L", "x_v", "u", "u_cmd", "e1"):
         scale = max(float(np.max(np.abs(r[name]))), 1e-300)
@@ -199,13 +246,13 @@ def test_closed_loop_with_the_c_controller(case: str, tmp_path: Path) -> None:
 
 
 def test_host_example_program(tmp_path: Path) -> None:
-    b = _build(tmp_path, "paper-disturbance", ())
+    b = build(tmp_path, "paper-disturbance", ())
     exe = tmp_path / "example"
     P = b.export.prefix
     cmd = ["cc", *cexport.CFLAGS, str(b.src / "example_main.c"), str(b.src / f"{P}.c"), str(b.src / f"{P}_params.c"),
            "-lm", "-o", str(exe)]
     subprocess.run(cmd, check=True, capture_output=True)
-    rows = _inputs(b)
+    rows = inputs(b)
     text = "\n".join(" ".join(repr(float(v)) for v in row) for row in rows) + "\n"
     out = subprocess.run([str(exe)], input=text, capture_output=True, text=True, check=True).stdout
     u = np.loadtxt(out.splitlines())
@@ -214,7 +261,7 @@ def test_host_example_program(tmp_path: Path) -> None:
 
 
 def test_prefix_names_every_symbol(tmp_path: Path) -> None:
-    b = _build(tmp_path, "paper-nominal", ("controller.type=smc", "sim.t_end=0.1"), prefix="axis2")
+    b = build(tmp_path, "paper-nominal", ("controller.type=smc", "sim.t_end=0.1"), prefix="axis2")
     nm = subprocess.run(["nm", "-g", "--defined-only", str(b.lib)], capture_output=True, text=True)
     if nm.returncode == 0:
         syms = {line.split()[-1] for line in nm.stdout.splitlines() if line.strip()}
@@ -225,7 +272,7 @@ def test_prefix_names_every_symbol(tmp_path: Path) -> None:
 
 
 def test_init_checks_parameters(tmp_path: Path) -> None:
-    b = _build(tmp_path, "paper-nominal", ("sim.t_end=0.1",))
+    b = build(tmp_path, "paper-nominal", ("sim.t_end=0.1",))
     ctrl = cexport.CController(b.lib, b.export)
     ctrl.params.fuzzy_pi.fuzzy_every = 0  # would divide by zero in the modulo
     with pytest.raises(ConfigError, match="parameter check"):
@@ -239,85 +286,116 @@ def test_bad_prefix_and_clashing_names() -> None:
             cexport.generate(sc, prefix=bad)
 
 
-# --------------------------------------------------------------------------- a user's law and its emitter
-@dataclasses.dataclass(frozen=True)
-class PDConfig:
-    Kp: float = param(400.0, unit="V/m", lo=0.0, doc="proportional gain")
-    Kv: float = param(2.0, unit="V*s/m", lo=0.0, doc="velocity gain")
-
-    def __post_init__(self) -> None:
-        validate(self, "controller.pd-test")
-
-
-class PDParams(NamedTuple):
-    Kp: float
-    Kv: float
-    Kff: float
+# --------------------------------------------------------------------------- a user's law with its own C
+def user_module(tmp: Path, monkeypatch: pytest.MonkeyPatch, name: str, py: str, c: str | None) -> str:
+    """Write ``name``.py (and ``name``.c beside it) into ``tmp``, importable: the layout of a user's package."""
+    d = tmp / "userpkg"
+    d.mkdir(exist_ok=True)
+    (d / f"{name}.py").write_text(textwrap.dedent(py))
+    if c is not None:
+        (d / f"{name}.c").write_text(textwrap.dedent(c))
+    monkeypatch.syspath_prepend(str(d))
+    sys.modules.pop(name, None)
+    return name
 
 
-@jit
-def pd_step(p: PDParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
-    u = -p.Kp * m.e1 - p.Kv * m.e2 + p.Kff * m.v_d
-    state[0] += 1.0
-    sig[0] = state[0]
-    return u
+USER_PD_PY = """\
+    import dataclasses
+    from typing import NamedTuple
+
+    import numpy as np
+
+    from ehservo._jit import jit
+    from ehservo.config.fields import param, validate
+    from ehservo.control.base import CompileContext, Law, Meas
+    from ehservo.plant.base import Signal
 
 
-class PDTest(Law):
-    """A user's PD law with velocity feed-forward (defined in this file only)."""
+    @dataclasses.dataclass(frozen=True)
+    class PDConfig:
+        Kp: float = param(400.0, unit="V/m", lo=0.0, doc="proportional gain")
+        Kv: float = param(2.0, unit="V*s/m", lo=0.0, doc="velocity gain")
 
-    name = "pd-test"
-    Config = PDConfig
-    signals = (Signal("n_pd", "-", "samples counted by the law"),)
-    n_state = 1
-    step = pd_step
-
-    @classmethod
-    def compile(cls, config: PDConfig, ctx: CompileContext) -> PDParams:
-        return PDParams(config.Kp, config.Kv, ctx.design.A / ctx.design.q_per_volt)
+        def __post_init__(self) -> None:
+            validate(self, "controller.pd-user")
 
 
-@cexport.register_emitter(PDTest)
-def _emit_pd(config: PDConfig, p: PDParams, ctx: CompileContext) -> cexport.CLaw:
-    return cexport.CLaw(
-        params=(cexport.CField("Kp", p.Kp, unit="V/m"), cexport.CField("Kv", p.Kv, unit="V*s/m"),
-                cexport.CField("Kff", p.Kff, unit="V*s/m")),
-        state=(cexport.CField("n", 0.0),),
-        body="""
-            const double u = -p->Kp * m->e1 - p->Kv * m->e2 + p->Kff * m->v_d;
-            s->n += 1.0;
-            sig[0] = s->n;
-            return u;
-        """,
-        uses=frozenset({"e1", "e2", "v_d"}),
-    )
+    class PDParams(NamedTuple):
+        Kp: float
+        Kv: float
+        Kff: float
 
 
-class NoEmitter(PDTest):
-    """Same step, but no emitter registered (emitters are looked up by the exact class)."""
+    @jit
+    def pd_step(p: PDParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
+        u = -p.Kp * m.e1 - p.Kv * m.e2 + p.Kff * m.v_d
+        state[0] += 1.0
+        sig[0] = state[0]
+        return u
 
-    name = "no-emitter"
+
+    class PDUser(Law):
+        \"\"\"A user's PD law with velocity feed-forward (its C is pd_user.c beside this file).\"\"\"
+
+        name = "pd-user"
+        Config = PDConfig
+        signals = (Signal("n_pd", "-", "samples counted by the law"),)
+        n_state = 1
+        needs = frozenset({"x", "v"})
+        step = pd_step
+
+        @classmethod
+        def compile(cls, config: PDConfig, ctx: CompileContext) -> PDParams:
+            return PDParams(config.Kp, config.Kv, ctx.design.A / ctx.design.q_per_volt)
+"""
+
+USER_PD_C = """\
+    /* C of the user's law "pd-user" (pd_user.py): a line-by-line port of pd_step. */
+    /* ehservo check: p->Kp >= 0.0 ; pd-user.Kp >= 0 */
+    static double UNIT_step(const UNIT_params *p, UNIT_state *s, const PFX_meas *m, double *sig)
+    {
+        const double u = -p->Kp * m->e1 - p->Kv * m->e2 + p->Kff * m->v_d;
+        s->state[0] += 1.0;
+        sig[0] = s->state[0];
+        return u;
+    }
+"""
 
 
-def test_user_law_with_registered_emitter(tmp_path: Path) -> None:
-    b = _build(tmp_path, "paper-nominal", ('controller.laws=["test_export_c:PDTest", "fuzzy-pi"]',))
+def test_user_law_with_its_own_c(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    mod = user_module(tmp_path, monkeypatch, "pd_user", USER_PD_PY, USER_PD_C)
+    b = build(tmp_path, "paper-nominal", (f'controller.laws=["{mod}:PDUser", "fuzzy-pi"]',))
     assert b.run.ok
-    got = _drive(b)
-    assert np.max(np.abs(got["u_cmd"] - b.run["u_cmd"])) <= U_TOL
+    got = drive(b)
+    assert compare(b, got) == 0.0
     assert np.array_equal(got["n_pd"], b.run["n_pd"])
     assert set(b.export.needed) == {"x", "v", "x_d", "v_d"}
+    assert b.export.laws[0].path == tmp_path / "userpkg" / "pd_user.c"
+    assert "pd-user.Kp >= 0" in b.export.files["README.md"]
 
 
-def test_law_without_emitter_says_how_to_add_one(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    sc = load_scenario("paper-nominal", ('controller.laws=["test_export_c:NoEmitter"]',))
-    with pytest.raises(ConfigError, match=r"law 'no-emitter' .* has no C emitter; register one with "
-                                          r"ehservo\.export\.c\.register_emitter"):
+class NoC(Direct):
+    """An estimator of this file only: the test module has no C beside it."""
+
+    name = "no-c"
+
+
+def test_unit_without_c_is_refused_in_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    mod = user_module(tmp_path, monkeypatch, "pd_noc", USER_PD_PY, None)
+    sc = load_scenario("paper-nominal", (f'controller.laws=["{mod}:PDUser"]',))
+    with pytest.raises(ConfigError, match=r"^controller\.pd-user: law 'pd-user' \(pd_noc:PDUser\) has no C: add "
+                                          r"pd_noc\.c beside pd_noc\.py \(docs/c-export\.md, 'add C to your law'\)$"):
+        cexport.generate(sc)
+    sc = load_scenario("paper-nominal", ('controller.estimator.type="test_export_c:NoC"',))
+    with pytest.raises(ConfigError, match=r"estimator 'no-c' \(test_export_c:NoC\) has no C: add test_export_c\.c"):
         cexport.generate(sc)
     out = tmp_path / "o"
-    code = main(["export", "c", "--scenario", "paper-nominal", "--set",
-                 'controller.laws=["test_export_c:NoEmitter"]', "--out", str(out)])
+    code = main(["export", "c", "--scenario", "paper-nominal", "--set", f'controller.laws=["{mod}:PDUser"]',
+                 "--out", str(out)])
     assert code == codes.USAGE
-    assert "has no C emitter" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "has no C: add pd_noc.c" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
 
 
@@ -347,57 +425,76 @@ def _probe_system(and_op: str, implication: str, aggregation: str, defuzz: str) 
                          defuzz=defuzz)
 
 
-@dataclasses.dataclass(frozen=True)
-class ProbeConfig:
-    and_op: str = param("min", choices=("min", "product"), doc="AND")
-    implication: str = param("min", choices=("min", "product"), doc="implication")
-    aggregation: str = param("max", choices=("max", "sum"), doc="aggregation")
-    defuzz: str = param("centroid", choices=("centroid", "bisector", "mom"), doc="defuzzification")
 
-    def __post_init__(self) -> None:
-        validate(self, "controller.fz-probe")
+PROBE_PY = """\
+    import dataclasses
+    from typing import Any, NamedTuple
 
+    import numpy as np
 
-class ProbeParams(NamedTuple):
-    fz: Any
-
-
-@jit
-def probe_step(p: ProbeParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
-    return infer2(p.fz, m.e1, m.e2)
+    from ehservo._jit import jit
+    from ehservo.config.fields import param, validate
+    from ehservo.control.base import CompileContext, Law, Meas
+    from ehservo.fuzzy import infer2
+    from test_export_c import _probe_system
 
 
-class FuzzyProbe(Law):
-    """Outputs the fuzzy system's value at (E, CE) = (e1, e2) (exercises the C inference engine)."""
+    @dataclasses.dataclass(frozen=True)
+    class ProbeConfig:
+        and_op: str = param("min", choices=("min", "product"), doc="AND")
+        implication: str = param("min", choices=("min", "product"), doc="implication")
+        aggregation: str = param("max", choices=("max", "sum"), doc="aggregation")
+        defuzz: str = param("centroid", choices=("centroid", "bisector", "mom"), doc="defuzzification")
 
-    name = "fz-probe"
-    Config = ProbeConfig
-    step = probe_step
-
-    @classmethod
-    def compile(cls, config: ProbeConfig, ctx: CompileContext) -> ProbeParams:
-        return ProbeParams(_probe_system(**dataclasses.asdict(config)).compile())
+        def __post_init__(self) -> None:
+            validate(self, "controller.fz-probe")
 
 
-@cexport.register_emitter(FuzzyProbe)
-def _emit_probe(config: ProbeConfig, p: ProbeParams, ctx: CompileContext) -> cexport.CLaw:
-    fz_params, fz_state = cexport.fuzzy_fields("fz", p.fz)
-    return cexport.CLaw(params=fz_params, state=fz_state, support=("mamdani",), uses=frozenset({"e1", "e2"}),
-                        body="return ehs_fz_infer2(&p->fz, p->fz_ftab, p->fz_itab, s->fz_work, m->e1, m->e2);")
+    class ProbeParams(NamedTuple):
+        fz: Any
+
+
+    @jit
+    def probe_step(p: ProbeParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
+        return infer2(p.fz, m.e1, m.e2)
+
+
+    class FuzzyProbe(Law):
+        \"\"\"Outputs the fuzzy system's value at (E, CE) = (e1, e2) (exercises the C inference engine).\"\"\"
+
+        name = "fz-probe"
+        Config = ProbeConfig
+        needs = frozenset({"x", "v"})
+        step = probe_step
+
+        @classmethod
+        def compile(cls, config: ProbeConfig, ctx: CompileContext) -> ProbeParams:
+            return ProbeParams(_probe_system(**dataclasses.asdict(config)).compile())
+"""
+
+PROBE_C = """\
+    static double UNIT_step(const UNIT_params *p, UNIT_state *s, const PFX_meas *m, double *sig)
+    {
+        (void)sig;
+        return ehs_fz_infer2(&p->fz, p->fz_ftab, p->fz_itab, s->fz_work, m->e1, m->e2);
+    }
+"""
 
 
 @pytest.mark.parametrize("defuzz", ["centroid", "bisector", "mom"])
 @pytest.mark.parametrize("ops", [("min", "min", "max"), ("product", "product", "max"), ("min", "min", "sum"),
                                  ("product", "min", "sum"), ("min", "product", "sum")])
-def test_fuzzy_engine_matches_python(ops: tuple[str, str, str], defuzz: str, tmp_path: Path) -> None:
+def test_fuzzy_engine_matches_python(ops: tuple[str, str, str], defuzz: str, tmp_path: Path,
+                                     monkeypatch: pytest.MonkeyPatch) -> None:
     and_op, implication, aggregation = ops
-    sets = ['controller.laws=["test_export_c:FuzzyProbe"]', f'controller.fz-probe.and_op="{and_op}"',
+    mod = user_module(tmp_path, monkeypatch, "fz_probe", PROBE_PY, PROBE_C)
+    sets = [f'controller.laws=["{mod}:FuzzyProbe"]', f'controller.fz-probe.and_op="{and_op}"',
             f'controller.fz-probe.implication="{implication}"', f'controller.fz-probe.aggregation="{aggregation}"',
             f'controller.fz-probe.defuzz="{defuzz}"', "sim.t_end=0.01"]
     sc = load_scenario("paper-nominal", sets)
     ex = cexport.generate(sc)
-    cexport.write(ex, tmp_path)
-    ctrl = cexport.CController(cexport.compile_shared(tmp_path, ex), ex)
+    cexport.write(ex, tmp_path / "src")
+    ctrl = cexport.CController(cexport.compile_shared(tmp_path / "src", ex), ex)
     rng = np.random.default_rng(7)
     breaks = np.array([-1.0, -0.6, -0.4, -0.3, -0.1, 0.0, 0.1, 0.2, 0.5, 0.6, 1.0])
     pts = [*rng.uniform(-1.3, 1.3, (400, 2)), *((a, c) for a in breaks for c in breaks), (np.nan, 0.2)]
@@ -456,9 +553,9 @@ MF3='PB':'trimf',[0.1 1 1]
 def test_fuzzy_system_from_a_fis_file(tmp_path: Path) -> None:
     fis = tmp_path / "export-test.fis"
     fis.write_text(FIS)
-    b = _build(tmp_path, "paper-disturbance", (f'controller.fuzzy-pi.system="{fis}"',))
+    b = build(tmp_path, "paper-disturbance", (f'controller.fuzzy-pi.system="{fis}"',))
     assert b.run.ok
-    got = _drive(b)
+    got = drive(b)
     assert np.max(np.abs(got["u_cmd"] - b.run["u_cmd"])) <= U_TOL
     assert np.array_equal(got["u_fb"], b.run["u_fb"])
     assert "export-test" in (b.src / "README.md").read_text()
@@ -475,7 +572,7 @@ def test_cli_export_c(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
     assert {p.name for p in out.iterdir()} == {"servo.h", "servo.c", "servo_params.c", "example_main.c", "README.md",
                                                "scenario.json"}
     assert ".K = 3000.0," in (out / "servo_params.c").read_text()
-    assert "needs the measurements: x (position)" in stdout
+    assert "needs the measurements: x (" in stdout
 
 
 def test_cli_bad_input_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
