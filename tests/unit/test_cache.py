@@ -166,6 +166,7 @@ def test_no_registered_plant_or_law_depends_on_metrics_cli_or_help_files() -> No
     # and whatever a generated kernel imports besides them (the sensor stage, estimators, ...)
     parts += [o for o in cache._text_imports(generate_source(Symmetric, (SMC,), RK4))
               if isinstance(o, type) or hasattr(o, "py_func")]  # not the decorators, not numpy
+    parts = [p for p in parts if p.__module__.startswith("ehservo.")]  # not the test modules' own registrations
     assert len(parts) > 10
     for part in parts:
         files = cache.dependencies([part]).files
