@@ -247,6 +247,8 @@ def write_once(name: str, text: str) -> Path:
     concurrent writers race with ``os.link`` and the first complete copy wins.
     """
     directory = kernel_dir()
+    # Python reads the kernel's .pyc from here when it imports it, before numba looks at anything
+    secure_dir(directory / "__pycache__", "kernel cache directory")
     target = directory / f"{name}.py"
     with contextlib.suppress(OSError):
         if target.is_file() and target.read_text(encoding="utf-8") == text:
