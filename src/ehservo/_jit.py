@@ -202,6 +202,8 @@ def _private_cache_class() -> type | None:
             except _UNREADABLE:
                 self._discard_index()
                 return None
+            except Exception:  # e.g. a directory whose permissions changed meanwhile: caching never fails a run
+                return None
 
         def save_overload(self, sig: Any, data: Any) -> None:
             if not self._ready():
@@ -218,6 +220,8 @@ def _private_cache_class() -> type | None:
                 return
             except _UNREADABLE:  # the existing index could not be read: replaced by the next save
                 self._discard_index()
+            except Exception:  # e.g. a directory refused meanwhile: the code is compiled, only not stored
+                return
 
         def flush(self) -> None:
             if self._ready():
