@@ -173,3 +173,16 @@ def test_pressure_chambers_measure_p_L_with_two_transducers() -> None:
     assert c.x == pytest.approx(0.01, abs=1e-6)
     assert c.p_L == pytest.approx(2.0e6 + 3.2e4, abs=2 * 1.6e7 / 2**16)
     assert math.isnan(c.v) and math.isnan(c.a)
+
+
+def test_under_sensing_keeps_a_fitting_estimator_and_picks_one_otherwise() -> None:
+    sc = load_scenario("paper-nominal", ["controller.estimator.type=differentiator"])
+    assert sc.under_sensing("rig").controller.estimator.name == "differentiator"
+    plain = load_scenario("paper-nominal")
+    assert plain.under_sensing("ideal").controller.estimator.name == "direct"
+    rig = plain.under_sensing("rig")
+    assert rig.sensing.profile == "rig" and rig.controller.estimator.name == "eso"
+    assert plain.with_overrides({"controller.type": "pid"}).under_sensing("position-only").controller.estimator.name \
+        == "direct"
+    # the choice is data: the resolved configuration rebuilds the same scenario
+    assert Scenario.from_table(rig.resolved_config()).controller.estimator.name == "eso"

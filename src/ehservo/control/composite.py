@@ -44,6 +44,8 @@ COMPOSITES: dict[str, tuple[str, ...]] = {
     "open-loop": ("open-loop",),
 }
 DEFAULT_TYPE = "smc+fuzzy"
+#: estimators tried, in order, when a study puts a law under a profile its own estimator does not fit
+FALLBACK_ESTIMATORS = ("eso", "kalman", "differentiator")
 LEGACY_SENSOR_TABLE = "sensor"
 U_CMD = Signal("u_cmd", "V", "controller output before input saturation")
 
@@ -201,6 +203,29 @@ class ControllerSpec:
         return tuple(s.name for s in self.signals())
 
     # -- compiled form ------------------------------------------------------------
+    def estimator_for(self, sensing: SensingConfig) -> str:
+        """The estimator this controller runs with under ``sensing``: its own if that fits, else one that does.
+
+        For studies that put every law under a sensing profile (``compare``, ``tune``, the
+        dashboard): the configured estimator when it provides what the laws need, else the
+        first law's ``default_estimator``, else the first of :data:`FALLBACK_ESTIMATORS` that
+        does. Raises the configured estimator's ConfigError when none fits.
+        """
+        try:
+            self.check_sensing(sensing)
+            return self.estimator.ref
+        except ConfigError as first:
+            candidates = [s.law.default_estimator for s in self.laws if s.law.default_estimator]
+            for name in (*candidates, *FALLBACK_ESTIMATORS):
+                spec = dataclasses.replace(self, estimator=EstimatorSpec.from_config({"type": name},
+                                                                                   f"controller.{ESTIMATOR_TABLE}"))
+                try:
+                    spec.check_sensing(sensing)
+                    return name
+                except ConfigError:
+                    continue
+            raise first
+
     def check_sensing(self, sensing: SensingConfig) -> None:
         """Refuse a sensing profile that does not give the laws what they need (one line naming the fix)."""
         check_needs(self.laws, self.estimator, sensing)

@@ -140,6 +140,20 @@ class Scenario:
             touched.add(top)
         return _build(_checked(table), self.source, self, touched)
 
+    def under_sensing(self, profile: str) -> Scenario:
+        """This experiment on a rig with sensing ``profile``, the controller's estimator chosen to fit.
+
+        Keeps the scenario's estimator when it provides what the laws need under the profile
+        (:meth:`~ehservo.control.composite.ControllerSpec.estimator_for`), else the laws' own
+        default or the first fallback observer; the choice is in the result's configuration.
+        """
+        sensing = SensingConfig.from_config({"profile": profile}, _base_dir(self.source))
+        est = self.controller.estimator_for(sensing)
+        overrides: dict[str, Any] = {"sensing": {"profile": profile}}
+        if est != self.controller.estimator.ref:
+            overrides["controller.estimator"] = {"type": est}
+        return self.with_overrides(overrides)
+
     def with_sets(self, sets: Iterable[str]) -> Scenario:
         """A variant from ``key=value`` texts (``--set``)."""
         if isinstance(sets, str | bytes) or not isinstance(sets, Iterable):
