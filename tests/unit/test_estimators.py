@@ -137,3 +137,13 @@ def test_pid_runs_on_position_only_and_fuzzy_pi_is_refused() -> None:
     assert r.ok and np.all(np.isfinite(r["u"]))
     with pytest.raises(ConfigError, match=r"law 'fuzzy-pi' needs velocity \(v\)"):
         load_scenario("paper-nominal", ["sensing.profile=position-only", "controller.type=fuzzy-pi"])
+
+
+def test_laws_command_lists_estimators_with_their_keys() -> None:
+    from ehservo.cli.laws import describe_estimators, describe_law
+
+    text = "\n".join(describe_estimators())
+    for name in ESTIMATORS.names():
+        assert f"  {name}: " in text
+    assert "controller.estimator.omega_f" in text and "controller.estimator.q_F" in text
+    assert "needs (from the estimator): x, v, a, p_L" in "\n".join(describe_law("smc"))

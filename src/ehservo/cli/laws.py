@@ -4,7 +4,9 @@
 description) and the built-in composites (``controller.type``). ``ehservo laws NAME``
 (a registered name or an import path ``pkg.mod:Class``) lists the law's keys
 ``controller.<law>.<key>`` with unit, allowed range, default, source and description,
-then the sensor keys and the controller's own keys, which every controller shares.
+then what it needs from the estimator and the controller's own keys. ``ehservo laws
+--estimators`` lists the estimators (what each reads and provides, and its keys
+``controller.estimator.<key>``); ``ehservo laws NAME`` with an estimator's name describes it.
 """
 
 from __future__ import annotations
@@ -26,7 +28,10 @@ def register(subparsers: Any) -> None:
         "list the law's keys controller.<law>.<key> (unit, range, default, source, description), the sensor keys "
         "and controller.Ts/type/laws.",
     )
-    p.add_argument("name", nargs="?", help="a registered law name or an import path 'package.module:Class'")
+    p.add_argument("name", nargs="?", help="a registered law or estimator name, or an import path "
+                   "'package.module:Class'")
+    p.add_argument("--estimators", action="store_true",
+                   help="list the estimators (controller.estimator.type): what they read, provide, and their keys")
     p.set_defaults(func=run)
 
 
@@ -104,7 +109,32 @@ def describe_law(name: str) -> list[str]:
     return lines
 
 
+def describe_estimators(names: Sequence[str] | None = None) -> list[str]:
+    from ehservo.estimators.base import CHANNELS, ESTIMATORS, QUANTITIES, estimator_class
+
+    lines = ["estimators (controller.estimator.type = NAME; docs/estimators.md):"]
+    for name in names or ESTIMATORS.names():
+        est = estimator_class(name, "laws")
+        cfg = est.Config()
+        provides = est.provides(cfg, frozenset(CHANNELS))
+        lines.append(f"  {est.name}: {_first_line(est.__doc__)}")
+        lines.append(f"    reads (measured): {', '.join(c for c in CHANNELS if c in est.needs) or 'nothing'}; "
+                     f"provides with every channel measured: {', '.join(q for q in QUANTITIES if q in provides)}")
+        rows = _key_rows(est.Config, "controller.estimator")
+        if rows:
+            lines += ["    " + s for s in _table(rows, KEY_COLUMNS)]
+    return lines
+
+
 def run(args: argparse.Namespace) -> int:
-    for line in describe_law(args.name) if args.name else list_laws():
+    from ehservo.estimators.base import ESTIMATORS
+
+    if args.estimators:
+        lines = describe_estimators([args.name] if args.name else None)
+    elif args.name and args.name in ESTIMATORS.names():
+        lines = describe_estimators([args.name])
+    else:
+        lines = describe_law(args.name) if args.name else list_laws()
+    for line in lines:
         print(line)
     return codes.OK
