@@ -83,9 +83,9 @@ def list_laws() -> list[str]:
 
 
 def describe_law(name: str) -> list[str]:
-    from ehservo.estimators.base import ESTIMATORS, QUANTITIES
     from ehservo.control import COMPOSITES, law_class
     from ehservo.control.composite import DEFAULT_TYPE, SamplingConfig
+    from ehservo.estimators.base import ESTIMATORS, QUANTITIES
 
     law = law_class(name, "laws")
     prefix = f"controller.{law.name}"
