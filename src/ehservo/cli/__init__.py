@@ -79,13 +79,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    from ehservo.cli._signals import sigterm_as_interrupt
+    from ehservo.cli._signals import interrupts_deferred, sigterm_as_interrupt
 
     try:
         # from the first moment: building the parser imports every command (~1.5 s), and a
         # `kill` then must end like one later on (exit 130, one line), not by SIGTERM's default
         with sigterm_as_interrupt():  # `kill` stops every command like Ctrl-C: exit 130, nothing half-written
-            parser = build_parser()
+            with interrupts_deferred():  # every command module is imported here: none is left half-imported
+                parser = build_parser()
             args = parser.parse_args(argv)
             func: Handler = args.func
             return func(args)

@@ -12,7 +12,8 @@ of pool workers (a worker forked but not yet registered with its pool was never
 terminated, and the interpreter then waited for it forever at exit). SIGTERM's handler
 postpones itself out of those (:func:`_interrupt_when_safe`); Ctrl-C keeps Python's own
 handler (the engine runs long kernels interruptibly only under exactly that handler), so
-code that must not stop halfway holds it with :func:`interrupts_deferred`.
+code that must not stop halfway holds it with :func:`interrupts_deferred` (imports of
+every command and registry, worker start, kernel compilation, figure imports).
 """
 
 from __future__ import annotations
@@ -84,9 +85,11 @@ def sigterm_as_interrupt() -> Iterator[None]:
 def interrupts_deferred() -> Iterator[None]:
     """Within the block Ctrl-C and SIGTERM are held, and raised as KeyboardInterrupt when it ends.
 
-    For short code that must not stop halfway where Ctrl-C has Python's own handler (the
-    engine runs long kernels interruptibly only under exactly that handler, so it cannot
-    be replaced for good). Only in the main thread.
+    For code that must not stop halfway where Ctrl-C has Python's own handler (the engine
+    runs long kernels interruptibly only under exactly that handler, so it cannot be
+    replaced for good): imports, the start of pool workers, and compiling or loading a
+    kernel (numba's C callbacks swallow a KeyboardInterrupt: "Exception ignored", and the
+    command went on to exit 0). Only in the main thread.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -96,7 +99,9 @@ def interrupts_deferred() -> Iterator[None]:
     def hold(signum: int, frame: Any) -> None:
         pending.append(signum)
 
-    previous = {s: signal.signal(s, hold) for s in (signal.SIGINT, signal.SIGTERM)}
+    # a signal this process ignores (a pool worker's Ctrl-C) stays ignored
+    previous = {s: signal.signal(s, hold) for s in (signal.SIGINT, signal.SIGTERM)
+                if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         yield
     finally:

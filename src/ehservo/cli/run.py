@@ -120,13 +120,14 @@ def run(args: argparse.Namespace) -> int:
     from ehservo.analysis.metrics import summary
     from ehservo.scenario import load_scenario
     from ehservo.sim.engine import build_result, prepare, run_prepared
-    from ehservo.study.execution import output_directory
+    from ehservo.study.execution import interrupts_deferred, output_directory
 
     # the scenario and its combination with the numerics are validated first (cheap: a bad
     # --set creates nothing), the output directory next, before any simulation (a bad
     # --out costs one line, not a run)
     sc = load_scenario(args.scenario, args.set)
-    prepared = prepare(sc)
+    with interrupts_deferred():  # compiling or loading the kernel: a Ctrl-C inside numba's callbacks was lost
+        prepared = prepare(sc)
     check_log_size(prepared)
     warning = stroke_warning(sc, prepared)
     with output_directory(args.out, key="--out") as out:

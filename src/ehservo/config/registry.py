@@ -19,6 +19,7 @@ import importlib
 from collections.abc import Callable, Iterator
 from typing import Any, Generic, TypeVar
 
+from ehservo.cli._signals import interrupts_deferred
 from ehservo.config.fields import closest
 from ehservo.errors import ConfigError
 
@@ -62,8 +63,9 @@ class Registry(Generic[T]):
     def _load_builtins(self) -> None:
         if not self._loaded:
             self._loaded = True
-            for mod in self._builtin_modules:
-                importlib.import_module(mod)
+            with interrupts_deferred():  # a Ctrl-C inside an import left it half done (RuntimeError, traceback)
+                for mod in self._builtin_modules:
+                    importlib.import_module(mod)
 
     def names(self) -> list[str]:
         """Registered names, in registration order."""
@@ -116,7 +118,8 @@ class Registry(Generic[T]):
         if not module_name or not attr or not all(p.isidentifier() for p in parts):  # ":POnly", "a..b:X", "m:"
             raise ConfigError(key, f"{self.kind} must be a registered name or {form}")
         try:
-            module = importlib.import_module(module_name)
+            with interrupts_deferred():
+                module = importlib.import_module(module_name)
         except ImportError as exc:
             raise ConfigError(key, f"cannot import module {module_name!r} for {self.kind} {path!r}: {exc}") from None
         except SyntaxError as exc:

@@ -181,7 +181,10 @@ def warm_up(scenario: Scenario) -> None:
     scenario that cannot run (its rows will say why) is not an error here.
     """
     try:
-        scenario.with_overrides({"sim.t_end": WARM_SAMPLES * scenario.controller.Ts}).run()
+        # compiling or loading a kernel runs numba's C callbacks, where a KeyboardInterrupt is
+        # swallowed ("Exception ignored", the run went on and exited 0): hold it until done
+        with interrupts_deferred():
+            scenario.with_overrides({"sim.t_end": WARM_SAMPLES * scenario.controller.Ts}).run()
     except Exception as exc:
         error = compile_error(exc)
         if error is not None:  # a law that does not compile fails every row: say so once, up front

@@ -495,7 +495,10 @@ def tune(
     generation; ``resume=True`` re-uses them (the result equals an uninterrupted run).
     ``on_generation(g)`` is called after generation g is stored (tests use it to interrupt).
     """
-    from scipy.optimize import differential_evolution
+    from ehservo.cli._signals import interrupts_deferred
+
+    with interrupts_deferred():  # a Ctrl-C halfway through an import leaves the module broken
+        from scipy.optimize import differential_evolution
 
     out = Path(out_dir) if out_dir is not None else None
     cache = _Cache(config, out / EVALUATIONS if out is not None else None, resume)
