@@ -1,7 +1,10 @@
 """Taking a controller out of ehservo: code generation for real-time targets.
 
-- :mod:`ehservo.export.c`: portable C99 for a scenario's configured controller (sensor
-  stage + composite law + input saturation), ``ehservo export c`` (docs/c-export.md).
+- :mod:`ehservo.export.c`: portable C99 for a scenario's configured controller (estimator +
+  composite law + saturation + output path), assembled from each unit's own C (the ``.c``
+  beside its module), ``ehservo export c`` (docs/c-export.md); its parts:
+  :mod:`~ehservo.export.c_model`, :mod:`~ehservo.export.c_units`, :mod:`~ehservo.export.c_text`,
+  :mod:`~ehservo.export.c_readme`, :mod:`~ehservo.export.c_precision`.
 - :mod:`ehservo.export.fmu`: FMI 2.0 co-simulation FMUs of a scenario's plant and closed
   loop, built with pythonfmu, ``ehservo export fmu`` (docs/fmu.md).
 
