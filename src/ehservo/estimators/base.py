@@ -31,7 +31,6 @@ saturated, converted by the DAC and applied at t_k (or t_{k+1} with one sample o
 from __future__ import annotations
 
 import dataclasses
-import sys
 from collections.abc import Mapping
 from typing import Any, ClassVar, NamedTuple
 
@@ -153,9 +152,13 @@ class Estimator:
 
     @classmethod
     def source_files(cls) -> tuple[str, ...]:
-        """Files whose source the compiled kernel depends on (for the kernel cache key)."""
-        mod = sys.modules[cls.__module__]
-        return (str(getattr(mod, "__file__", "")),)
+        """Files the compiled code of this estimator depends on (for the kernel cache key).
+
+        Its transitive closure, as for a law (:func:`ehservo.sim.cache.dependency_files`).
+        """
+        from ehservo.sim.cache import dependency_files  # lazily: sim sits above this layer
+
+        return dependency_files(cls)
 
 
 def estimator_class(name: str, key: str) -> type[Estimator]:
