@@ -80,6 +80,13 @@ STUDIES = {"montecarlo": (MC_STUDY, "table.csv", []), "compare": (COMPARE_STUDY,
            "tune": (TUNE_STUDY, "evaluations.csv", ["--resume"])}
 
 
+def _default_signals() -> None:
+    """In the child: Ctrl-C and SIGTERM as a terminal gives them (a test run started in the background by a
+    shell inherits Ctrl-C ignored, and Python then keeps ignoring it: every SIGINT trial would pass unheard)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _run_to_end(argv: list[str], out: Path, cwd: Path) -> tuple[float, subprocess.CompletedProcess[str]]:
     t0 = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "ehservo", *argv, "--out", str(out)], cwd=cwd, capture_output=True,
@@ -104,7 +111,7 @@ def _interrupt_trials(name: str, tmp_path: Path, trials: int) -> list[tuple[floa
         out = tmp_path / f"cut{i}"
         proc = subprocess.Popen([sys.executable, "-m", "ehservo", *argv, "--out", str(out)], cwd=tmp_path, text=True,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
-                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                                env={**os.environ, "PYTHONUNBUFFERED": "1"}, preexec_fn=_default_signals)
         try:
             time.sleep(delay)
             finished_before = proc.poll() is not None
