@@ -23,9 +23,11 @@ Generated functions (all compiled with :mod:`ehservo._jit`):
 - ``ctrl_step(k, o, ref, u_prev, sp, ss, sig, P0, S0, ...)``: one controller sample
   (sensor stage, then each law; returns the summed command);
 - ``run(...)``: the whole run (see :func:`ehservo.sim.engine.run_prepared`);
-- ``run_lanes(...)``: many runs that differ only in the plant's parameter values (and so
-  in their initial state and limits), in one compiled call: each lane is a call of
-  ``run`` on its own rows of structure-of-arrays inputs (see :func:`ehservo.sim.engine.run_lanes`);
+- ``rk_lanes(w, F, h, i1)``, ``run_lanes(...)``: many runs that differ only in the plant's
+  parameter values (and so in their initial state and limits), in one compiled call, as a
+  structure of arrays: each integration step runs ``rk_step`` over a block of lanes (inner
+  loop over lanes), the controller runs per lane at each sample (:mod:`ehservo.sim.lanes`,
+  :func:`ehservo.sim.engine.run_lanes`);
 - ``rhs(t, y, u, F, p)``, ``output_array(y, F, p)``: array forms for scipy's solvers.
 """
 
@@ -46,9 +48,10 @@ from ehservo.plant.base import MEASURED, PlantModel
 from ehservo.sensing.chain import N_CHAIN_STATE
 from ehservo.sim.cache import KERNEL_PREFIX, kernel_digest, write_once
 from ehservo.sim.integrators import ButcherTableau
+from ehservo.sim.lanes import lanes_source
 
 #: bump when the generated text changes shape
-KERNEL_FORMAT = 4
+KERNEL_FORMAT = 5
 #: status codes returned by the generated run()
 COMPLETED, DIVERGED, ABORTED = -1, -2, -3
 
@@ -119,6 +122,7 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
         "# Do not edit: the file name is a hash of this text and of every source it calls.",
         "import numpy as np",
         "from ehservo._jit import jit, jit_inline",
+        "from ehservo.sim.lanes import jit_lanes",
         "from ehservo.sensing.chain import acquire as _acquire",
         "from ehservo.sensing.chain import actuate as _actuate",
         "from ehservo.control.sensor import make_meas as _make_meas",
@@ -191,8 +195,6 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
     L += [f"    a[{q}] = y[{q}]" for q in range(n)]
     L += ["    return a", ""]
     ok = " and ".join(f"abs(y[{q}]) <= lim[{q}]" for q in range(n))
-    lane_law_args = "".join(f", P{i}, S{i}" for i in range(len(laws)))
-    lane_law_rows = "".join(f", P{i}, S{i}[lane]" for i in range(len(laws)))
     y0 = ", ".join(f"y0[{q}]" for q in range(n))
     L += [
         "", "@jit",
@@ -239,22 +241,7 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
         f"    return n_log, -1, {COMPLETED}, as_array(y)",
         "",
         "",
-        "@jit",
-        f"def run_lanes(Y0, PV, UMAX, sp, SS{lane_law_args}, ref, f_ext, h, n_sub, n_samples, log_every, LIM, LOG,",
-        "              SIG, abort, NLOG, FAIL, STATUS, YF):",
-        "    # lane l: run() on row l of every per-lane array (its own plant vector, state copies and log);",
-        "    # the same compiled run() as a single run, so every lane equals that run bit for bit",
-        "    for lane in range(Y0.shape[0]):",
-        f"        p = _Vec({', '.join(f'PV[lane, {j}]' for j in range(len(vec._fields)))})",
-        f"        n_log, fail, status, y = run(Y0[lane], p, UMAX[lane], sp, SS[lane]{lane_law_rows}, ref, f_ext, h,",
-        "                                     n_sub, n_samples, log_every, LIM[lane], LOG[lane], SIG[lane], abort)",
-        "        NLOG[lane] = n_log",
-        "        FAIL[lane] = fail",
-        "        STATUS[lane] = status",
-        "        YF[lane, :] = y",
-        f"        if status == {ABORTED}:",
-        "            break",
-        "",
+        *lanes_source(n, len(vec._fields), len(laws), model.project is not None, ABORTED, DIVERGED, COMPLETED),
         "",
         "@jit",
         "def rhs(t, ya, u, F, p):",
