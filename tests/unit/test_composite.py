@@ -7,10 +7,10 @@ import pytest
 
 from ehservo.control import ControllerSpec
 from ehservo.control.sensor import MEAS_SIGNALS, make_meas
-from ehservo.sensing.chain import N_CHAIN_STATE, acquire
 from ehservo.errors import ConfigError
 from ehservo.inputs.reference import paper_reference
 from ehservo.scenario import Scenario, scenario
+from ehservo.sensing.chain import N_CHAIN_STATE, acquire
 from ehservo.sim.engine import prepare, simulate, simulate_reference
 
 

@@ -205,7 +205,8 @@ def _engine_zoh(law: type[Law], config: Any) -> tuple[bool, str]:
     from ehservo.scenario import scenario
 
     table: dict[str, Any] = {"laws": [LAWS.name_of(law)], "Ts": TS}
-    if "d" in (law.needs if config is None else law.needs_for(config)):  # the ideal chain measures states, not disturbances: an observer gives d
+    # the ideal chain measures states, not disturbances: an observer gives d
+    if "d" in (law.needs if config is None else law.needs_for(config)):
         table["estimator"] = {"type": "eso"}
     if config is not None:
         table[law.name] = to_mapping(config)

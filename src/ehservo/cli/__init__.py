@@ -79,7 +79,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    from ehservo.cli._signals import interrupts_deferred, sigterm_as_interrupt
+    from ehservo._signals import interrupts_deferred, sigterm_as_interrupt
 
     try:
         # from the first moment: building the parser imports every command (~1.5 s), and a

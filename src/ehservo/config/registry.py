@@ -19,7 +19,7 @@ import importlib
 from collections.abc import Callable, Iterator
 from typing import Any, Generic, TypeVar
 
-from ehservo.cli._signals import interrupts_deferred
+from ehservo._signals import interrupts_deferred
 from ehservo.config.fields import closest
 from ehservo.errors import ConfigError
 

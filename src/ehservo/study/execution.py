@@ -53,7 +53,7 @@ from collections.abc import Callable, Generator, Iterator, Sequence
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any, ClassVar, Protocol
 
-from ehservo.cli._signals import interrupts_deferred, sigterm_as_interrupt
+from ehservo._signals import interrupts_deferred, sigterm_as_interrupt
 from ehservo.errors import ConfigError, SimulationError
 from ehservo.outputs import remove_stale, write_files_atomically
 from ehservo.study.table import BatchTable

@@ -608,7 +608,7 @@ def write_results(
     does not draw, a Parquet table without pyarrow now) are removed after the new ones
     are in place.
     """
-    from ehservo.cli._signals import interrupts_deferred
+    from ehservo._signals import interrupts_deferred
 
     with interrupts_deferred():  # a Ctrl-C halfway through importing matplotlib aborted the interpreter
         from ehservo.figures.study import plot_failure_rate, plot_failure_vs_inputs, plot_metric, png_bytes

@@ -242,7 +242,7 @@ def write_results(out_dir: str | Path, table: BatchTable, axes: Sequence[GridAxi
     if parquet_available():
         files["table.parquet"] = table.parquet_bytes()
     if len(axes) <= MAX_AXES_PLOTTED:
-        from ehservo.cli._signals import interrupts_deferred
+        from ehservo._signals import interrupts_deferred
 
         with interrupts_deferred():  # a Ctrl-C halfway through importing matplotlib aborted the interpreter
             from ehservo.figures.study import plot_sweep, png_bytes

@@ -495,7 +495,7 @@ def tune(
     generation; ``resume=True`` re-uses them (the result equals an uninterrupted run).
     ``on_generation(g)`` is called after generation g is stored (tests use it to interrupt).
     """
-    from ehservo.cli._signals import interrupts_deferred
+    from ehservo._signals import interrupts_deferred
 
     with interrupts_deferred():  # a Ctrl-C halfway through an import leaves the module broken
         from scipy.optimize import differential_evolution
