@@ -234,6 +234,15 @@ def _output_cases() -> list[Case]:
 
 DEEP = 50_000
 INPUT_CASES = [
+    # each value inside its own range, the combination without a finite model (5) or a stable step
+    Case("in-extreme-area", "input files", (*RUN, "--set", "plant.A=1e308", "--out", "{d}/out"),
+         ("plant", "design model")),
+    Case("in-tiny-design-mass", "input files", (*RUN, "--set", "design.m=5e-324", "--out", "{d}/out"),
+         ("design", "design model")),
+    Case("in-extreme-flow-gain", "input files", (*RUN, "--set", "plant.k_v=1e308", "--out", "{d}/out"),
+         ("plant", "b_gain")),
+    Case("in-extreme-bulk-modulus", "input files", (*RUN, "--set", "plant.beta_e=1e300", "--out", "{d}/out"),
+         ("sim.h", "use sim.h <= 1.98e-295 s")),
     Case("in-non-utf8", "input files", ("run", "{d}/bad.toml", "--out", "{d}/out"), ("scenario", "bad.toml", "UTF-8"),
          setup=_files(**{"bad.toml": b"[sim]\nt_end = 0.01\n# caf\xe9 \xff\xfe\n"})),
     Case("in-deep-arrays", "input files", ("run", "{d}/deep.toml", "--out", "{d}/out"), ("scenario", "deep"),

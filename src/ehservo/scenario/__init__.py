@@ -35,6 +35,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
+import math
 import os
 from collections.abc import Iterable, Mapping
 from importlib import resources
@@ -295,6 +296,10 @@ def _build(table: dict[str, Any], source: str, prev: Scenario | None, touched: s
             default_file = plant_file if design_sec.get("model", default_model) == default_model else None
             design_model_, design, _ = _params_from(
                 design_sec, DESIGN_META, "design", base_dir, default_model, default_file)
+    if prev is None or touched & {"plant", "design"}:
+        _check_finite_model(plant_model_, plant, "plant")
+        if design is not plant:
+            _check_finite_model(design_model_, design, "design")
     if prev is None or touched & {"sim", "plant"}:
         lim = plant_model_.operating_limits(plant)
         if not lim.x_min < sim.x0 < lim.x_max:
@@ -338,6 +343,30 @@ def _build(table: dict[str, Any], source: str, prev: Scenario | None, touched: s
         sim=sim,
         table=table,
     )
+
+
+def _check_finite_model(model: Any, params: Any, section: str) -> None:
+    """Refuse values each inside its range whose combination gives no finite model (5) or limits.
+
+    Every field has its own range, but products of several extreme ones (``plant.A=1e308``
+    squared in ω_h, ``design.m=5e-324`` dividing b) overflow or divide by zero: that is bad
+    input, said in one line naming the section and the derived number, never an arithmetic
+    traceback or a NaN in the loop.
+    """
+    what = "the design model (5)"
+    try:
+        dm = model.design_model(params)
+        what = "the operating limits"
+        lim = model.operating_limits(params)
+    except (ArithmeticError, ValueError) as exc:
+        raise ConfigError(section, f"these values give no finite values of {what} ({exc}): bring the extreme "
+                          "values back towards a physical plant (ehservo params lists the ranges)") from None
+    numbers = {**{f.name: getattr(dm, f.name) for f in dataclasses.fields(dm)},
+               **{f"limits.{f.name}": getattr(lim, f.name) for f in dataclasses.fields(lim)}}
+    bad = [k for k, v in numbers.items() if isinstance(v, float) and not math.isfinite(v)]
+    if bad:
+        raise ConfigError(section, f"these values give a non-finite {', '.join(bad)} of the model (5): bring the "
+                          "extreme values back towards a physical plant (ehservo params lists the ranges)")
 
 
 def builtin_names() -> list[str]:

@@ -102,7 +102,10 @@ def ticks_per_sample(Ts: float, h: float) -> int:
 
 
 def _stable(lam: np.ndarray, h: float, tab: ButcherTableau) -> bool:
-    return bool(np.all(np.abs(tab.stability(h * np.asarray(lam, complex))) <= 1.0 + STABILITY_TOL))
+    # extreme parameter values give |h·λ| ~ 1e300: the stability polynomial overflows to inf,
+    # which is "unstable", the right answer; numpy's overflow warning would only be noise
+    with np.errstate(all="ignore"):
+        return bool(np.all(np.abs(tab.stability(h * np.asarray(lam, complex))) <= 1.0 + STABILITY_TOL))
 
 
 def max_stable_step(model: type[PlantModel], p: Any, tab: ButcherTableau) -> tuple[float, str]:
@@ -116,7 +119,11 @@ def max_stable_step(model: type[PlantModel], p: Any, tab: ButcherTableau) -> tup
         hi = 1.0
         if _stable(lam, hi, tab):
             continue
-        lo = 0.0
+        # bracket geometrically first: a stiff mode (|λ| up to 1e300 with extreme values) has its
+        # stable steps far below what BISECTION_STEPS halvings of [0, 1] resolve
+        lo = hi
+        while lo > 0.0 and not _stable(lam, lo, tab):
+            hi, lo = lo, 0.5 * lo
         for _ in range(BISECTION_STEPS):
             mid = 0.5 * (lo + hi)
             if _stable(lam, mid, tab):
