@@ -415,9 +415,40 @@ def read_scenario_table(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
 
 
 def load_scenario(name_or_path: str | Path, overrides: Iterable[str] = ()) -> Scenario:
-    """Load a built-in scenario by name, or a scenario file, with ``key=value`` overrides (``--set``)."""
+    """Load a built-in scenario by name, or a scenario file, with ``key=value`` overrides (``--set``).
+
+    A file (or built-in) run by a closed-loop controller must have a ``[reference]`` table
+    (or get one by ``--set reference.type=...``): without one, the loop would hold the
+    start position and a run would "complete" with a tracking error of exactly 0, which
+    says nothing. :func:`scenario` and :meth:`Scenario.from_table` (tables built in Python)
+    keep the default, a constant reference at ``sim.x0``.
+    """
     table, source = read_scenario_table(name_or_path)
-    return Scenario.from_table(table, source).with_sets(overrides)
+    sc = Scenario.from_table(table, source).with_sets(overrides)
+    require_reference(sc)
+    return sc
+
+
+def is_closed_loop(sc: Scenario) -> bool:
+    """True if a law in use reads the plant's measurements (feedback); False for open-loop runs."""
+    return any(s.law.needs_for(s.config) for s in sc.controller.laws)
+
+
+def require_reference(sc: Scenario) -> None:
+    """Refuse a closed-loop scenario whose table has no ``[reference]`` (one line: how to add it)."""
+    if "reference" in sc.table or not is_closed_loop(sc):
+        return
+    from ehservo.inputs.reference import REFERENCES
+
+    where = "the scenario file" if not sc.source.startswith(("builtin:", "<")) else f"scenario {sc.source!r}"
+    raise ConfigError(
+        "reference",
+        f"missing table: {where} has no [reference] and its controller ({sc.controller.type}) is closed-loop, "
+        "so there is nothing to track; add a [reference] table with a type and its keys, e.g. "
+        '[reference] type = "quintic", x1 = 0.05, duration = 0.5 (types: '
+        f"{', '.join(REFERENCES.names())}; docs/scenario-format.md lists their keys), or hold the start "
+        "position with --set reference.type=constant",
+    )
 
 
 def scenario(**tables: Mapping[str, Any]) -> Scenario:
@@ -430,7 +461,9 @@ __all__ = [
     "Scenario",
     "builtin_descriptions",
     "builtin_names",
+    "is_closed_loop",
     "load_scenario",
     "read_scenario_table",
+    "require_reference",
     "scenario",
 ]

@@ -1,0 +1,58 @@
+"""Issue 22, silent traps of a first contact: each was a run that "completed" or a help text that misled.
+
+None of these tests compiles a kernel: they stop at loading, validating or printing.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from ehservo.cli import codes, main
+from ehservo.errors import ConfigError
+from ehservo.scenario import builtin_names, is_closed_loop, load_scenario, scenario
+
+
+def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+# -- 1. a closed-loop scenario file without [reference] -------------------------------------------
+
+
+@pytest.mark.parametrize("text", ["", '[controller]\ntype = "pid"\n', "[sim]\nt_end = 0.01\n"])
+def test_scenario_file_without_reference_is_an_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str
+) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(text, encoding="utf-8")
+    out = tmp_path / "o"
+    code, stdout, err = _run(capsys, "run", str(path), "--out", str(out))
+    assert code == codes.USAGE
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ehservo: error: reference: missing table")
+    assert "[reference]" in lines[0] and "type = " in lines[0] and "reference.type=constant" in lines[0]
+    assert not out.exists() and "completed" not in stdout
+
+
+def test_reference_given_by_set_or_not_needed_loads(tmp_path: Path) -> None:
+    empty = tmp_path / "empty.toml"
+    empty.write_text("", encoding="utf-8")
+    sc = load_scenario(empty, ["reference.type=constant", "reference.x0=0.001"])
+    assert sc.reference.to_config() == {"type": "constant", "x0": 0.001}
+    # an open-loop experiment tracks nothing: no reference needed
+    open_loop = tmp_path / "ol.toml"
+    open_loop.write_text('[controller]\ntype = "open-loop"\n', encoding="utf-8")
+    assert not is_closed_loop(load_scenario(open_loop))
+    # a closed-loop law put on an open-loop scenario needs one again
+    with pytest.raises(ConfigError) as info:
+        load_scenario(open_loop, ["controller.type=smc"])
+    assert info.value.key == "reference"
+    # every built-in scenario loads (the open-loop ones have no [reference])
+    for name in builtin_names():
+        load_scenario(name)
+    # tables built in Python keep the documented default (a constant reference at sim.x0)
+    assert scenario(controller={"type": "smc"}).reference.to_config() == {"type": "constant", "x0": 0.0}
