@@ -1,4 +1,6 @@
-"""``ehservo export fmu``: FMI 2.0 co-simulation FMUs, run by an independent FMI runner (FMPy).
+"""``ehservo export fmu --python``: the pythonfmu FMUs, run by an independent FMI runner (FMPy).
+
+(The default, native C FMUs are tested in test_fmu_native.py.)
 
 The plant FMU of ``chirp-open-loop`` is driven by FMPy with the voltage that ``ehservo run``
 logged (held at Ts, as the run's zero-order hold holds it) and must give the run's position:
@@ -73,7 +75,8 @@ def chirp() -> tuple[Any, Result]:
 @pytest.fixture(scope="module")
 def plant_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("fmu") / "out"
-    assert main(["export", "fmu", "--scenario", "chirp-open-loop", "--set", SHORT, "--out", str(out)]) == codes.OK
+    args = ["export", "fmu", "--python", "--scenario", "chirp-open-loop", "--set", SHORT, "--out", str(out)]
+    assert main(args) == codes.OK
     return out
 
 
@@ -210,16 +213,17 @@ def test_command_line_errors_write_nothing(tmp_path: Path, capsys: pytest.Captur
     ]
     for i, (args, expected) in enumerate(cases):
         out = tmp_path / f"out{i}"
-        assert main(["export", "fmu", *args, "--out", str(out)]) == codes.USAGE
+        assert main(["export", "fmu", "--python", *args, "--out", str(out)]) == codes.USAGE
         err = capsys.readouterr().err.strip()
         assert expected in err and len(err.splitlines()) == 1, err
         assert not out.exists()
     blocker = tmp_path / "file"
     blocker.write_text("")
-    assert main(["export", "fmu", "--scenario", "paper-nominal", "--out", str(blocker / "sub")]) == codes.USAGE
+    base = ["export", "fmu", "--python", "--scenario", "paper-nominal", "--out"]
+    assert main([*base, str(blocker / "sub")]) == codes.USAGE
     assert "--out" in capsys.readouterr().err
     monkeypatch.setitem(sys.modules, "pythonfmu", None)  # as if it were not installed
-    assert main(["export", "fmu", "--scenario", "paper-nominal", "--out", str(tmp_path / "x")]) == codes.USAGE
+    assert main([*base, str(tmp_path / "x")]) == codes.USAGE
     assert "pip install 'ehservo[fmu]'" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
 

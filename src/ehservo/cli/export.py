@@ -3,7 +3,8 @@
 ``c`` writes ``<prefix>.h``, ``<prefix>.c``, ``<prefix>_params.c``, ``example_main.c``,
 ``README.md`` and ``scenario.json`` into DIR (all or none). See docs/c-export.md.
 ``fmu`` writes ``plant.fmu`` (and ``closed_loop.fmu`` with ``--closed-loop``), ``README.md``
-and ``scenario.json`` (all or none). See docs/fmu.md.
+and ``scenario.json`` (all or none): native C FMUs compiled here (no Python at run time), or with
+``--python`` the pythonfmu FMUs that run ehservo in the host's Python. See docs/fmu.md.
 """
 
 from __future__ import annotations
@@ -24,8 +25,9 @@ exit status:
 FMU_EPILOG = f"""\
 exit status:
   {codes.OK}    the files were written
-  {codes.USAGE}    bad input (scenario, --set, --out, --closed-loop with an open-loop law, pythonfmu missing): one
-       line names it; nothing is written
+  {codes.USAGE}    bad input (scenario, --set, --out, --closed-loop with an open-loop law or, natively, with a
+       measurement chain other than 'ideal'; no C compiler; pythonfmu missing with --python): one line
+       names it; nothing is written
   {codes.INTERRUPTED}  interrupted (Ctrl-C); nothing is written
 """
 
@@ -64,8 +66,9 @@ def register(subparsers: Any) -> None:
         help="FMI 2.0 co-simulation FMU of the plant (and of the closed loop) for Simulink, OpenModelica, FMPy",
         description="Write the scenario's simulated plant as an FMI 2.0 co-simulation FMU (plant.fmu: inputs u, "
         "F_ext; outputs x, v, a, p_L, the other outputs and states), and with --closed-loop also the plant under the "
-        "scenario's controller (closed_loop.fmu), with README.md and scenario.json. Built with pythonfmu: the FMU "
-        "runs ehservo's compiled step in the Python that loads it, which needs ehservo installed (docs/fmu.md).",
+        "scenario's controller (closed_loop.fmu), with README.md and scenario.json. By default the FMUs are native: "
+        "the plant's and the controller's C compiled here into a Linux x86-64 binary, sources inside, no Python and "
+        "no file outside the FMU at run time. --python builds them with pythonfmu instead (docs/fmu.md).",
         epilog=FMU_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -73,6 +76,10 @@ def register(subparsers: Any) -> None:
     f.add_argument("--closed-loop", action="store_true",
                    help="also export the plant under the scenario's controller (Ts, zero-order hold) as "
                    "closed_loop.fmu")
+    f.add_argument("--python", action="store_true",
+                   help="build with pythonfmu: the FMU runs ehservo's compiled step in the Python that loads it "
+                   "(needs ehservo there); for a closed loop under a measurement chain other than 'ideal' "
+                   "(noise, filters, converters), which the native FMU does not have")
     f.set_defaults(func=run_fmu)
 
 
@@ -95,16 +102,21 @@ def run(args: argparse.Namespace) -> int:
 
 
 def run_fmu(args: argparse.Namespace) -> int:
-    from ehservo.export import fmu
+    from ehservo.export import fmu, fmu_native_xml
     from ehservo.scenario import load_scenario
     from ehservo.study.execution import output_directory
 
     sc = load_scenario(args.scenario, args.set)
-    export = fmu.generate(sc, closed_loop=args.closed_loop)  # validates everything before anything is created
+    python = bool(getattr(args, "python", False))
+    build = fmu.generate if python else fmu_native_xml.generate
+    export = build(sc, closed_loop=args.closed_loop)  # validates everything before anything is created
     with output_directory(args.out, key="--out") as out:  # a full disk leaves no empty --out behind
         paths = fmu.write(export, out, key="--out")
     fmus = [p.name for p in paths if p.suffix == ".fmu"]
     print(f"{sc.name}: wrote {' and '.join(fmus)} (FMI 2.0 co-simulation, sim.h = {sc.sim.h:g} s, "
           f"Ts = {sc.controller.Ts:g} s) to {args.out}: " + ", ".join(p.name for p in paths))
-    print("the FMU runs ehservo in the Python that loads it: simulate it where ehservo is installed (README.md)")
+    if python:
+        print("the FMU runs ehservo in the Python that loads it: simulate it where ehservo is installed (README.md)")
+    else:
+        print("native C (binaries/linux64, sources/ inside): no Python and no file outside the FMU at run time")
     return codes.OK
