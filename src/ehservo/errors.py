@@ -32,3 +32,16 @@ class ConfigError(EhservoError, ValueError):
 
 class SimulationError(EhservoError):
     """A simulation could not be carried out (e.g. it diverged)."""
+
+
+class ConfigWarning(UserWarning):
+    """An input that is valid but probably not what the user meant (e.g. a key of a law not in use).
+
+    The CLI prints it as one line ``ehservo: warning: <key>: <what>`` on stderr; a command's
+    ``--strict`` turns it into a :class:`ConfigError`.
+    """
+
+    def __init__(self, key: str, message: str) -> None:
+        self.key = key
+        self.message = message
+        super().__init__(f"{key}: {message}" if key else message)

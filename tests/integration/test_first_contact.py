@@ -56,3 +56,36 @@ def test_reference_given_by_set_or_not_needed_loads(tmp_path: Path) -> None:
         load_scenario(name)
     # tables built in Python keep the documented default (a constant reference at sim.x0)
     assert scenario(controller={"type": "smc"}).reference.to_config() == {"type": "constant", "x0": 0.0}
+
+
+# -- 2. a --set of a key of a law not in use -----------------------------------------------------
+
+UNUSED = ["--set", "controller.smc.K=3000", "--set", "controller.type=pid"]
+
+
+def test_set_of_a_law_not_in_use_warns_in_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    for argv in (["params", "--scenario", "paper-nominal", *UNUSED], ["params", *UNUSED]):
+        code, _, err = _run(capsys, *argv)
+        assert code == codes.OK
+        lines = err.strip().splitlines()
+        assert len(lines) == 1, err
+        assert lines[0].startswith("ehservo: warning: controller.smc.K: law 'smc' is not in use")
+        assert "pid" in lines[0]
+    # a key of a law in use says nothing
+    code, _, err = _run(capsys, "params", "--scenario", "paper-nominal", "--set", "controller.smc.K=3000")
+    assert code == codes.OK and err == ""
+    with pytest.warns(UserWarning, match="controller.fuzzy-pi.N_e1: law 'fuzzy-pi' is not in use"):
+        sc = load_scenario("paper-nominal", ["controller.type=smc", "controller.fuzzy-pi.N_e1=1000"])
+    assert sc.controller.law_names == ("smc",)
+
+
+def test_set_of_a_law_not_in_use_is_an_error_under_strict(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "run", "paper-nominal", "--strict", "--out", str(out), *UNUSED)
+    assert code == codes.USAGE
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ehservo: error: controller.smc.K: law 'smc' is not in use")
+    assert not out.exists()
+    with pytest.raises(ConfigError) as info:
+        load_scenario("paper-nominal", ["controller.smc.K=3000", "controller.type=pid"], strict=True)
+    assert info.value.key == "controller.smc.K"

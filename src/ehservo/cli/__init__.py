@@ -13,14 +13,17 @@ nothing.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import pkgutil
 import sys
-from collections.abc import Callable, Sequence
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from typing import TextIO
 
 from ehservo import __version__
 from ehservo.cli import codes
-from ehservo.errors import EhservoError, SimulationError
+from ehservo.errors import ConfigWarning, EhservoError, SimulationError
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -78,7 +81,30 @@ def main(argv: Sequence[str] | None = None) -> int:
                 signal.signal(s, signal.SIG_IGN)
 
 
+@contextlib.contextmanager
+def _config_warnings_one_line() -> Iterator[None]:
+    """Print each :class:`~ehservo.errors.ConfigWarning` as ``ehservo: warning: <key>: <what>`` (one line)."""
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+
+        def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                 file: TextIO | None = None, line: str | None = None) -> None:
+            if isinstance(message, ConfigWarning):
+                print(f"ehservo: warning: {_one_line(message)}", file=sys.stderr)
+            else:
+                shown(message, category, filename, lineno, file, line)
+
+        warnings.simplefilter("default", ConfigWarning)  # once per message, whatever the caller's filters
+        warnings.showwarning = show
+        yield
+
+
 def _main(argv: Sequence[str] | None) -> int:
+    with _config_warnings_one_line():
+        return _main_checked(argv)
+
+
+def _main_checked(argv: Sequence[str] | None) -> int:
     from ehservo._signals import interrupts_deferred, sigterm_as_interrupt
 
     try:

@@ -84,7 +84,7 @@ def format_rows(table: Sequence[dict[str, str]]) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     from ehservo.config.fields import parse_override
     from ehservo.errors import ConfigError
-    from ehservo.scenario import Scenario, load_scenario
+    from ehservo.scenario import Scenario, check_unused_keys, load_scenario
 
     overrides: dict[str, Any] = {}
     if args.file is not None and not args.file.strip():
@@ -96,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
     overrides.update(parse_override(s) for s in args.set)
     base = load_scenario(args.scenario) if args.scenario else Scenario.from_table({}, "<defaults>")
     sc = base.with_overrides(overrides)
+    check_unused_keys(sc, overrides)  # a key of a law not in use: one warning line
     design_how = "follows the plant" if sc.design_follows_plant else "nominal"
     print(f"scenario: {sc.name if args.scenario else '(none: plant model defaults)'}; plant model "
           f"{sc.plant_model.name!r}, design model {sc.design_model.name!r} ({design_how})")

@@ -52,7 +52,8 @@ def register(subparsers: Any) -> None:
         "design model only), controller.smc.K=3000; repeatable",
     )
     p.add_argument("--strict", action="store_true",
-                   help=f"exit with status {codes.WARNINGS} if the run has warning diagnostics")
+                   help=f"exit with status {codes.WARNINGS} if the run has warning diagnostics; a --set of a key "
+                   f"of a law not in use is an error (exit {codes.USAGE}) instead of a warning")
     p.set_defaults(func=run)
 
 
@@ -125,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     # the scenario and its combination with the numerics are validated first (cheap: a bad
     # --set creates nothing), the output directory next, before any simulation (a bad
     # --out costs one line, not a run)
-    sc = load_scenario(args.scenario, args.set)
+    sc = load_scenario(args.scenario, args.set, strict=args.strict)
     with interrupts_deferred():  # compiling or loading the kernel: a Ctrl-C inside numba's callbacks was lost
         prepared = prepare(sc)
     check_log_size(prepared)

@@ -45,7 +45,7 @@ from typing import Any
 from ehservo.analysis.context import RunContext
 from ehservo.config.fields import closest, from_mapping, parse_override, set_dotted, to_mapping, unknown_key_error
 from ehservo.control.composite import ControllerSpec
-from ehservo.errors import ConfigError
+from ehservo.errors import ConfigError, ConfigWarning
 from ehservo.inputs.disturbance import disturbance_from_config
 from ehservo.inputs.reference import reference_from_config
 from ehservo.plant.base import ParameterSet, PlantModel, plant_model
@@ -414,7 +414,7 @@ def read_scenario_table(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
     )
 
 
-def load_scenario(name_or_path: str | Path, overrides: Iterable[str] = ()) -> Scenario:
+def load_scenario(name_or_path: str | Path, overrides: Iterable[str] = (), *, strict: bool = False) -> Scenario:
     """Load a built-in scenario by name, or a scenario file, with ``key=value`` overrides (``--set``).
 
     A file (or built-in) run by a closed-loop controller must have a ``[reference]`` table
@@ -422,11 +422,41 @@ def load_scenario(name_or_path: str | Path, overrides: Iterable[str] = ()) -> Sc
     start position and a run would "complete" with a tracking error of exactly 0, which
     says nothing. :func:`scenario` and :meth:`Scenario.from_table` (tables built in Python)
     keep the default, a constant reference at ``sim.x0``.
+
+    An override of a key of a law that is not in use (``controller.smc.K`` with
+    ``controller.type = "pid"``) changes nothing: it is a :class:`~ehservo.errors.ConfigWarning`
+    (one line on the command line), a :class:`~ehservo.errors.ConfigError` with ``strict``.
     """
     table, source = read_scenario_table(name_or_path)
     sc = Scenario.from_table(table, source).with_sets(overrides)
     require_reference(sc)
+    check_unused_keys(sc, [parse_override(s)[0] for s in overrides], strict=strict)
     return sc
+
+
+def unused_keys(sc: Scenario, keys: Iterable[str]) -> dict[str, str]:
+    """Of the dotted ``keys`` (overrides), those that set a law not in use, each with the reason."""
+    out: dict[str, str] = {}
+    laws = sc.controller.law_names
+    for key in keys:
+        parts = key.split(".")
+        if len(parts) >= 2 and parts[0] == "controller" and parts[1] in sc.controller.extra:
+            out[key] = (
+                f"law {parts[1]!r} is not in use (the controller runs {' + '.join(laws)}, controller.type = "
+                f"{sc.controller.type!r}): the value is kept but acts on nothing; to use it, set controller.type "
+                f"or controller.laws to include {parts[1]!r}"
+            )
+    return out
+
+
+def check_unused_keys(sc: Scenario, keys: Iterable[str], *, strict: bool = False) -> None:
+    """Warn (:class:`~ehservo.errors.ConfigWarning`) or, with ``strict``, refuse overrides that act on nothing."""
+    import warnings
+
+    for key, why in unused_keys(sc, keys).items():
+        if strict:
+            raise ConfigError(key, why + " (an error under --strict)")
+        warnings.warn(ConfigWarning(key, why), stacklevel=3)
 
 
 def is_closed_loop(sc: Scenario) -> bool:
@@ -461,9 +491,11 @@ __all__ = [
     "Scenario",
     "builtin_descriptions",
     "builtin_names",
+    "check_unused_keys",
     "is_closed_loop",
     "load_scenario",
     "read_scenario_table",
     "require_reference",
     "scenario",
+    "unused_keys",
 ]
