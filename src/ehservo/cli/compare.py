@@ -2,8 +2,10 @@
 
 Writes ``OUT/table.csv`` (exact values, SI units), ``OUT/table.md`` (the same with units),
 ``OUT/runs/<scenario>.csv`` (every run: nominal and draws), ``OUT/compare.json`` (the
-configuration), ``OUT/responses_<scenario>.png`` (overlaid nominal responses) and, with
-``--mc``, ``OUT/pass_rates.png``. Law-choice syntax: :mod:`ehservo.study.compare`.
+configuration), ``OUT/responses_<scenario>_<profile>.png`` (overlaid nominal responses
+under each sensing profile) and, with ``--mc``, ``OUT/pass_rates.png``. Every (law,
+scenario) runs under each ``--sensing`` profile (default ``rig,ideal``). Law-choice syntax
+and the sensing axis: :mod:`ehservo.study.compare`.
 """
 
 from __future__ import annotations
@@ -18,10 +20,12 @@ from ehservo.cli import codes
 from ehservo.outputs import write_files_atomically
 from ehservo.study.compare import (
     DEFAULT_SCENARIOS,
+    DEFAULT_SENSING,
     CompareConfig,
     default_laws,
     markdown_table,
     parse_law,
+    parse_sensing,
     run_compare,
 )
 from ehservo.study.execution import (
@@ -48,12 +52,16 @@ def register(subparsers: Any) -> None:
         description="Run every law choice on every scenario (nominal plant) and, with --mc N, on N draws of the "
         "paper's ±50 % coefficient uncertainty (the same draws for every law). A law choice is a built-in "
         "composite (smc, smc+fuzzy, pid, fuzzy-pi) or a '+'-joined list of registered law names or import "
-        "paths 'pkg.mod:Class' (e.g. smc+fuzzy-pi, super-twisting+fuzzy-pi).",
+        "paths 'pkg.mod:Class' (e.g. smc+fuzzy-pi, super-twisting+fuzzy-pi). Each runs under every --sensing "
+        "profile (default: rig, then ideal), with the estimator that fits its laws there.",
     )
     p.add_argument("--laws", nargs="+", default=None, metavar="LAW",
                    help="law choices (default: smc smc+fuzzy pid fuzzy-pi and every other registered law)")
     p.add_argument("--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS), metavar="SCENARIO",
                    help=f"built-in names or TOML files (default: {' '.join(DEFAULT_SCENARIOS)})")
+    p.add_argument("--sensing", default=",".join(DEFAULT_SENSING), metavar="PROFILE[,PROFILE...]",
+                   help="sensing profiles, comma-separated: ideal, rig, position-only or a profile .toml file "
+                   f"(default {','.join(DEFAULT_SENSING)})")
     p.add_argument("--mc", default="0", metavar="N", help="Monte Carlo draws per law and scenario (default 0)")
     p.add_argument("--seed", type=int, default=2002, help="root seed of the draws (default 2002)")
     p.add_argument("--uncertainty", type=float, default=PAPER_UNCERTAINTY,
@@ -74,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
     for name in laws:
         parse_law(name)  # a bad name: one line before anything runs
     config = CompareConfig(laws=laws, scenarios=tuple(args.scenarios), mc=parse_count(args.mc, "--mc", minimum=0),
-                           seed=args.seed, sets=tuple(args.set), uncertainty=args.uncertainty)
+                           seed=args.seed, sets=tuple(args.set), uncertainty=args.uncertainty,
+                           sensing=parse_sensing(args.sensing))
     from ehservo.scenario import load_scenario
 
     bases = [config.montecarlo(s).base() if config.mc else load_scenario(s, list(config.sets))
@@ -85,7 +94,9 @@ def run(args: argparse.Namespace) -> int:
     with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client:
         for base in bases:
             for choice in config.choices():
-                warm_up(base.with_overrides(choice.overrides()))  # a law that does not compile: one line, up front
+                for profile in config.sensing:
+                    # a law that does not compile, or no estimator that fits it: one line, up front
+                    warm_up(base.with_overrides(config.overrides(base, choice, profile)))
         with output_directory(args.out, lock=True) as out:
             return _compare(args, config, names, client, out)
 
@@ -109,7 +120,8 @@ def _compare(args: argparse.Namespace, config: CompareConfig, names: dict[str, s
     write_files_atomically(out, files)
     print(md, end="")
     n_runs = sum(len(t) for t in result.runs.values())
-    print(f"{NAME}: {len(config.laws)} laws x {len(config.scenarios)} scenarios, {n_runs} runs in {wall:.1f} s; "
+    print(f"{NAME}: {len(config.laws)} laws x {len(config.scenarios)} scenarios x {len(config.sensing)} sensing "
+          f"profiles, {n_runs} runs in {wall:.1f} s; "
           f"wrote {out / 'table.csv'}, table.md and figures")
     failed = any(s not in ("completed", "diverged") for s in result.table["status"])
     return codes.FAILED if failed else codes.OK
@@ -122,17 +134,21 @@ def _figures(config: CompareConfig, result: Any, names: dict[str, str]) -> dict[
     from ehservo.scenario import load_scenario
 
     files: dict[str, str | bytes] = {}
+    profiles = directory_names(config.sensing)
     for scenario in config.scenarios:
         base = load_scenario(scenario, list(config.sets))
-        runs, labels = [], []
-        for choice in config.choices():
-            r = base.with_overrides(choice.overrides()).run()
-            if r.t.size:
-                runs.append(r)
-                labels.append(choice.name if r.ok else f"{choice.name} ({r.status.value})")
-        if runs:
-            fig = plot_responses(runs, labels, f"{base.name}: nominal plant")
-            files[f"responses_{names[scenario]}.png"] = png_bytes(fig)
+        for profile in config.sensing:
+            runs, labels = [], []
+            for choice in config.choices():
+                sc = base.with_overrides(config.overrides(base, choice, profile))
+                r = sc.run()
+                label = f"{choice.name} [{sc.controller.estimator.ref}]"
+                if r.t.size:
+                    runs.append(r)
+                    labels.append(label if r.ok else f"{label} ({r.status.value})")
+            if runs:
+                fig = plot_responses(runs, labels, f"{base.name}: nominal plant, sensing {profiles[profile]}")
+                files[f"responses_{names[scenario]}_{profiles[profile]}.png"] = png_bytes(fig)
     if config.mc:
         files["pass_rates.png"] = png_bytes(plot_pass_rates(result.table))
     return files

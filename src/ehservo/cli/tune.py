@@ -12,6 +12,9 @@ candidate: what ``--resume`` re-uses). Objective and method: :mod:`ehservo.study
 ``ehservo tune --front-of DIR... --out OUT`` (no LAW) only draws the fronts saved by
 earlier runs on one figure (``OUT/fronts.png``, ``fronts.csv``, ``fronts.json``); with a
 LAW they are added to that run's ``pareto.png``.
+
+Every run (training, validation, front) is on a rig of ``--sensing PROFILE`` (default
+``rig``) with the estimator that fits the laws there; ``tuned.toml`` records both.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from typing import Any
 from ehservo.cli import codes
 from ehservo.errors import ConfigError
 from ehservo.outputs import write_files_atomically
-from ehservo.study.compare import parse_law
+from ehservo.study.compare import check_profile, parse_law
 from ehservo.study.execution import (
     add_execution_arguments,
     check_chunk_size,
@@ -40,6 +43,7 @@ from ehservo.study.runner import MAX_ROWS, parse_count, summary_json
 from ehservo.study.tune import (
     DEFAULT_FRONT_DRAWS,
     DEFAULT_FRONT_POINTS,
+    DEFAULT_TUNE_SENSING,
     DEFAULT_VALIDATION_DRAWS,
     PARETO,
     VALIDATION_SEED_OFFSET,
@@ -55,6 +59,7 @@ from ehservo.study.tune import (
     parse_gain,
     parse_weights,
     tune,
+    tuned_sensing,
     validate,
     validate_front,
 )
@@ -95,6 +100,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("--front-of", nargs="+", default=[], metavar="DIR",
                    help="also draw the fronts saved in these 'ehservo tune --out' directories (put LAW first); "
                    "without LAW only draw them: OUT/fronts.png, fronts.csv")
+    p.add_argument("--sensing", default=DEFAULT_TUNE_SENSING, metavar="PROFILE",
+                   help="sensing profile of every run: ideal, rig, position-only or a profile .toml file "
+                   f"(default {DEFAULT_TUNE_SENSING}); the estimator is the controller's if it fits, "
+                   "else the laws' default")
     p.add_argument("--uncertainty", type=float, default=PAPER_UNCERTAINTY)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override of every scenario")
     p.add_argument("--resume", action="store_true", help="re-use OUT/evaluations.csv of an interrupted run")
@@ -180,6 +189,7 @@ def run(args: argparse.Namespace) -> int:
         law=args.law, scenarios=tuple(args.scenarios), draws=parse_count(args.draws, "--draws", minimum=0),
         seed=args.seed, gains=tuple(parse_gain(g, choice) for g in args.gain), weights=parse_weights(args.weights),
         maxiter=args.maxiter, popsize=args.popsize, tol=args.tol, sets=tuple(args.set), uncertainty=args.uncertainty,
+        sensing=check_profile(args.sensing, "--sensing"),
     )
     n_val = parse_count(args.validate, "--validate", minimum=0)
     n_front = (min(DEFAULT_FRONT_DRAWS, n_val) if args.front_validate is None
@@ -192,7 +202,7 @@ def run(args: argparse.Namespace) -> int:
     others = _fronts(args.front_of)
     # the other fronts must be comparable with this one: checked before any simulation
     check_fronts_comparable([{"directory": "this run", "scenarios": list(config.scenarios),
-                              "uncertainty": config.uncertainty}, *others])
+                              "uncertainty": config.uncertainty, "sensing": config.sensing}, *others])
     if args.dask is not None:
         parse_dask_address(args.dask)
     # connect before the output directory is created; hold the one study lock of --out
@@ -208,6 +218,8 @@ def _tune(args: argparse.Namespace, config: TuneConfig, choice: Any, others: lis
           n_front: int, val_seed: int, out: Path, client: Any) -> int:
     print(f"{NAME}: {choice.name} (laws {'+'.join(choice.laws)}), gains "
           + ", ".join(g.text() for g in config.gains))
+    sensing, estimator = tuned_sensing(config)
+    print(f"{NAME}: sensing profile {sensing['profile']}, estimator {estimator['type']}")
     execution = {"workers": args.workers, "dask": client, "chunk_size": args.chunk_size,
                  "progress": not args.no_progress}
     t0 = time.perf_counter()
@@ -220,7 +232,8 @@ def _tune(args: argparse.Namespace, config: TuneConfig, choice: Any, others: lis
     print(f"{NAME}: best objective {result.objective:.4g}; training pass rate {100 * tr['pass_rate']:.1f} % "
           f"of {tr['draws_total']} (95 % CI {100 * tr['pass_rate_ci95'][0]:.1f}-{100 * tr['pass_rate_ci95'][1]:.1f} %),"
           f" nominal RMS e1 {tr['rms_e1'] * 1e6:.1f} um")
-    comment = f"ehservo tune {choice.name}: objective {result.objective:.6g}, seed {config.seed}"
+    comment = (f"ehservo tune {choice.name}: objective {result.objective:.6g}, seed {config.seed}, "
+               f"sensing {sensing['profile']}, estimator {estimator['type']}")
     v: Validation | None = None
     if n_val:
         v = validate(config, result.gains, draws=n_val, seed=val_seed, out_dir=out, **execution)

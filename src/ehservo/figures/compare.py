@@ -6,6 +6,7 @@ matplotlib is imported inside the functions (as in the other figure modules).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -35,8 +36,13 @@ def plot_pass_rates(table: BatchTable) -> Figure:
     """Monte Carlo pass rate per scenario (groups) and law (bars), with 95 % Wilson whiskers."""
     from matplotlib.figure import Figure
 
-    laws = list(dict.fromkeys(table["law"].tolist()))
+    # a bar per law, or per (law, sensing profile) when the table has several profiles
+    profiles = table["sensing"].tolist() if "sensing" in table else [""] * len(table)
+    several = len(set(profiles)) > 1
+    keys = [f"{law} ({Path(p).stem})" if several else law for law, p in zip(table["law"].tolist(), profiles)]
+    laws = list(dict.fromkeys(keys))
     scenarios = list(dict.fromkeys(table["scenario"].tolist()))
+    key_col = np.asarray(keys)
     fig = Figure(figsize=(max(WIDE[0], 1.4 * len(scenarios) * max(1, len(laws)) / 3), 4.2), layout="constrained")
     ax = fig.subplots()
     width = 0.8 / max(1, len(laws))
@@ -44,7 +50,7 @@ def plot_pass_rates(table: BatchTable) -> Figure:
     for j, law in enumerate(laws):
         rate, lo, hi = [], [], []
         for s in scenarios:
-            i = int(np.nonzero((table["law"] == law) & (table["scenario"] == s))[0][0])
+            i = int(np.nonzero((key_col == law) & (table["scenario"] == s))[0][0])
             rate.append(100 * table["mc_pass_rate"][i])
             lo.append(100 * table["mc_pass_lo"][i])
             hi.append(100 * table["mc_pass_hi"][i])

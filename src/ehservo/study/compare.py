@@ -14,15 +14,27 @@ Each choice runs as ``scenario.with_overrides({"controller.laws": [...]})``: the
 scenario's own gain tables (``[controller.smc]``, ...) apply to the laws that have one,
 the others run with their defaults; ``--set controller.<law>.<key>=...`` changes them.
 
+Sensing axis: each (law, scenario) runs under every profile of ``sensing`` (default
+:data:`DEFAULT_SENSING`: ``rig``, then ``ideal`` as its own rows), as
+:meth:`Scenario.under_sensing` puts it there (:func:`sensing_overrides`): the
+``[sensing]`` table becomes ``{profile = ...}`` (plus any ``--set sensing.*`` key, applied
+on top of every profile), and the controller keeps its estimator when it provides what the
+laws need under that profile, else it runs the laws' default estimator or the first
+fallback observer. The row records the profile (``sensing``), the estimator that ran
+(``estimator``) and the exact overrides (``overrides``, JSON), so
+``load_scenario(scenario, sets).with_overrides(json.loads(row["overrides"])).run()`` is
+that row's nominal run.
+
 For each scenario one batch (:func:`ehservo.study.runner.run_batch`) holds, per law, the
 nominal run and ``mc`` Monte Carlo draws of the study's coefficient mode (±50 % on a1,
-a2, a3, b: :class:`ehservo.study.montecarlo.MonteCarloConfig`). The draws are the same
-for every law (common random numbers: row i of every law is the plant
-``SeedSequence(seed, spawn_key=(i,))``), so differences between laws are differences of
-the laws, not of the luck of the draw. Every row is the single-run code path, so a
+a2, a3, b: :class:`ehservo.study.montecarlo.MonteCarloConfig`), under each sensing
+profile. The draws are the same for every law and profile (common random numbers: row i
+of every law is the plant ``SeedSequence(seed, spawn_key=(i,))``; the transducer noise is
+that of the profile's ``sensing.seed``, the same for every law and draw), so differences
+between laws are differences of the laws, not of the luck of the draw. Every row is the single-run code path, so a
 table value equals the metric of ``sc.with_overrides(...).run()`` exactly.
 
-The table has one row per (law, scenario): nominal metrics (RMS and max |e1|, worst
+The table has one row per (law, scenario, sensing profile): nominal metrics (RMS and max |e1|, worst
 steady state, overshoot, recovery time, u_rms, chattering = total variation of u per
 second), diagnostics of the nominal run (end-stop time, saturation fraction, time
 outside the boundary layer, limit-cycle frequency: NaN where they did not occur), the
@@ -32,6 +44,7 @@ nominal pass flag, and the Monte Carlo pass rate with its 95 % Wilson interval.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -39,10 +52,12 @@ from typing import Any
 
 import numpy as np
 
+from ehservo.config.fields import parse_override, set_dotted
 from ehservo.control.base import LAWS, law_class
 from ehservo.control.composite import COMPOSITES
 from ehservo.errors import ConfigError
 from ehservo.scenario import Scenario, load_scenario
+from ehservo.sensing.chain import SensingConfig, profile_names
 from ehservo.study.execution import Progress, directory_names
 from ehservo.study.montecarlo import PAPER_UNCERTAINTY, MonteCarloConfig
 from ehservo.study.runner import STATUS_COMPLETED, STATUS_DIVERGED, RunOptions, run_batch
@@ -53,12 +68,17 @@ __all__ = [
     "BUILTIN_LAWS",
     "COLUMNS",
     "DEFAULT_SCENARIOS",
+    "DEFAULT_SENSING",
     "CompareConfig",
     "LawChoice",
+    "check_profile",
     "default_laws",
     "markdown_table",
     "parse_law",
+    "parse_sensing",
     "run_compare",
+    "sensing_overrides",
+    "sensing_sets",
 ]
 
 #: The built-in choices that always exist.
@@ -72,6 +92,9 @@ DEFAULT_SCENARIOS = (
     "long-stroke",
     "chirp-disturbance",
 )
+#: Sensing profiles of a comparison unless told otherwise: a typical industrial rig first, the
+#: ideal sensor (the controller reads the true x, v, a, p_L at once) as its own rows.
+DEFAULT_SENSING = ("rig", "ideal")
 #: Registered laws that are parts of the built-in choices (or not a controller to compare).
 _NOT_ALONE = {"smc", "fuzzy-pi", "pid", "open-loop"}
 
@@ -84,6 +107,9 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("law", "-", "the law choice as given (--laws)"),
     ("laws", "-", "controller.laws it runs, '+'-joined"),
     ("scenario", "-", "scenario"),
+    ("sensing", "-", "sensing profile the row ran under (--sensing)"),
+    ("estimator", "-", "controller.estimator.type that ran (the controller's own if it fits the profile, else the "
+     "laws' default or a fallback observer)"),
     ("status", "-", "status of the nominal run"),
     ("rms_e1", "m", "RMS of e1 (nominal run)"),
     ("max_abs_e1", "m", "max |e1|"),
@@ -104,8 +130,10 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("mc_pass_hi", "-", "95 % Wilson interval, upper bound"),
     ("mc_end_stop_rate", "-", "fraction of draws that touched an end stop"),
     ("mc_diverged", "-", "draws that diverged"),
+    ("overrides", "-", "JSON overrides of the nominal run on the scenario with --set: "
+     "load_scenario(scenario, sets).with_overrides(json.loads(overrides)).run() is that run"),
 )
-_STR_COLUMNS = {"law", "laws", "scenario", "status"}
+_STR_COLUMNS = {"law", "laws", "scenario", "sensing", "estimator", "status", "overrides"}
 _INT_COLUMNS = {"mc_n", "mc_pass", "mc_diverged"}
 
 
@@ -146,6 +174,90 @@ def default_laws() -> tuple[str, ...]:
     return BUILTIN_LAWS + tuple(extra)
 
 
+# ----------------------------------------------------------------------------- sensing
+def check_profile(name: Any, key: str = "--sensing") -> str:
+    """A sensing profile: a shipped name, or a profile ``.toml`` file (returned as an absolute path).
+
+    Checked as the scenario loader reads it (the whole ``[sensing]`` table); a ConfigError
+    naming ``key`` and the allowed names otherwise.
+    """
+    allowed = f"one of {', '.join(profile_names())} or a profile .toml file"
+    if not isinstance(name, str) or not name.strip():
+        raise ConfigError(key, f"a sensing profile must be {allowed}, got {name!r}")
+    name = name.strip()
+    if name not in profile_names():
+        if not name.endswith(".toml"):
+            raise ConfigError(key, f"unknown sensing profile {name!r}; {allowed}")
+        name = str(Path(name).resolve())
+    try:
+        SensingConfig.from_config({"profile": name})
+    except ConfigError as exc:
+        raise ConfigError(key, exc.message if exc.key == "sensing.profile" else str(exc)) from None
+    return name
+
+
+def parse_sensing(text: str | Sequence[str], key: str = "--sensing") -> tuple[str, ...]:
+    """``rig,ideal`` (or a list of names) → checked profiles, in order; none twice."""
+    items = text.split(",") if isinstance(text, str) else [str(x) for x in text]
+    names = tuple(check_profile(x, key) for x in items)
+    if not names:
+        raise ConfigError(key, f"name at least one sensing profile ({', '.join(profile_names())})")
+    dup = sorted({x for x in names if names.count(x) > 1})
+    if dup:
+        raise ConfigError(key, f"{dup[0]!r} is named twice")
+    return names
+
+
+def sensing_sets(sets: Sequence[str], key: str = "--set") -> dict[str, Any]:
+    """The ``sensing.*`` keys among ``--set`` texts: applied on top of every profile of a study.
+
+    ``sensing.profile`` (or the whole table) is refused: the study's profile option chooses it.
+    """
+    out: dict[str, Any] = {}
+    for text in sets:
+        k, v = parse_override(text)
+        if k in ("sensing", "sensing.profile"):
+            raise ConfigError(key, f"{k} is chosen by --sensing (a profile name or file), not by --set")
+        if k.startswith("sensing."):
+            out[k] = v
+    return out
+
+
+def _base_dir(source: str) -> Path | None:
+    """Where relative paths of a scenario are read from (as :mod:`ehservo.scenario` does)."""
+    return None if source.startswith(("builtin:", "<")) else Path(source).parent
+
+
+def sensing_overrides(sc: Scenario, profile: str, sets: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The overrides that put ``sc`` on a rig of sensing ``profile``, its estimator chosen to fit the laws.
+
+    Those of :meth:`Scenario.under_sensing` (``{"sensing": {"profile": ...}}`` and, when the
+    controller's own estimator does not provide what the laws need under the profile,
+    ``{"controller.estimator": {"type": ...}}``), with the ``sensing.*`` keys of ``sets``
+    (:func:`sensing_sets`) in the sensing table; equal to ``under_sensing`` without them (tested).
+    """
+    table: dict[str, Any] = {"profile": profile}
+    for key, value in (sets or {}).items():
+        set_dotted(table, key.removeprefix("sensing."), value)
+    sensing = SensingConfig.from_config(table, _base_dir(sc.source))
+    est = sc.controller.estimator_for(sensing)
+    out: dict[str, Any] = {"sensing": table}
+    if est != sc.controller.estimator.ref:
+        out["controller.estimator"] = {"type": est}
+    return out
+
+
+def law_under_sensing(base: Scenario, choice: LawChoice, profile: str,
+                      sets: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The overrides of ``choice`` on ``base`` under ``profile``: its laws, then :func:`sensing_overrides`.
+
+    The laws are put on the base under ideal sensing first (only to read the controller's
+    estimator: a scenario whose own sensing lacks what the laws need is no error here).
+    """
+    probe = base.with_overrides({**choice.overrides(), "sensing": {"profile": "ideal"}})
+    return {**choice.overrides(), **sensing_overrides(probe, profile, sets)}
+
+
 # ----------------------------------------------------------------------------- configuration
 @dataclasses.dataclass(frozen=True)
 class CompareConfig:
@@ -165,6 +277,10 @@ class CompareConfig:
         ``key=value`` overrides applied to every scenario.
     uncertainty:
         δ of the coefficient mode (±50 % by default, the paper's).
+    sensing:
+        Sensing profiles every (law, scenario) runs under (:func:`sensing_overrides`): shipped
+        names (``ideal``, ``rig``, ``position-only``) or profile ``.toml`` files (kept as
+        absolute paths). Default: ``rig``, then ``ideal``.
     """
 
     laws: tuple[str, ...] = BUILTIN_LAWS
@@ -173,6 +289,7 @@ class CompareConfig:
     seed: int = 2002
     sets: tuple[str, ...] = ()
     uncertainty: float = PAPER_UNCERTAINTY
+    sensing: tuple[str, ...] = DEFAULT_SENSING
 
     def __post_init__(self) -> None:
         if not self.laws:
@@ -185,6 +302,10 @@ class CompareConfig:
             dup = sorted({x for x in items if list(items).count(x) > 1})
             if dup:
                 raise ConfigError(what, f"{dup[0]!r} is named twice")
+        if isinstance(self.sensing, str) or not isinstance(self.sensing, Sequence):
+            raise ConfigError("--sensing", f"must be a list of sensing profiles, got {self.sensing!r}")
+        object.__setattr__(self, "sensing", parse_sensing(self.sensing))
+        sensing_sets(self.sets)  # --set sensing.profile is refused: --sensing chooses it
 
     def choices(self) -> list[LawChoice]:
         return [parse_law(name) for name in self.laws]
@@ -197,6 +318,10 @@ class CompareConfig:
     def to_config(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
+    def overrides(self, base: Scenario, choice: LawChoice, profile: str) -> dict[str, Any]:
+        """The overrides of the nominal run of ``choice`` under ``profile`` on ``base`` (the scenario with ``sets``)."""
+        return law_under_sensing(base, choice, profile, sensing_sets(self.sets))
+
 
 @dataclasses.dataclass(frozen=True)
 class CompareResult:
@@ -208,24 +333,36 @@ class CompareResult:
 
 def _scenario_rows(
     config: CompareConfig, choices: Sequence[LawChoice], base: Scenario, mc: MonteCarloConfig
-) -> tuple[list[dict[str, Any]], dict[str, list[Any]]]:
-    """Variants of one scenario's batch: per law the nominal run, then the draws (the same draws for every law)."""
+) -> tuple[list[dict[str, Any]], dict[str, list[Any]], dict[tuple[str, str], dict[str, Any]]]:
+    """Variants of one scenario's batch: per law and sensing profile the nominal run, then the draws.
+
+    The same draws for every law and profile. Also returns the nominal overrides per (law, profile).
+    """
     draws = [mc.draw(i, base) for i in range(config.mc)]
     variants: list[dict[str, Any]] = []
-    inputs: dict[str, list[Any]] = {"law": [], "draw": []}
+    inputs: dict[str, list[Any]] = {"law": [], "sensing": [], "estimator": [], "draw": []}
+    nominal: dict[tuple[str, str], dict[str, Any]] = {}
     for choice in choices:
-        for i, (_, ov) in enumerate([({}, {}), *draws]):
-            variants.append({**choice.overrides(), **ov})
-            inputs["law"].append(choice.name)
-            inputs["draw"].append(i - 1)  # -1: the nominal run
-    return variants, inputs
+        for profile in config.sensing:
+            head = config.overrides(base, choice, profile)
+            nominal[(choice.name, profile)] = head
+            est = base.with_overrides(head).controller.estimator.ref  # the estimator that runs
+            for i, (_, ov) in enumerate([({}, {}), *draws]):
+                variants.append({**head, **ov})
+                inputs["law"].append(choice.name)
+                inputs["sensing"].append(profile)
+                inputs["estimator"].append(est)
+                inputs["draw"].append(i - 1)  # -1: the nominal run
+    return variants, inputs, nominal
 
 
-def _aggregate(choice: LawChoice, scenario: str, runs: BatchTable) -> dict[str, Any]:
-    rows = runs.select(runs["law"] == choice.name)
+def _aggregate(choice: LawChoice, scenario: str, profile: str, runs: BatchTable,
+               overrides: Mapping[str, Any]) -> dict[str, Any]:
+    rows = runs.select((runs["law"] == choice.name) & (runs["sensing"] == profile))
     nominal = rows.row(int(np.nonzero(rows["draw"] == -1)[0][0]))
     out: dict[str, Any] = {"law": choice.name, "laws": "+".join(choice.laws), "scenario": scenario,
-                           "status": nominal["status"]}
+                           "sensing": profile, "estimator": nominal["estimator"], "status": nominal["status"],
+                           "overrides": json.dumps(dict(overrides), sort_keys=True)}
     for name in (*NOMINAL_METRICS, *DIAGNOSTICS, "pass"):
         out[name] = float(nominal[name])
     draws = rows.select(rows["draw"] >= 0)
@@ -254,7 +391,7 @@ def run_compare(
     out_dir: str | Path | None = None,
     progress: bool = False,
 ) -> CompareResult:
-    """Run the comparison; returns the table (one row per law × scenario) and every run.
+    """Run the comparison; returns the table (one row per law × scenario × sensing profile) and every run.
 
     With ``out_dir`` finished chunks are kept in ``out_dir/runs/<scenario>/chunks``, so an
     interrupted comparison resumes. Execution (``workers``, ``dask``, ``chunk_size``) never
@@ -268,16 +405,18 @@ def run_compare(
     for scenario in config.scenarios:
         mc = config.montecarlo(scenario)
         base = mc.base() if config.mc else load_scenario(scenario, list(config.sets))
-        variants, inputs = _scenario_rows(config, choices, base, mc)
+        variants, inputs, nominal = _scenario_rows(config, choices, base, mc)
         where = None if out_dir is None else Path(out_dir) / "runs" / names[scenario]
         table = run_batch(
-            base, variants, inputs=inputs, input_units={"law": "-", "draw": "-"}, options=options,
+            base, variants, inputs=inputs, input_units={"law": "-", "sensing": "-", "estimator": "-", "draw": "-"},
+            options=options,
             workers=workers, dask=dask, chunk_size=chunk_size, out_dir=where,
             progress=Progress(len(variants), f"compare {scenario}", enabled=progress),
             meta={"compare": config.to_config(), "scenario": scenario},
         )
         runs[scenario] = table
-        records.extend(_aggregate(choice, scenario, table) for choice in choices)
+        records.extend(_aggregate(choice, scenario, profile, table, nominal[(choice.name, profile)])
+                       for choice in choices for profile in config.sensing)
     cols: dict[str, np.ndarray] = {}
     for name, _, _ in COLUMNS:
         kind = KIND_STR if name in _STR_COLUMNS else KIND_INT if name in _INT_COLUMNS else KIND_FLOAT
@@ -335,15 +474,24 @@ def _pass_rate(r: Mapping[str, Any]) -> str:
     return rate
 
 
+def _profile_label(profile: str) -> str:
+    """A shipped profile by name, a profile file by its file name."""
+    return profile if profile in profile_names() else Path(profile).name
+
+
 def markdown_table(table: BatchTable) -> str:
-    """The comparison table as Markdown, values with units; the Monte Carlo column with its 95 % interval."""
-    head = ["scenario", "law", "RMS e1", "max \\|e1\\|", "steady state", "overshoot", "recovery", "u_rms [V]",
-            "chattering [V/s]", "diagnostics (nominal)", "pass (nominal)", "Monte Carlo pass rate (95 % CI)"]
+    """The comparison table as Markdown, values with units; the Monte Carlo column with its 95 % interval.
+
+    ``sensing`` is the profile the row ran under, ``estimator`` what gave the laws their states.
+    """
+    head = ["scenario", "law", "sensing", "estimator", "RMS e1", "max \\|e1\\|", "steady state", "overshoot",
+            "recovery", "u_rms [V]", "chattering [V/s]", "diagnostics (nominal)", "pass (nominal)",
+            "Monte Carlo pass rate (95 % CI)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in table.to_records():
         ok = r["status"] == STATUS_COMPLETED
         cells = [
-            r["scenario"], r["law"],
+            r["scenario"], r["law"], _profile_label(r["sensing"]), r["estimator"],
             _length(r["rms_e1"]), _length(r["max_abs_e1"]), _length(r["ss_abs_e1"]), _length(r["overshoot"]),
             _time(r["recovery_time"]),
             f"{r['u_rms']:.3g}" if ok else "–", f"{r['chattering']:.3g}" if ok else "–",

@@ -12,6 +12,16 @@ A draw *fails* unless it completes and keeps every applicable claim (the batch's
 failure rate is that of the nominal runs. A candidate whose nominal run does not
 complete gets :data:`NOMINAL_PENALTY` for its RMS term.
 
+Sensing: every run of the objective, of the validation and of the front is on a rig of
+sensing profile ``sensing`` (default ``rig``: the controller reads a 1 µm position
+transducer and 16-bit pressure transducers with one sample of delay, not the true
+states), placed there as :meth:`Scenario.under_sensing` does
+(:func:`ehservo.study.compare.sensing_overrides`): the controller keeps its estimator
+(the scenario's, or ``--set controller.estimator.*``) when it provides what the laws need
+under the profile, else it runs the laws' default estimator or the first fallback
+observer. ``tuned.toml`` records the ``[sensing]`` table and the estimator that ran, so it
+loads and reruns under the same sensing.
+
 Common random numbers: every candidate sees the same draws (row i is the plant of
 ``SeedSequence(seed, spawn_key=(i,))``), so J is a deterministic function of g and
 candidates are compared on the same plants.
@@ -63,7 +73,7 @@ from ehservo.control.base import law_class
 from ehservo.errors import ConfigError
 from ehservo.outputs import write_files_atomically
 from ehservo.scenario import Scenario
-from ehservo.study.compare import LawChoice, parse_law
+from ehservo.study.compare import LawChoice, check_profile, law_under_sensing, parse_law, sensing_sets
 from ehservo.study.execution import directory_names
 from ehservo.study.montecarlo import MAX_SEED, PAPER_UNCERTAINTY, CoefficientFactors, MonteCarloConfig
 from ehservo.study.runner import FLAG_COLUMNS, STATUS_COMPLETED, RunOptions, run_batch
@@ -73,6 +83,7 @@ from ehservo.study.table import BatchTable
 __all__ = [
     "DEFAULT_FRONT_DRAWS",
     "DEFAULT_FRONT_POINTS",
+    "DEFAULT_TUNE_SENSING",
     "DEFAULT_VALIDATION_DRAWS",
     "GOAL_PASS_RATE",
     "PARETO",
@@ -99,10 +110,13 @@ __all__ = [
     "parse_gain",
     "parse_weights",
     "tune",
+    "tuned_sensing",
     "validate",
     "validate_front",
 ]
 
+#: The sensing profile of a tuning unless told otherwise: a typical industrial rig (issue 17).
+DEFAULT_TUNE_SENSING = "rig"
 #: Normalisation of the nominal RMS e1 [m]: the paper's SMC+FB on paper-nominal (39.9 µm).
 RMS_REFERENCE = 40e-6
 #: The robustness goal of issue 10: every claim kept in at least this share of the ±50 % draws,
@@ -236,7 +250,8 @@ class TuneConfig:
     """Everything that determines a tuning result (the executors do not).
 
     ``law`` is a law choice (:func:`ehservo.study.compare.parse_law`); ``gains`` default
-    to the laws' ``tunable`` declarations.
+    to the laws' ``tunable`` declarations; ``sensing`` is the sensing profile every run is
+    on (a shipped name or a profile ``.toml`` file, kept as an absolute path; default ``rig``).
     """
 
     law: str
@@ -250,8 +265,11 @@ class TuneConfig:
     tol: float = 0.01
     sets: tuple[str, ...] = ()
     uncertainty: float = PAPER_UNCERTAINTY
+    sensing: str = DEFAULT_TUNE_SENSING
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "sensing", check_profile(self.sensing, "--sensing"))
+        sensing_sets(self.sets)  # --set sensing.profile is refused: --sensing chooses it
         if not self.scenarios:
             raise ConfigError("--scenarios", "name at least one scenario")
         for name, minimum in (("draws", 0), ("maxiter", 1), ("popsize", 1)):
@@ -270,17 +288,21 @@ class TuneConfig:
     def choice(self) -> LawChoice:
         return parse_law(self.law, "law")
 
+    def head(self, base: Scenario) -> dict[str, Any]:
+        """The overrides of every run on ``base``: the laws, then the sensing profile and its estimator."""
+        return law_under_sensing(base, self.choice, self.sensing, sensing_sets(self.sets))
+
     def evaluation_config(self) -> dict[str, Any]:
         """What one candidate's value depends on (its cache key includes the hash of this)."""
         return {"version": __version__, "laws": list(self.choice.laws), "scenarios": list(self.scenarios),
                 "draws": self.draws, "seed": self.seed, "sets": list(self.sets), "uncertainty": self.uncertainty,
-                "keys": [g.key for g in self.gains]}
+                "keys": [g.key for g in self.gains], "sensing": self.sensing}
 
     def to_config(self) -> dict[str, Any]:
         return {"law": self.law, "laws": list(self.choice.laws), "scenarios": list(self.scenarios),
                 "draws": self.draws, "seed": self.seed, "gains": [g.text() for g in self.gains],
                 "weights": dataclasses.asdict(self.weights), "maxiter": self.maxiter, "popsize": self.popsize,
-                "tol": self.tol, "sets": list(self.sets), "uncertainty": self.uncertainty}
+                "tol": self.tol, "sets": list(self.sets), "uncertainty": self.uncertainty, "sensing": self.sensing}
 
 
 def _digest(obj: Any) -> str:
@@ -324,7 +346,6 @@ def evaluate_many(
     execution: Execution, work_dir: Path | None,
 ) -> list[Evaluation]:
     """Evaluate candidates (gain key → value) on ``draws`` draws of ``seed``: one batch per scenario."""
-    laws = config.choice.overrides()
     n_rows = 1 + draws
     per: list[dict[str, list[Any]]] = [{"fail": [], "rms": [], "u": []} for _ in candidates]
     options = RunOptions(auto_step=True)
@@ -332,8 +353,9 @@ def evaluate_many(
         mc = MonteCarloConfig(scenario=scenario, n=max(1, draws), seed=seed, sets=config.sets,
                               uncertainty=config.uncertainty)
         base: Scenario = mc.base()
+        head = config.head(base)
         plants: list[dict[str, Any]] = [{}] + [mc.draw(i, base)[1] for i in range(draws)]
-        variants = [{**laws, **dict(c), **p} for c in candidates for p in plants]
+        variants = [{**head, **dict(c), **p} for c in candidates for p in plants]
         where = None if work_dir is None else work_dir / directory_names(config.scenarios)[scenario]
         table = run_batch(base, variants, options=options, workers=execution.workers, dask=execution.dask,
                           chunk_size=execution.chunk_size, out_dir=where, progress=execution.progress)
@@ -463,14 +485,14 @@ def check_config(config: TuneConfig) -> None:
     """
     from ehservo.study.execution import warm_up
 
-    laws = config.choice.overrides()
     for scenario in config.scenarios:
         mc = MonteCarloConfig(scenario=scenario, n=max(1, config.draws), seed=config.seed, sets=config.sets,
                               uncertainty=config.uncertainty)
         base: Scenario = mc.base()
+        head = config.head(base)  # no estimator that gives the laws what they need under the profile: one line
         for corner in ("lo", "hi"):
-            base.with_overrides({**laws, **{g.key: getattr(g, corner) for g in config.gains}})
-        warm_up(base.with_overrides(laws))
+            base.with_overrides({**head, **{g.key: getattr(g, corner) for g in config.gains}})
+        warm_up(base.with_overrides(head))
 
 
 def check_resume(config: TuneConfig, out_dir: str | Path) -> None:
@@ -613,11 +635,12 @@ def validate(
     for scenario in config.scenarios:
         mc = MonteCarloConfig(scenario=scenario, n=draws, seed=seed, sets=config.sets, uncertainty=config.uncertainty)
         base = mc.base()
+        head = config.head(base)
         variants: list[dict[str, Any]] = []
         inputs: dict[str, list[Any]] = {}
         for i in range(draws):
             row_in, ov = mc.draw(i, base)
-            variants.append({**config.choice.overrides(), **dict(gains), **ov})
+            variants.append({**head, **dict(gains), **ov})
             for k_in, v_in in row_in.items():
                 inputs.setdefault(k_in, []).append(v_in)
         where = None if out_dir is None else Path(out_dir) / work / directory_names(config.scenarios)[scenario]
@@ -676,14 +699,52 @@ def factor_names() -> tuple[str, ...]:
     return tuple(f.name for f in dataclasses.fields(CoefficientFactors))
 
 
-def gains_toml(config: TuneConfig, gains: Mapping[str, float], comment: str = "") -> str:
-    """The tuned gains as TOML: ``[controller] laws = [...]`` and one ``[controller.<law>]`` table per law.
+def _toml_value(value: Any) -> str:
+    """A TOML value (tables inline) of what a scenario table holds: bool, int, float, str, list, table."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = repr(value)
+        return text if text in ("inf", "-inf", "nan") or any(c in text for c in ".eE") else text + ".0"
+    if isinstance(value, str):
+        return json.dumps(value)  # a JSON string with the usual escapes is a TOML basic string
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, Mapping):
+        return "{" + ", ".join(f"{json.dumps(str(k))} = {_toml_value(v)}" for k, v in value.items()) + "}"
+    raise ConfigError("tuned.toml", f"cannot write a value of type {type(value).__name__}")
 
-    Loadable as a scenario file (``load_scenario(path)``), or pasted into one; each value
-    also works as ``--set controller.<law>.<key>=<value>``.
+
+def tuned_sensing(config: TuneConfig) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The ``[sensing]`` table and the resolved ``[controller.estimator]`` table the tuning ran with.
+
+    Those of its first scenario (with ``--set``): the estimator is the one
+    :func:`~ehservo.study.compare.sensing_overrides` chose for the laws under the profile,
+    with every key filled in, so a rerun of ``tuned.toml`` estimates exactly as the tuning did.
     """
+    from ehservo.scenario import load_scenario
+
+    base = load_scenario(config.scenarios[0], list(config.sets))
+    head = config.head(base)
+    return dict(head["sensing"]), base.with_overrides(head).controller.estimator.to_config()
+
+
+def gains_toml(config: TuneConfig, gains: Mapping[str, float], comment: str = "") -> str:
+    """The tuned gains as TOML: ``[sensing]``, ``[controller] laws = [...]``, ``[controller.estimator]``
+    and one ``[controller.<law>]`` table per law.
+
+    Loadable as a scenario file (``load_scenario(path)``: it runs on the tuning's sensing
+    profile with the estimator the tuning ran, :func:`tuned_sensing`), or pasted into one;
+    each value also works as ``--set controller.<law>.<key>=<value>`` (with
+    ``--set sensing.profile=...`` and ``--set controller.estimator.type=...``).
+    """
+    sensing, estimator = tuned_sensing(config)
     lines = [f"# {line}" for line in comment.splitlines()] if comment else []
-    lines += ["[controller]", "laws = [" + ", ".join(json.dumps(x) for x in config.choice.laws) + "]"]
+    lines += ["[sensing]"] + [f"{json.dumps(k)} = {_toml_value(v)}" for k, v in sensing.items()]
+    lines += ["", "[controller]", "laws = [" + ", ".join(json.dumps(x) for x in config.choice.laws) + "]"]
+    lines += ["", "[controller.estimator]"] + [f"{json.dumps(k)} = {_toml_value(v)}" for k, v in estimator.items()]
     by_table: dict[str, list[tuple[str, float]]] = {}
     for key, value in gains.items():
         _, table, name = key.split(".", 2)
@@ -859,8 +920,9 @@ def _front_point(p: Mapping[str, Any]) -> dict[str, Any]:
 def load_front(directory: str | Path, key: str = "--front-of") -> dict[str, Any]:
     """The front saved by an earlier ``ehservo tune --out DIR`` (its ``tune.json``).
 
-    Returns ``{"label", "law", "directory", "scenarios", "uncertainty", "configuration",
-    "validation_seed", "points"}`` (points as :func:`front_points` makes them); a directory
+    Returns ``{"label", "law", "directory", "scenarios", "uncertainty", "sensing", "configuration",
+    "validation_seed", "points"}`` (``sensing``: the profile it was tuned under; ``ideal`` for a
+    tuning written before tune had one) (points as :func:`front_points` makes them); a directory
     without a front is one :class:`ConfigError` naming ``key``.
     """
     from ehservo.config.files import read_text
@@ -881,17 +943,22 @@ def load_front(directory: str | Path, key: str = "--front-of") -> dict[str, Any]
         points = [_front_point(p) for p in pareto["points"]]
         law, scenarios = str(cfg["law"]), [str(s) for s in cfg["scenarios"]]
         uncertainty = float(cfg["uncertainty"])
+        sensing = str(cfg.get("sensing", "ideal"))
     except (KeyError, TypeError, ValueError):
         raise ConfigError(key, f"{path}: its Pareto front is incomplete or malformed") from None
     return {"label": law, "law": law, "directory": str(directory), "scenarios": scenarios,
-            "uncertainty": uncertainty, "configuration": cfg, "validation_seed": pareto.get("validation_seed"),
-            "points": points}
+            "uncertainty": uncertainty, "sensing": sensing, "configuration": cfg,
+            "validation_seed": pareto.get("validation_seed"), "points": points}
 
 
 def check_fronts_comparable(fronts: Sequence[Mapping[str, Any]], key: str = "--front-of") -> None:
-    """Refuse to put fronts of other scenarios or another uncertainty on one figure (their pass rates differ)."""
+    """Refuse to put fronts of other scenarios, uncertainty or sensing on one figure (their pass rates differ).
+
+    A front without ``sensing`` (a tuning before tune had one) counts as ``ideal``.
+    """
     for f in fronts[1:]:
-        for what in ("scenarios", "uncertainty"):
-            if f[what] != fronts[0][what]:
-                raise ConfigError(key, f"{f['directory']} was tuned with {what} {f[what]!r}, {fronts[0]['directory']} "
-                                  f"with {fronts[0][what]!r}: their pass rates are not comparable")
+        for what in ("scenarios", "uncertainty", "sensing"):
+            if f.get(what, "ideal") != fronts[0].get(what, "ideal"):
+                raise ConfigError(key, f"{f['directory']} was tuned with {what} {f.get(what, 'ideal')!r}, "
+                                  f"{fronts[0]['directory']} with {fronts[0].get(what, 'ideal')!r}: their pass rates "
+                                  "are not comparable")
