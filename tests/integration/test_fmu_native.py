@@ -1,18 +1,17 @@
 """``ehservo export fmu`` (native, the default): FMUs of C, run by FMPy where ehservo cannot be imported.
 
-The plant FMU of ``chirp-open-loop`` (the first 0.5 s) is simulated by FMPy in a **separate Python
-process started isolated** (``python -I -S``: no site processing, so no ``.pth`` file and no
-editable install; sys.path = the standard library and the directory FMPy is installed in, where
-``import ehservo`` is checked to fail), from a working directory of its own, after every other
-file of the export has been deleted. It is driven with the voltage ``ehservo run`` logged, held at
-Ts, and must give the run's states: required |x_fmu − x_run| ≤ 1e-9 m at every sample; measured 0,
-every state bit for bit (the C is a line-by-line port of the compiled Python, the integration step
-written from the same Butcher tableau). The closed-loop FMU of ``paper-disturbance`` (plant +
-the exported SMC + fuzzy PI controller, ideal measurement chain) is checked the same way against the
-run, with the run's force as its input. Also: FMPy's ``validate_fmu`` finds nothing, parameters set
-through FMI act like ``--set``, a bad parameter, a communication step off the grid and a diverging
-plant fail with their messages, FMU states round-trip, and the command line refuses what the native
-FMU cannot do in one line, writing nothing.
+The plant FMU of ``chirp-open-loop`` (the first 0.5 s) is simulated by FMPy in a **separate Python process
+started isolated** (``python -I -S``: no site processing, so no ``.pth`` file and no editable install;
+sys.path = the standard library and the directory FMPy is installed in, where ``import ehservo`` is checked to
+fail), from a working directory of its own, after every other file of the export has been deleted. It is
+driven with the voltage ``ehservo run`` logged, held at Ts, and must give the run's states: required |x_fmu −
+x_run| ≤ 1e-9 m at every sample; measured 0, every state bit for bit (the C is a line-by-line port of the
+compiled Python, the integration step written from the same Butcher tableau); the single-rod plant (``ident-
+chirp``) likewise. The closed-loop FMU of ``paper-disturbance`` (plant + the exported SMC + fuzzy PI
+controller, ideal measurement chain) is checked the same way against the run, with the run's force as its
+input. Also: FMPy's ``validate_fmu`` finds nothing, parameters set through FMI act like ``--set``, a bad
+parameter, a communication step off the grid and a diverging plant fail with their messages, FMU states round-
+trip, and the command line refuses what the native FMU cannot do in one line, writing nothing.
 """
 
 from __future__ import annotations
@@ -148,6 +147,32 @@ def test_plant_fmu_equals_ehservo_run_in_a_process_without_ehservo(plant_fmu: Pa
         # plant's Python changed and ehservo/plant/symmetric.c was not changed with it)
         assert np.array_equal(res[name], r[name]), (name, float(np.max(np.abs(res[name] - r[name]))))
     assert np.array_equal(res["u_applied"][1:], r["u"][:-1])
+
+
+def test_single_rod_plant_fmu_equals_ehservo_run(tmp_path: Path) -> None:
+    """The single-rod model's C (two chambers, four edges, cavitation and relief, data-sheet valve) the same way."""
+    sc = load_scenario("ident-chirp", [SHORT])
+    assert sc.plant_model.name == "single-rod"
+    r = sc.run()
+    write(fmu_native_xml.generate(sc), tmp_path / "out")
+    fmu = tmp_path / "plant.fmu"
+    shutil.move(tmp_path / "out" / "plant.fmu", fmu)
+    shutil.rmtree(tmp_path / "out")
+    assert validate_fmu(str(fmu)) == []
+    names = [*sc.plant_model.state_names(), "a", "p_L", "F_f"]
+    res = simulate_isolated(fmu, r, sc.controller.Ts, {"u": r["u"], "F_ext": r["F_ext"]}, names, tmp_path / "cwd")
+    dx = float(np.max(np.abs(res["x"] - r["x"])))
+    print(f"\nnative single-rod plant FMU vs ehservo run, ident-chirp 0.5 s: max |dx| = {dx:.3g} m")
+    assert dx <= X_TOL
+    for name in names:
+        assert np.array_equal(res[name], r[name]), (name, float(np.max(np.abs(res[name] - r[name]))))
+    # a data-sheet parameter set through FMI derives w and omega_v as the parameter set does
+    changed = load_scenario("ident-chirp", [SHORT, "plant.Q_N=2.5e-4", "plant.f_90=180"]).run()
+    t = np.arange(changed["t"].size) * sc.controller.Ts
+    got = fmpy.simulate_fmu(str(fmu), start_time=0.0, stop_time=float(t[-1]), step_size=sc.controller.Ts,
+                            output_interval=sc.controller.Ts, input=zoh(t, u=changed["u"], F_ext=changed["F_ext"]),
+                            output=["x", "p_A"], start_values={"plant.Q_N": 2.5e-4, "plant.f_90": 180.0})
+    assert np.array_equal(got["x"], changed["x"]) and np.array_equal(got["p_A"], changed["p_A"])
 
 
 def test_parameters_set_through_fmi_act_like_set(plant_fmu: Path, chirp: tuple[Any, Result], tmp_path: Path) -> None:

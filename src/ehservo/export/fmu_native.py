@@ -29,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -91,16 +92,43 @@ def plant_template(model: type[PlantModel]) -> Path:
 
 
 def _substitute(text: str, mod: Any) -> str:
-    """Replace every ``@NAME@`` by the number ``NAME`` of the plant's module (repr: reads back exactly)."""
+    """Replace ``@NAME@`` by the number ``NAME`` of the plant's module and ``@NAME:choice@`` by
+    ``NAME.index("choice")`` (a choice's index in the parameter vector); repr reads back exactly."""
     import re
 
     def number(m: re.Match[str]) -> str:
-        name = m.group(1)
+        name, choice = m.group(1), m.group(2)
         if not hasattr(mod, name):
-            raise ConfigError("plant.model", f"{mod.__name__}.c names @{name}@, which {mod.__name__} does not define")
-        return repr(float(getattr(mod, name)))
+            raise ConfigError("plant.model", f"the C of {mod.__name__} names @{name}@, which the module does not "
+                              "define")
+        value = getattr(mod, name)
+        return repr(float(value.index(choice) if choice is not None else value))
 
-    return re.sub(r"@([A-Z_][A-Z0-9_]*)@", number, text)
+    return re.sub(r"@([A-Z_][A-Z0-9_]*)(?::([A-Za-z0-9_-]+))?@", number, text)
+
+
+#: the line of a plant model's C that names the C of the modules it calls (``valve.c cylinder.c ...``)
+PARTS = re.compile(r"ehservo plant parts:((?:\s+\w+\.c)+)")
+
+
+def plant_c(model: type[PlantModel]) -> str:
+    """The C of a plant model: the parts its template names (each the ``.c`` of a module of the same
+    package, numbers substituted from that module), then its own text (numbers from its module)."""
+    import importlib
+
+    path = plant_template(model)
+    text = path.read_text(encoding="utf-8")
+    package = model.__module__.rpartition(".")[0]
+    chunks = []
+    m = PARTS.search(text)
+    for part in (m.group(1).split() if m else []):
+        part_path = path.with_name(part)
+        if not part_path.is_file():
+            raise ConfigError("plant.model", f"{path.name} names the part {part}, which is not beside it")
+        mod = importlib.import_module(f"{package}.{Path(part).stem}" if package else Path(part).stem)
+        chunks.append(_substitute(part_path.read_text(encoding="utf-8"), mod))
+    chunks.append(_substitute(text, sys.modules[model.__module__]))
+    return "\n".join(chunks).replace("PLANT_params", "ehs_plant_params").replace("PLANT_", "ehs_plant_")
 
 
 def _fmt_lit(x: float) -> str:
@@ -187,9 +215,7 @@ def _plant_block(sc: Scenario) -> tuple[str, str, int, int]:
     model = sc.plant_model
     vec = sc.plant.vector()
     fields = vec._fields
-    mod = sys.modules[model.__module__]
-    text = plant_template(model).read_text(encoding="utf-8")
-    text = _substitute(text, mod).replace("PLANT_params", "ehs_plant_params").replace("PLANT_", "ehs_plant_")
+    text = plant_c(model)
     typedef = ("/* the plant's compiled parameter vector, field by field (SI; a choice as its index) */\n"
                "typedef struct {\n" + "".join(f"    double {f};\n" for f in fields) + "} ehs_plant_params;\n")
     return typedef, text, model.n_states(), len(model.outputs)
@@ -271,6 +297,7 @@ def build_binary(fmu: NativeFMU, cc: str | None = None) -> bytes:
         cmd = [compiler, *CC_FLAGS, *srcs, "-o", out.name, "-lm"]
         proc = subprocess.run(cmd, cwd=d, capture_output=True, text=True, check=False)
         if proc.returncode != 0:
-            raise ConfigError("export fmu", f"compiling the FMU failed ({' '.join(cmd)}): "
-                              + (proc.stderr.strip().splitlines() or ["no message"])[0])
+            lines = proc.stderr.strip().splitlines() or ["no message"]
+            first = next((ln for ln in lines if "error" in ln), lines[0])
+            raise ConfigError("export fmu", f"compiling the FMU failed ({' '.join(cmd)}): {first}")
         return out.read_bytes()

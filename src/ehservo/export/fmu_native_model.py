@@ -185,7 +185,7 @@ def _access(variables: tuple[FMUVariable, ...], model_outputs: tuple[str, ...], 
                     "            return 1;", "        }",
                     f"        {member} = value;",
                     "        /* what the stepper rebuilt with this value would show before the first step */",
-                    "        ehs_plant_initial_state(m->x0, &m->p, m->y);",
+                    "        ehs_plant_derive(&m->p);", "        ehs_plant_initial_state(m->x0, &m->p, m->y);",
                     "        ehs_plant_divergence_limits(&m->p, m->lim);", "        return 0;"]
             continue
         if v.name in model_outputs:
@@ -247,7 +247,7 @@ def model_text(sc: Scenario, kind: str, variables: tuple[FMUVariable, ...], ex: 
           "                ehs_divergence_message(m, (double)m->ticks * m->h, msg, n);", "                return 1;",
           "            }", "        }", "    }", "    m->ticks += n_steps;", "    return 0;", "}", ""]
     B += ["void ehs_model_defaults(ehs_model *m)", "{", "    memset(m, 0, sizeof *m);", "    m->p = EHS_PARAMS;",
-          f"    m->h = {_lit(sc.sim.h)};", f"    m->x0 = {_lit(sc.sim.x0)};",
+          f"    m->h = {_lit(sc.sim.h)};", f"    m->x0 = {_lit(sc.sim.x0)};", "    ehs_plant_derive(&m->p);",
           "    ehs_plant_initial_state(m->x0, &m->p, m->y);", "    ehs_plant_divergence_limits(&m->p, m->lim);"]
     if closed:
         B += ["    m->k_last = -1;", f"    (void){CTRL_PREFIX}_init(&m->cs, {CTRL_PREFIX}_params_default());"]
@@ -255,6 +255,7 @@ def model_text(sc: Scenario, kind: str, variables: tuple[FMUVariable, ...], ex: 
     B += ["/* end of initialisation: the parameters checked as --set checks them, then the run's initial state */",
           "int ehs_model_start(ehs_model *m, char *msg, size_t n)", "{", *checks,
           "    if (ehs_plant_check(&m->p, msg, n) != 0) {", "        return 1;", "    }",
+          "    ehs_plant_derive(&m->p);  /* the vector the equations use, from the parameters as given */",
           "    ehs_plant_divergence_limits(&m->p, m->lim);", "    ehs_plant_initial_state(m->x0, &m->p, m->y);",
           "    m->ticks = 0;", "    m->u_applied = 0.0;"]
     if closed:
