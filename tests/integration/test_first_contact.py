@@ -89,3 +89,49 @@ def test_set_of_a_law_not_in_use_is_an_error_under_strict(tmp_path: Path, capsys
     with pytest.raises(ConfigError) as info:
         load_scenario("paper-nominal", ["controller.smc.K=3000", "controller.type=pid"], strict=True)
     assert info.value.key == "controller.smc.K"
+
+
+# -- 3. a .fis whose input universes do not cover the normalised inputs [-1, 1] --------------------
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "fis"
+
+
+def _fis_with_input_range(tmp_path: Path, lo: float, hi: float) -> Path:
+    """The paper's system with both input universes [lo, hi] (the output left as it is)."""
+    inputs, output = (DATA / "paper.fis").read_text(encoding="utf-8").split("[Output1]")
+    path = tmp_path / f"u_{lo:g}_{hi:g}.fis"
+    path.write_text(inputs.replace("Range=[-1 1]", f"Range=[{lo:g} {hi:g}]") + "[Output1]" + output,
+                    encoding="utf-8")
+    return path
+
+
+def test_fis_universe_on_one_side_of_zero_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from ehservo.control.fuzzy_pi import FuzzyPIConfig
+
+    fis = _fis_with_input_range(tmp_path, 0.0, 10.0)
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "run", "paper-nominal", "--out", str(out),
+                        "--set", f'controller.fuzzy-pi.system="{fis}"')
+    assert code == codes.USAGE and not out.exists()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ehservo: error: controller.fuzzy-pi.system: input 1 'E'")
+    assert "[0, 10]" in lines[0] and "[-1, 1]" in lines[0]
+    with pytest.raises(ConfigError, match=r"universe \[0, 10\]"):
+        FuzzyPIConfig(system=str(fis))
+    # the paper's own file, and wider universes, are accepted silently
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        FuzzyPIConfig(system=str(DATA / "paper.fis"))
+        FuzzyPIConfig(system=str(_fis_with_input_range(tmp_path, -2.0, 2.0)))
+
+
+def test_fis_universe_narrower_than_normalised_inputs_warns(tmp_path: Path) -> None:
+    from ehservo.control.fuzzy_pi import FuzzyPIConfig
+
+    with pytest.warns(UserWarning) as record:
+        FuzzyPIConfig(system=str(_fis_with_input_range(tmp_path, -0.5, 0.5)))
+    texts = [str(w.message) for w in record]
+    assert len(texts) == 2 and all("universe [-0.5, 0.5]" in t for t in texts)
+    assert "input 1 'E'" in texts[0] and "input 2 'CE'" in texts[1]

@@ -82,6 +82,7 @@ class FuzzyPIConfig:
         object.__setattr__(self, "system", spec)
         named = load_system(spec, SYSTEM_KEY)
         _check_two_inputs(named)
+        _check_universes(named, spec)
         for key, recorded, actual in (("system_sha256", self.system_sha256, named.sha256),
                                       ("system_name", self.system_name, named.name)):
             if recorded and recorded != actual:
@@ -112,6 +113,41 @@ def _check_two_inputs(named: NamedSystem) -> None:
     if s.n_inputs != 2:
         raise ConfigError(SYSTEM_KEY, f"the fuzzy PI needs a system with 2 inputs (E from e1, CE from e2); "
                           f"{named.name!r} has {s.n_inputs}: " + ", ".join(v.name for v in s.input_list))
+
+
+#: the normalised inputs E = N_e1·e1 and CE = N_e2·e2 of the paper's fuzzy PI span [-1, 1]
+#: (paper section 5): the scalings are chosen so that full scale is ±1
+NORMALISED = (-1.0, 1.0)
+
+
+def _check_universes(named: NamedSystem, spec: str) -> None:
+    """Refuse input universes that lose one sign of the error; warn on ones narrower than [-1, 1].
+
+    The law clips E and CE to the universes. One that does not reach both sides of 0 (a
+    .fis written for [0, 10]) maps every error of one sign to the same input: the loop has
+    no correction for it and drives the piston to an end stop, so it is refused. One that
+    straddles 0 but does not cover [-1, 1] ([-0.5, 0.5]) clips the normalised inputs below
+    full scale: a design may mean that (an earlier saturation of E or CE), so it is a warning.
+    """
+    import warnings
+
+    from ehservo.errors import ConfigWarning
+
+    lo_n, hi_n = NORMALISED
+    for i, (var, scaled) in enumerate(zip(named.system.input_list, ("E = N_e1·e1", "CE = N_e2·e2"), strict=True)):
+        lo, hi = var.universe
+        what = (f"input {i + 1} {var.name!r} of {os.path.basename(spec)} has the universe [{lo:g}, {hi:g}], which "
+                f"does not cover the fuzzy PI's normalised input {scaled} in [{lo_n:g}, {hi_n:g}]")
+        if not lo < 0.0 < hi:
+            edge = lo if lo >= 0.0 else hi
+            raise ConfigError(SYSTEM_KEY, f"{what}: errors of one sign would all be clipped to {edge:g} "
+                              f"(no correction for them); give both inputs universes that contain [{lo_n:g}, "
+                              f"{hi_n:g}] (a .fis Range=[-1 1]) and scale with {PREFIX}.N_e1 / N_e2")
+        if lo > lo_n or hi < hi_n:
+            warnings.warn(ConfigWarning(SYSTEM_KEY, f"{what}: larger inputs are clipped to its edge (the map "
+                                        f"saturates before full scale); widen it to [{lo_n:g}, {hi_n:g}] unless that "
+                                        "is intended"),
+                          stacklevel=2)
 
 
 class FuzzyPIParams(NamedTuple):
