@@ -135,3 +135,62 @@ def test_fis_universe_narrower_than_normalised_inputs_warns(tmp_path: Path) -> N
     texts = [str(w.message) for w in record]
     assert len(texts) == 2 and all("universe [-0.5, 0.5]" in t for t in texts)
     assert "input 1 'E'" in texts[0] and "input 2 'CE'" in texts[1]
+
+
+# -- 4. help and docs that disagree with the program; references --------------------------------
+
+
+def test_set_reference_type_drops_the_old_type_keys_and_names_the_new_ones() -> None:
+    # paper-nominal's reference is a sequence (x0, moves): switching the type used to fail on reference.x0
+    with pytest.raises(ConfigError) as info:
+        load_scenario("paper-nominal", ["reference.type=sine"])
+    assert info.value.key == "reference.amplitude"
+    assert "type 'sine' needs reference.amplitude" in info.value.message and "reference.frequency" in info.value.message
+    assert "x0" not in info.value.message
+    sc = load_scenario("paper-nominal", ["reference.type=sine", "reference.amplitude=0.002", "reference.frequency=2"])
+    assert sc.reference.to_config() == {"type": "sine", "amplitude": 0.002, "frequency": 2.0, "offset": 0.0,
+                                        "phase": 0.0}
+    # the same type keeps the file's keys; disturbance.type switches the same way
+    assert load_scenario("paper-nominal", ["reference.type=sequence"]).reference == load_scenario(
+        "paper-nominal").reference
+    assert load_scenario("paper-disturbance", ["disturbance.type=none"]).disturbance.to_config() == {"type": "none"}
+
+
+def test_step_reference_is_an_honest_step_with_a_warning() -> None:
+    import numpy as np
+
+    from ehservo.inputs.reference import Step, check_feasibility
+
+    with pytest.warns(UserWarning, match="'step' jumps by 0.002 m at t = 0.1 s"):
+        sc = load_scenario("paper-nominal", ["reference.type=step", "reference.x1=0.002", "reference.t0=0.1"])
+    ref = sc.reference
+    assert isinstance(ref, Step) and ref.to_config() == {"type": "step", "x0": 0.0, "x1": 0.002, "t0": 0.1}
+    values = ref.evaluate(np.array([0.0, 0.0999, 0.1, 0.5]))
+    assert values[0].tolist() == [0.0, 0.0, 0.002, 0.002] and not values[1:].any()
+    feas = check_feasibility(ref)
+    assert not feas.fits and any("jumps" in r for r in feas.reasons)
+
+
+def test_help_names_the_real_subcommands_and_directories(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    fuzzy = next(line for line in out.splitlines() if line.strip().startswith("fuzzy"))
+    assert "surface" in fuzzy and "plot," not in fuzzy
+    with pytest.raises(SystemExit):
+        main(["montecarlo", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "replay_00017" in out and "replay_INDEX" not in out
+
+
+def test_result_plot_draws_what_its_docstring_says() -> None:
+    import numpy as np
+
+    from ehservo.sim.result import Result
+
+    t = np.linspace(0.0, 1.0, 11)
+    r = Result({"t": t, "x": 0 * t, "x_ref": t, "u": t}, {"t": "s", "x": "m", "x_ref": "m", "u": "V"},
+               {"status": "completed"})
+    labels = [ax.get_ylabel() for ax in r.plot().axes]
+    assert labels == ["x_ref, x [mm]", "u [V]"]
+    assert "x_ref and x in one panel" in (Result.plot.__doc__ or "") and "e1" in (Result.plot.__doc__ or "")

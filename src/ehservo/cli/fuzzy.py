@@ -1,4 +1,4 @@
-"""``ehservo fuzzy show|surface|table|convert``: inspect, plot, tabulate and convert fuzzy systems.
+"""``ehservo fuzzy show|surface|table|convert``: inspect, draw the map of, tabulate and convert fuzzy systems.
 
 A SYSTEM is ``paper`` (the paper's fuzzy PI, the default), a MATLAB ``.fis`` file or a
 ``.toml`` file in ehservo's form; ``--scenario`` takes the system (and, for ``table``,
@@ -43,7 +43,7 @@ def _source_args(p: argparse.ArgumentParser) -> None:
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "fuzzy",
-        help="show, plot, tabulate or convert a fuzzy system (paper, .fis, .toml)",
+        help="fuzzy systems (paper, .fis, .toml): show | surface (a PNG of the map) | table | convert",
         description="Fuzzy systems: 'paper' (the paper's fuzzy PI), MATLAB .fis files and ehservo's .toml form.",
     )
     sub = p.add_subparsers(dest="fuzzy_command", required=True, metavar="SUBCOMMAND")

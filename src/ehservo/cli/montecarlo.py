@@ -2,8 +2,8 @@
 
 Writes ``OUT/table.csv`` (+ ``table.parquet`` with pyarrow), ``OUT/summary.json`` and the
 plots; finished chunks are kept in ``OUT/chunks`` so an interrupted study resumes. With
-``--replay INDEX`` the row is re-run alone with full signals into ``OUT/replay_INDEX``
-and its metrics are compared with the table's.
+``--replay INDEX`` the row is re-run alone with full signals into ``OUT/replay_NNNNN``
+(the index in five digits: ``--replay 17`` writes ``OUT/replay_00017``) and its metrics are compared with the table's.
 """
 
 from __future__ import annotations
@@ -75,7 +75,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--fixed-step", action="store_true",
                    help="keep sim.h even where the perturbed plant needs a smaller step (those runs become error rows)")
     p.add_argument("--replay", default=None, metavar="INDEX",
-                   help="re-run row INDEX alone with full signals into OUT/replay_INDEX (same arguments as the run; "
+                   help="re-run row INDEX alone with full signals into OUT/replay_NNNNN (five digits: --replay 17 "
+                   "writes OUT/replay_00017; same arguments as the run; "
                    "without --seed the configuration is read from OUT/summary.json)")
     p.set_defaults(func=run)
 

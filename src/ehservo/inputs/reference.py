@@ -70,6 +70,7 @@ __all__ = [
     "Septic",
     "Sequence",
     "Sine",
+    "Step",
     "check_feasibility",
     "paper_reference",
     "read_csv_columns",
@@ -629,6 +630,70 @@ class Constant:
         return {"type": self._type, **to_mapping(self)}
 
 
+@dataclasses.dataclass(frozen=True)
+class Step:
+    """A set-point step x0 -> x1 at t0, as a Simulink Step block gives it: discontinuous.
+
+    x_d = x0 before t0 and x1 from t0 on (right-continuous, like every piecewise
+    reference here); ẋ_d = ẍ_d = x⃛_d = 0 everywhere. The derivative of a jump is an
+    impulse that a sampled reference cannot carry, so the feedforward of the laws that
+    use the derivatives (SMC's x⃛_d, ARC) sees nothing of the step and the feedback sees
+    the whole jump at once: the error jumps by |x1 − x0|, the valve saturates and the
+    response is the loop's large-signal step response, not tracking. That is what a
+    step test on a rig measures, so the step is not smoothed behind the user's back;
+    :func:`check_feasibility` reports it as infeasible and building one with x1 ≠ x0
+    warns (:class:`~ehservo.errors.ConfigWarning`). For a move the plant can follow,
+    use ``quintic``/``septic`` (rest-to-rest polynomials) or ``scurve`` (limited v, a, jerk).
+
+    Parameters
+    ----------
+    x0:
+        Position before the step [m].
+    x1:
+        Position from t0 on [m].
+    t0:
+        Step time [s] (0: the run starts with the jump; the plant starts at rest at sim.x0).
+    """
+
+    x0: float = param(0.0, unit="m", source="ehservo", doc="position before the step")
+    x1: float = param(0.001, unit="m", source="ehservo", doc="position from t0 on")
+    t0: float = param(0.1, unit="s", lo=0.0, source="ehservo", doc="step time")
+
+    _config_prefix: ClassVar[str] = "reference"
+    _type: ClassVar[str] = "step"
+    _required: ClassVar[tuple[str, ...]] = ("x1",)
+    #: the reference jumps: its derivatives (zero) do not describe it
+    discontinuous: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if self.x1 != self.x0:
+            import warnings
+
+            from ehservo.errors import ConfigWarning
+
+            warnings.warn(ConfigWarning("reference.type", (
+                f"'step' jumps by {abs(self.x1 - self.x0):g} m at t = {self.t0:g} s with zero derivatives: the "
+                "error jumps, the valve saturates and the run is a large-signal step response; for a move the "
+                "plant can follow use type = 'quintic', 'septic' or 'scurve'")), stacklevel=2)
+
+    @property
+    def end_time(self) -> float:
+        """Time [s] from which the reference is constant: the step time."""
+        return self.t0
+
+    def evaluate(self, t: ArrayLike) -> FloatArray:
+        """Desired (x [m], 0, 0, 0) at times ``t`` [s], shape (4, len(t)): x0 before t0, x1 from t0 on."""
+        t = _as_times(t)
+        out = _hold(t, self.x0)
+        out[0, t >= self.t0] = self.x1
+        return out
+
+    def to_config(self) -> dict[str, Any]:
+        """Configuration table (inverse of :func:`reference_from_config`)."""
+        return {"type": self._type, **to_mapping(self)}
+
+
 # --------------------------------------------------------------------------------------
 # Tabulated reference
 # --------------------------------------------------------------------------------------
@@ -921,13 +986,21 @@ def load_fields(
                     f"unknown key; did you mean '{prefix}.{same[0]}'? (keys are case-sensitive)",
                 )
             raise unknown_key_error(prefix, str(key), keys | set(ignore))
-    for key in getattr(cls, "_required", ()):
-        if key not in table:
-            info = next(i for i in fields_of(cls) if i.key == key)
+    missing = [k for k in getattr(cls, "_required", ()) if k not in table]
+    if missing:
+        # every key the type still needs, in one line, each with its meaning, range and an example value
+        infos_ = {i.key: i for i in fields_of(cls)}
+        parts = []
+        for key in missing:
+            info = infos_[key]
             unit = "" if info.unit == "-" else f" [{info.unit}]"
-            raise ConfigError(
-                f"{prefix}.{key}", f"missing required key: {info.doc}{unit}, {info.range_text()}"
-            )
+            parts.append(f"{prefix}.{key} ({info.doc}{unit}, {info.range_text()}, e.g. {info.default!r})")
+        kind = getattr(cls, "_type", "")
+        what = f"type {kind!r}" if kind else cls.__name__
+        raise ConfigError(
+            f"{prefix}.{missing[0]}",
+            f"missing required key{'s' if len(missing) > 1 else ''}: {what} needs " + ", ".join(parts),
+        )
     infos = {i.key: i for i in fields_of(cls)}
     kwargs = {infos[k].name: check_value(infos[k], v, f"{prefix}.{k}") for k, v in table.items() if k in keys}
     kwargs.update(extra or {})
@@ -975,7 +1048,7 @@ def _sequence_from_config(table: Mapping[str, Any], prefix: str) -> Sequence:
 #: (with ``evaluate(t) -> (4, n)``, ``to_config()`` and param fields) is named by import path "pkg.mod:Class".
 REFERENCES: Registry[type] = Registry("reference type")
 for _name, _cls in (("quintic", Quintic), ("septic", Septic), ("scurve", SCurve), ("sequence", Sequence),
-                    ("sine", Sine), ("constant", Constant), ("csv", CsvReference)):
+                    ("sine", Sine), ("constant", Constant), ("step", Step), ("csv", CsvReference)):
     REFERENCES.register(_name)(_cls)
 
 
@@ -988,7 +1061,7 @@ def reference_from_config(
     ----------
     table:
         The ``[reference]`` table; ``type`` is one of ``"quintic"``, ``"septic"``,
-        ``"scurve"``, ``"sequence"``, ``"sine"``, ``"constant"``, ``"csv"``; the other keys
+        ``"scurve"``, ``"sequence"``, ``"sine"``, ``"constant"``, ``"step"``, ``"csv"``; the other keys
         are the class's fields (a sequence has ``x0`` and an array of ``moves`` tables
         with ``to``, ``start``, ``duration``, ``shape`` or, for ``shape = "scurve"``,
         ``v_max``, ``a_max``, ``j_max``).
@@ -1213,6 +1286,9 @@ def check_feasibility(
             f"the reference leaves the stroke [{limits.x_min * 1e3:g}, {limits.x_max * 1e3:g}] mm "
             f"(it spans [{float(np.min(x)) * 1e3:.4g}, {float(np.max(x)) * 1e3:.4g}] mm)"
         )
+    if getattr(reference, "discontinuous", False) and np.ptp(x) > 0.0:
+        reasons.append("the reference jumps (a step): no plant follows a jump, and its zero derivatives say "
+                       "nothing of the voltage it takes; use a quintic, septic or scurve move")
     start = float(x[0]) if x0 is None else float(x0)
     for name, value, target, tol, unit in (
         ("x_d(0)", float(x[0]), start, START_TOL[0], "m"),

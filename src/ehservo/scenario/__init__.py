@@ -139,6 +139,7 @@ class Scenario:
             if key in _SYNONYMS and isinstance(table.get("controller"), dict):
                 table["controller"].pop(_SYNONYMS[key], None)  # type and laws name the same thing: the later wins
             touched.add(top)
+        _drop_keys_of_another_type(table, self.table, overrides)
         return _build(_checked(table), self.source, self, touched)
 
     def under_sensing(self, profile: str) -> Scenario:
@@ -220,6 +221,29 @@ class Scenario:
         from ehservo.sim.engine import simulate
 
         return simulate(self)
+
+
+#: tables whose ``type`` chooses a class with its own keys: switching the type by an override
+#: drops the previous type's keys (``--set reference.type=sine`` on a sequence reference)
+TYPED_TABLES = ("reference", "disturbance")
+
+
+def _drop_keys_of_another_type(table: dict[str, Any], before: Mapping[str, Any], overrides: Mapping[str, Any]) -> None:
+    """After ``<table>.type`` changed by an override, keep only the keys the overrides give for the new type.
+
+    The old type's keys (a sequence's ``x0`` and ``moves``) mean nothing to the new one
+    (a sine): they used to be reported as unknown keys the user never set. The keys the
+    new type needs and were not given are then named by its loader, all in one line.
+    """
+    for top in TYPED_TABLES:
+        key = f"{top}.type"
+        old = before.get(top)
+        if key not in overrides or not isinstance(old, Mapping) or old.get("type") == overrides[key]:
+            continue
+        sub = table.get(top)
+        if isinstance(sub, dict):
+            given = {k.split(".", 1)[1].split(".")[0] for k in overrides if k.startswith(f"{top}.")}
+            table[top] = {k: v for k, v in sub.items() if k in given}
 
 
 def _path(obj: Any) -> str:

@@ -156,10 +156,16 @@ class Result:
         return df
 
     def plot(self, *signals: str, **kwargs: Any) -> Any:
-        """A scope-like figure of the named signals over time (all of e1, x, u if none named)."""
+        """A scope-like figure of the named signals over time, one panel each.
+
+        If none are named: x_ref and x in one panel (mm), and u [V] below. The tracking
+        error e1 = x_ref − x is not a logged signal (the metrics derive it); name the
+        panels to draw others, e.g. ``r.plot("x", "u_sw", "u_fb")``.
+        """
         from ehservo.figures.common import plot_signals
 
-        return plot_signals([self], list(signals) or ["x", "x_ref", "u"], **kwargs)
+        default: list[str | tuple[str, ...]] = [("x_ref", "x") if "x_ref" in self else "x", "u"]
+        return plot_signals([self], list(signals) or default, **kwargs)
 
     # -- files ------------------------------------------------------------------
     def csv_text(self) -> str:
