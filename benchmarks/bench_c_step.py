@@ -12,8 +12,11 @@ host program that calls ``<prefix>_step`` ``--calls`` times on a stream of input
 call with ``clock_gettime(CLOCK_MONOTONIC)``. The stream: the scenario's reference on the sample
 grid with a measured position off it by a 50 µm sine and a load pressure of ±2 MPa (the step's
 cost does not depend on the plant; no simulation is run), cycled. Reported: the median, the
-99.9th percentile and the worst call [µs], and the cost of an empty timing pair (subtracted from
-nothing: the figures are what a 1 kHz task would see, timer included).
+99.9th and 99.999th percentiles and the worst call [µs], how many calls took over 10 µs, and the
+cost of an empty timing pair (subtracted from nothing: the figures are what a task would see,
+timer included). On a general-purpose OS the worst call is the process being descheduled
+(milliseconds on a loaded machine), not the controller: pin and isolate a core (``taskset``,
+``chrt -f``) for a real-time figure.
 """
 
 from __future__ import annotations
@@ -95,10 +98,14 @@ int main(int argc, char **argv)
         t1 = now_us();
         empty[i] = t1 - t0;
     }
+    long over = 0;
+    for (long i = 0; i < n_calls; ++i) {
+        over += dt[i] > 10.0;
+    }
     qsort(dt, (size_t)n_calls, sizeof *dt, cmp);
     qsort(empty, (size_t)n_calls, sizeof *empty, cmp);
-    printf("%.4f %.4f %.4f %.4f %g\n", dt[n_calls / 2], dt[(long)(0.999 * (double)n_calls)], dt[n_calls - 1],
-           empty[n_calls / 2], sink);
+    printf("%.4f %.4f %.4f %.4f %.4f %ld %g\n", dt[n_calls / 2], dt[(long)(0.999 * (double)n_calls)],
+           dt[(long)(0.99999 * (double)n_calls)], dt[n_calls - 1], empty[n_calls / 2], over, sink);
     return 0;
 }
 """
@@ -119,6 +126,7 @@ def input_stream(sc: object) -> np.ndarray:
 
 
 def bench(label: str, sets: list[str], scenario: str, precision: str, calls: int, tmp: Path) -> tuple[float, ...]:
+    """(median, 99.9 %, 99.999 %, worst, empty timer pair [µs], calls over 10 µs) of one export."""
     sc = load_scenario(scenario, sets)
     ex = cexport.generate(sc, precision=precision)
     d = tmp / f"{label.replace('/', '_').replace('+', '_')}-{precision}"
@@ -130,8 +138,8 @@ def bench(label: str, sets: list[str], scenario: str, precision: str, calls: int
     data = d / "inputs.bin"
     input_stream(sc).astype(np.float64).tofile(data)
     out = subprocess.run([str(exe), str(calls), str(data)], capture_output=True, text=True, check=True).stdout
-    med, p999, worst, empty, _ = (float(v) for v in out.split())
-    return med, p999, worst, empty
+    med, p999, p99999, worst, empty, over, _ = (float(v) for v in out.split())
+    return med, p999, p99999, worst, empty, over
 
 
 def main() -> None:
@@ -144,8 +152,8 @@ def main() -> None:
     args = ap.parse_args()
     precisions = ("double", "single") if args.precision == "both" else (args.precision,)
     print(f"{args.scenario}, sensing profile {args.profile}, {args.calls} calls per row [µs]")
-    print("| law | estimator | precision | median | 99.9 % | worst | (empty timer pair) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| law | estimator | precision | median | 99.9 % | 99.999 % | worst | calls > 10 µs | (empty timer pair) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory(prefix="ehservo-bench-c-") as tmp:
         for label in args.laws:
             if label in COMPOSITES:
@@ -155,9 +163,10 @@ def main() -> None:
                 est = RIG_ESTIMATOR[label] if args.profile == "rig" else ("eso" if label == "adrc" else "direct")
             sets = [f"controller.laws={laws}", f"sensing.profile={args.profile}", f"controller.estimator.type={est}"]
             for prec in precisions:
-                med, p999, worst, empty = bench(label, sets, args.scenario, prec, args.calls, Path(tmp))
+                med, p999, p5, worst, empty, over = bench(label, sets, args.scenario, prec, args.calls, Path(tmp))
                 name = label.split("/")[0]
-                print(f"| {name} | {est} | {prec} | {med:.3f} | {p999:.3f} | {worst:.2f} | {empty:.3f} |", flush=True)
+                print(f"| {name} | {est} | {prec} | {med:.3f} | {p999:.3f} | {p5:.2f} | {worst:.0f} | {int(over)} | "
+                      f"{empty:.3f} |", flush=True)
 
 
 if __name__ == "__main__":
