@@ -194,3 +194,50 @@ def test_result_plot_draws_what_its_docstring_says() -> None:
     labels = [ax.get_ylabel() for ax in r.plot().axes]
     assert labels == ["x_ref, x [mm]", "u [V]"]
     assert "x_ref and x in one panel" in (Result.plot.__doc__ or "") and "e1" in (Result.plot.__doc__ or "")
+
+
+# -- 5. docs/scenario-format.md is generated from the field metadata -----------------------------
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _scenario_format_tool():  # type: ignore[no-untyped-def]
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("scenario_format_tool", ROOT / "tools" / "scenario_format.py")
+    assert spec is not None and spec.loader is not None
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    return tool
+
+
+def test_scenario_format_doc_is_current_and_complete() -> None:
+    from ehservo.config.fields import fields_of
+    from ehservo.control import LAWS
+    from ehservo.estimators.base import ESTIMATORS
+    from ehservo.inputs.disturbance import DISTURBANCES
+    from ehservo.inputs.reference import REFERENCES
+    from ehservo.plant.base import PLANTS
+    from ehservo.scenario import TABLES
+    from ehservo.sim.engine import SimConfig
+
+    text = (ROOT / "docs" / "scenario-format.md").read_text(encoding="utf-8")
+    assert text == _scenario_format_tool().render(), "docs/scenario-format.md is stale: run tools/scenario_format.py"
+    for table in TABLES:
+        assert f"## `[{table}]`" in text
+    keys = [f"sim.{i.key}" for i in fields_of(SimConfig)]
+    keys += [f"controller.{name}.{i.key}" for name, law in LAWS.items() for i in fields_of(law.Config)]
+    keys += [f"controller.estimator.{i.key}" for _, est in ESTIMATORS.items() for i in fields_of(est.Config)]
+    keys += [f"plant.{s}" for _, model in PLANTS.items() for s in model.Params.default().symbols()]
+    for key in keys:
+        assert f"`{key}`" in text, key
+    for name in [*REFERENCES.names(), *DISTURBANCES.names()]:
+        assert f'### `type = "{name}"`' in text, name
+    # the row of a key carries its unit, range and default
+    assert "| `controller.smc.K` | m/s^3 | a finite number in [0, inf) | 3500 | paper section 6 |" in text
+
+
+def test_docs_that_describe_scenarios_link_the_format() -> None:
+    for name in ("architecture.md", "controllers.md", "estimators.md", "fuzzy.md", "sensing.md",
+                 "single-rod-and-identification.md"):
+        assert "(scenario-format.md)" in (ROOT / "docs" / name).read_text(encoding="utf-8"), name

@@ -35,11 +35,13 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _first_line(doc: str | None) -> str:
+def first_line(doc: str | None) -> str:
+    """The first line of a docstring ('' if none)."""
     return (doc or "").strip().splitlines()[0] if (doc or "").strip() else ""
 
 
-def _default_text(value: Any) -> str:
+def default_text(value: Any) -> str:
+    """A default value as a scenario file writes it (``true``, ``'text'``, ``3500``)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
@@ -60,11 +62,19 @@ def _table(rows: Sequence[Sequence[str]], header: Sequence[str]) -> list[str]:
     return [line(header), *(line(r) for r in rows)]
 
 
-def _key_rows(config_cls: type, prefix: str) -> list[list[str]]:
+def key_rows(config_cls: type, prefix: str) -> list[list[str]]:
+    """One row per key of a param dataclass: key, unit, range, default, source, description.
+
+    What ``ehservo laws NAME`` prints, and tools/scenario_format.py writes into
+    docs/scenario-format.md.
+    """
     from ehservo.config.fields import fields_of
 
-    return [[f"{prefix}.{i.key}", i.unit, i.range_text(), _default_text(i.default), i.source, i.doc]
+    return [[f"{prefix}.{i.key}", i.unit, i.range_text(), default_text(i.default), i.source, i.doc]
             for i in fields_of(config_cls)]
+
+
+_first_line, _default_text, _key_rows = first_line, default_text, key_rows
 
 
 def list_laws() -> list[str]:

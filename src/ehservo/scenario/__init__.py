@@ -16,6 +16,10 @@ A scenario file has the tables::
     [reference]   desired trajectory (trajectory.reference_from_config)
     [disturbance] external force (disturbance.disturbance_from_config)
 
+Every table and key, with unit, range, default and source: docs/scenario-format.md
+(generated from the field metadata by tools/scenario_format.py). A closed-loop scenario
+loaded from a file needs a ``[reference]`` (:func:`load_scenario`).
+
 One meaning per key, in every command: ``plant.*`` is the real plant, ``design.*`` the
 design model. By default the design model is the scenario's *nominal* parameter set
 (the plant's file or the model's defaults) with the ``design.*`` overrides, so changing
