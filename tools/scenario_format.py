@@ -36,6 +36,11 @@ def _md_table(rows: Iterable[Sequence[str]], header: Sequence[str] = HEADER) -> 
     return [*out, ""]
 
 
+def _builtin(registry: Any) -> list[tuple[str, Any]]:
+    """The registry's built-in parts (a user's or a test's registered part is not documented here)."""
+    return [(n, obj) for n, obj in registry.items() if getattr(obj, "__module__", "").startswith("ehservo.")]
+
+
 def _rows(config_cls: type, prefix: str) -> list[list[str]]:
     from ehservo.cli.laws import key_rows
 
@@ -79,7 +84,7 @@ def _plant_rows(model: Any, prefix: str) -> list[list[str]]:
 def _section_plant() -> list[str]:
     from ehservo.plant.base import PLANTS
 
-    names = PLANTS.names()
+    names = [n for n, _ in _builtin(PLANTS)]
     lines = [
         "## `[plant]` — the simulated plant", "",
         "The plant that is simulated. `plant.<symbol>` overrides one parameter of the model's set "
@@ -91,7 +96,7 @@ def _section_plant() -> list[str]:
              "the parameter set to start from"],
         ]),
     ]
-    for name, model in PLANTS.items():
+    for name, model in _builtin(PLANTS):
         lines += [f"### plant model `{name}`", "", _first_line(model.__doc__), "",
                   *_md_table(_plant_rows(model, "plant"))]
     return lines
@@ -157,18 +162,18 @@ def _section_controller() -> list[str]:
             *_rows(SamplingConfig, "controller"),
         ]),
     ]
-    for name, law in LAWS.items():
+    for name, law in _builtin(LAWS):
         needs = ", ".join(q for q in QUANTITIES if q in law.needs) or "nothing (open loop)"
         lines += [f"### `[controller.{name}]`", "", f"{_first_line(law.__doc__)} Needs from the estimator: {needs}.",
                   "", *_md_table(_rows(law.Config, f"controller.{name}"))]
     lines += [
         "### `[controller.estimator]`", "",
         "What turns the rig's measurements into the states the laws read (docs/estimators.md). "
-        "`controller.estimator.type` is one of " + ", ".join(f"`{n}`" for n in ESTIMATORS.names())
+        "`controller.estimator.type` is one of " + ", ".join(f"`{n}`" for n, _ in _builtin(ESTIMATORS))
         + f" or 'pkg.mod:Class' (default `{DEFAULT_ESTIMATOR}`, or the law's own observer); the other keys are "
         "the chosen estimator's:", "",
     ]
-    for name, est in ESTIMATORS.items():
+    for name, est in _builtin(ESTIMATORS):
         rows = _rows(est.Config, "controller.estimator")
         lines += [f"#### estimator `{name}`", "", _first_line(est.__doc__), ""]
         lines += _md_table(rows) if rows else ["No keys.", ""]
@@ -184,7 +189,7 @@ def _section_reference() -> list[str]:
         "`reference.type` chooses one of the types below; the other keys are that type's (**required** keys "
         "are marked). Switching the type with `--set reference.type=...` drops the previous type's keys.", "",
     ]
-    for name, cls in REFERENCES.items():
+    for name, cls in _builtin(REFERENCES):
         required = set(getattr(cls, "_required", ()))
         rows = _rows(cls, "reference")
         for r in rows:
@@ -211,7 +216,7 @@ def _section_disturbance() -> list[str]:
         "## `[disturbance]` — the external force", "",
         "Optional (default `type = \"none\"`). `disturbance.type` chooses one of the types below.", "",
     ]
-    for name, cls in DISTURBANCES.items():
+    for name, cls in _builtin(DISTURBANCES):
         lines += [f"### `type = \"{name}\"`", "", _first_line(cls.__doc__), ""]
         if name == "sum":
             lines += ["`[[disturbance.parts]]`: an array of tables, each a force profile of one of the other "

@@ -226,13 +226,17 @@ def test_scenario_format_doc_is_current_and_complete() -> None:
     for table in TABLES:
         assert f"## `[{table}]`" in text
     keys = [f"sim.{i.key}" for i in fields_of(SimConfig)]
-    keys += [f"controller.{name}.{i.key}" for name, law in LAWS.items() for i in fields_of(law.Config)]
-    keys += [f"controller.estimator.{i.key}" for _, est in ESTIMATORS.items() for i in fields_of(est.Config)]
-    keys += [f"plant.{s}" for _, model in PLANTS.items() for s in model.Params.default().symbols()]
+    def builtin(registry):  # type: ignore[no-untyped-def]  # a test's own registered parts are not documented
+        return [(n, o) for n, o in registry.items() if o.__module__.startswith("ehservo.")]
+
+    keys += [f"controller.{name}.{i.key}" for name, law in builtin(LAWS) for i in fields_of(law.Config)]
+    keys += [f"controller.estimator.{i.key}" for _, est in builtin(ESTIMATORS) for i in fields_of(est.Config)]
+    keys += [f"plant.{s}" for _, model in builtin(PLANTS) for s in model.Params.default().symbols()]
     for key in keys:
         assert f"`{key}`" in text, key
-    for name in [*REFERENCES.names(), *DISTURBANCES.names()]:
+    for name, _ in [*builtin(REFERENCES), *builtin(DISTURBANCES)]:
         assert f'### `type = "{name}"`' in text, name
+    assert len(builtin(LAWS)) >= 11 and len(builtin(REFERENCES)) >= 8
     # the row of a key carries its unit, range and default
     assert "| `controller.smc.K` | m/s^3 | a finite number in [0, inf) | 3500 | paper section 6 |" in text
 
