@@ -245,3 +245,25 @@ def test_docs_that_describe_scenarios_link_the_format() -> None:
     for name in ("architecture.md", "controllers.md", "estimators.md", "fuzzy.md", "sensing.md",
                  "single-rod-and-identification.md"):
         assert "(scenario-format.md)" in (ROOT / "docs" / name).read_text(encoding="utf-8"), name
+
+
+# -- 6. a short repr(Result) ---------------------------------------------------------------------
+
+
+def test_result_repr_is_one_short_line() -> None:
+    import numpy as np
+
+    from ehservo.analysis.metrics import rms_error
+    from ehservo.sim.result import Result, Status
+
+    t = np.linspace(0.0, 2.5, 25001)
+    signals = {"t": t, "x": np.zeros_like(t), "x_ref": 1e-6 * np.sin(t), "u": np.zeros_like(t)}
+    units = {"t": "s", "x": "m", "x_ref": "m", "u": "V"}
+    r = Result.create(signals, units, load_scenario("paper-nominal"), Status.COMPLETED, "completed")
+    text = repr(r)
+    assert text.startswith("<Result paper-nominal: completed, 2.5 s, 25001 rows, 4 signals, RMS e1 ")
+    assert text.endswith(" µm>") and f"{rms_error(r) * 1e6:.3g} µm" in text and len(text) < 120
+    assert str(r) == text
+    # an open-loop run tracks nothing: no RMS e1
+    ol = Result.create(signals, units, load_scenario("chirp-open-loop"), Status.DIVERGED, "diverged at t = 1 s")
+    assert repr(ol) == "<Result chirp-open-loop: diverged, 2.5 s, 25001 rows, 4 signals>"

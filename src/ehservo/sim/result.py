@@ -38,6 +38,16 @@ class Status(enum.StrEnum):
     DIVERGED = "diverged"
 
 
+def _length_text(x: float) -> str:
+    """A length [m] in mm, µm or nm, 3 significant digits."""
+    a = abs(x)
+    if a >= 1e-4 or a == 0.0:
+        return f"{x * 1e3:.3g} mm"
+    if a >= 1e-7:
+        return f"{x * 1e6:.3g} µm"
+    return f"{x * 1e9:.3g} nm"
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Result:
     """Signals of one run (1-D arrays of equal length, first one ``t`` [s]) and provenance.
@@ -107,6 +117,50 @@ class Result:
             **dict(extra_meta or {}),
         }
         return cls(signals=dict(signals), units=dict(units), meta=meta, scenario=scenario)
+
+    def __repr__(self) -> str:
+        """One line: ``<Result paper-nominal: completed, 2.5 s, 2501 rows, 27 signals, RMS e1 1.23 µm>``.
+
+        The dataclass's own repr printed every array (8.6 kB for a paper run). RMS e1 (the
+        metric ``rms_e1``, :func:`ehservo.analysis.metrics.rms_error`) is shown for a
+        closed-loop run only: an open-loop run tracks nothing.
+        """
+        try:
+            parts = [Status(str(self.meta.get("status"))).value]
+        except ValueError:
+            parts = ["no status"]
+        t = np.asarray(self.signals.get("t", ()), dtype=float)
+        if t.size:
+            parts.append(f"{float(t[-1] - t[0]):.6g} s")
+        parts += [f"{t.size} rows", f"{len(self.signals)} signals"]
+        rms = self._rms_e1()
+        if rms is not None:
+            parts.append(f"RMS e1 {_length_text(rms)}")
+        return f"<Result {self._name()}: {', '.join(parts)}>"
+
+    def _name(self) -> str:
+        if self.scenario is not None and getattr(self.scenario, "name", None):
+            return str(self.scenario.name)
+        config = self.meta.get("config")
+        name = config.get("scenario", {}).get("name") if isinstance(config, Mapping) else None
+        return str(name) if name else "(unnamed)"
+
+    def _rms_e1(self) -> float | None:
+        """RMS e1 [m] of a closed-loop run with x and x_ref, else None (never raises: it is for repr)."""
+        if not ("x" in self.signals and "x_ref" in self.signals and self.t.size):
+            return None
+        try:
+            if self.scenario is not None:
+                from ehservo.scenario import is_closed_loop
+
+                if not is_closed_loop(self.scenario):
+                    return None
+            from ehservo.analysis.metrics import rms_error
+
+            value = rms_error(self)
+        except Exception:  # a repr must not fail
+            return None
+        return value if np.isfinite(value) else None
 
     @property
     def t(self) -> np.ndarray:
