@@ -268,7 +268,8 @@ SECTIONS = {
     "plant": ["m", "k", "P_s", "beta_e", "k_v", "omega_v", "C_d", "sigma_0", "x_stop"],
     "design": ["m", "k", "P_s", "beta_e", "k_v", "C_d", "sigma_0"],
     "controller": ["smc.K", "smc.lambda", "smc.phi", "fuzzy-pi.N_e1", "fuzzy-pi.N_e2", "fuzzy-pi.N_du", "Ts",
-                   "pid.Kp", "sensor.quantisation", "sensor.omega_f"],
+                   "pid.Kp", "estimator.type"],
+    "sensing": ["position.resolution", "position.noise_std", "pressure.f_c", "delay", "seed"],
     "sim": ["t_end", "h", "log_every"],
 }
 BAD_VALUES = st.sampled_from(["nan", "inf", "-inf", "-1.0", "'text'", "true", "[1, 2]", "-1e30"])
