@@ -267,3 +267,25 @@ def test_result_repr_is_one_short_line() -> None:
     # an open-loop run tracks nothing: no RMS e1
     ol = Result.create(signals, units, load_scenario("chirp-open-loop"), Status.DIVERGED, "diverged at t = 1 s")
     assert repr(ol) == "<Result chirp-open-loop: diverged, 2.5 s, 25001 rows, 4 signals>"
+
+
+def test_sweep_and_montecarlo_over_a_law_not_in_use_warn(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import ehservo.cli.montecarlo as mc_cli
+    import ehservo.cli.sweep as sweep_cli
+
+    def stop(*args: object, **kwargs: object) -> None:  # stop right after the checks: nothing runs
+        raise ConfigError("test", "stopped")
+
+    monkeypatch.setattr(sweep_cli, "check_base", stop)
+    monkeypatch.setattr(mc_cli, "warm_up", stop)
+    pid = ["--set", "controller.type=pid"]
+    for argv in (["sweep", "paper-nominal", *pid, "--grid", "controller.smc.K=1000:5000:3"],
+                 ["montecarlo", "paper-nominal", *pid, "--vary", "controller.smc.K=uniform:1000:5000", "--n", "2",
+                  "--seed", "1"]):
+        code, _, err = _run(capsys, *argv, "--out", str(tmp_path / "o"))
+        lines = err.strip().splitlines()
+        assert code == codes.USAGE and lines[-1] == "ehservo: error: test: stopped", err
+        assert lines[0].startswith("ehservo: warning: controller.smc.K: law 'smc' is not in use"), err
+        assert not (tmp_path / "o").exists()

@@ -24,6 +24,7 @@ import numpy as np
 
 from ehservo.cli import codes
 from ehservo.errors import ConfigError
+from ehservo.scenario import check_unused_keys
 from ehservo.study.execution import (
     add_execution_arguments,
     check_chunk_size,
@@ -103,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
         return _replay(args)
     config = _config_from_args(args)
     base = config.base()  # a bad scenario, key or uncertainty: one line, before anything is written
+    check_unused_keys(base, [k for k, _ in config.vary])  # a law not in use: the draws change nothing
     # connect before the output directory is created: a wrong --dask address writes nothing
     with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client, \
             contextlib.ExitStack() as stack:

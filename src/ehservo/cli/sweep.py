@@ -14,7 +14,7 @@ from typing import Any
 
 from ehservo.cli import codes
 from ehservo.errors import ConfigError
-from ehservo.scenario import load_scenario
+from ehservo.scenario import check_unused_keys, load_scenario
 from ehservo.study.execution import (
     add_execution_arguments,
     check_chunk_size,
@@ -74,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--log", f"{sorted(unknown_log)[0]} is not a --grid key")
     base = load_scenario(args.scenario, args.set)
     check_axes(base, axes)  # before anything is written
+    check_unused_keys(base, [a.key for a in axes])  # a grid over a law not in use: every point the same
     options = RunOptions(auto_step=args.auto_step, snap_ts=args.snap_ts)
     check_base(base, options, [a.key for a in axes])  # an error every point would have: one line
     # connect before the output directory is created: a wrong --dask address writes nothing
