@@ -169,6 +169,10 @@ def test_step_reference_is_an_honest_step_with_a_warning() -> None:
     assert values[0].tolist() == [0.0, 0.0, 0.002, 0.002] and not values[1:].any()
     feas = check_feasibility(ref)
     assert not feas.fits and any("jumps" in r for r in feas.reasons)
+    with pytest.warns(UserWarning):
+        at_start = Step(x1=0.002, t0=0.0)
+    assert not check_feasibility(at_start).fits
+    assert check_feasibility(Step(x0=0.001, x1=0.001)).fits  # no jump: a constant, no warning either
 
 
 def test_help_names_the_real_subcommands_and_directories(capsys: pytest.CaptureFixture[str]) -> None:

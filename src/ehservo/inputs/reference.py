@@ -1286,7 +1286,8 @@ def check_feasibility(
             f"the reference leaves the stroke [{limits.x_min * 1e3:g}, {limits.x_max * 1e3:g}] mm "
             f"(it spans [{float(np.min(x)) * 1e3:.4g}, {float(np.max(x)) * 1e3:.4g}] mm)"
         )
-    if getattr(reference, "discontinuous", False) and np.ptp(x) > 0.0:
+    # a step inside the window, or at t = 0 (x_d(0) is already the level after it)
+    if getattr(reference, "discontinuous", False) and (np.ptp(x) > 0.0 or getattr(reference, "x0", x[0]) != x[0]):
         reasons.append("the reference jumps (a step): no plant follows a jump, and its zero derivatives say "
                        "nothing of the voltage it takes; use a quintic, septic or scurve move")
     start = float(x[0]) if x0 is None else float(x0)
