@@ -207,9 +207,9 @@ def run(args: argparse.Namespace) -> int:
         parse_dask_address(args.dask)
     # connect before the output directory is created; hold the one study lock of --out
     with dask_client(args.dask) if args.dask else contextlib.nullcontext() as client:
-        check_config(config)  # a --set typo, an unrealisable --uncertainty, a law that does not compile: one line
         if args.resume:
-            check_resume(config, args.out)  # a damaged evaluations.csv: one line, and --out left as it is
+            check_resume(config, args.out)  # a damaged evaluations.csv: one line (before any compile), --out as it is
+        check_config(config)  # a --set typo, an unrealisable --uncertainty, a law that does not compile: one line
         with output_directory(args.out, lock=True) as out:
             return _tune(args, config, choice, others, n_val, n_front, val_seed, out, client)
 
