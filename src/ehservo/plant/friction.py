@@ -18,6 +18,7 @@ from ehservo._jit import jit_inline as jit
 from ehservo.config.fields import param, validate
 from ehservo.errors import ConfigError
 from ehservo.plant.base import PlantVector
+from ehservo.plant.vecmath import exp_nonpos, tanh
 
 TABLE1 = "paper Table 1"
 NOTES = "docs/design-notes.md §1"
@@ -61,13 +62,23 @@ STATIC = FRICTION_MODELS.index("static")
 
 
 @jit
-def stribeck_curve(v, F_c, F_s, v_s):  # type: ignore[no-untyped-def]
+def stribeck_curve(v: float, F_c: float, F_s: float, v_s: float) -> float:
     """Magnitude of the steady sliding friction without viscous part [N] (eq. 7, σ0·g(v)).
 
-    Works on floats and on numpy arrays.
+    The exponential is :func:`~ehservo.plant.vecmath.exp_nonpos` (a libm call would keep the
+    Monte Carlo lanes from vectorising); :func:`stribeck_curve_array` applies it to arrays.
     """
     r = v / v_s
-    return F_c + (F_s - F_c) * np.exp(-(r * r))
+    return F_c + (F_s - F_c) * exp_nonpos(-(r * r))
+
+
+@jit
+def stribeck_curve_array(v: np.ndarray, F_c: float, F_s: float, v_s: float) -> np.ndarray:
+    """:func:`stribeck_curve` of every element of a 1-D array (the same arithmetic as the simulation)."""
+    out = np.empty(v.size)
+    for i in range(v.size):
+        out[i] = stribeck_curve(v[i], F_c, F_s, v_s)
+    return out
 
 
 @jit
@@ -90,7 +101,7 @@ def static_force(v: float, p: PlantVector) -> float:
     sgn(v) is replaced by tanh(v/v_eps): a fixed-step integrator cannot integrate the
     jump of an ideal Coulomb law (it would chatter at v = 0).
     """
-    return np.tanh(v / p.v_eps) * stribeck_curve(v, p.F_c, p.F_s, p.v_s) + p.sigma_2 * v
+    return tanh(v / p.v_eps) * stribeck_curve(v, p.F_c, p.F_s, p.v_s) + p.sigma_2 * v
 
 
 @jit
@@ -112,4 +123,5 @@ def steady_state_friction(v: np.ndarray | float, fp: FrictionParams) -> np.ndarr
     F_ss = sgn(v)·σ0·g(v) + σ2·v — the Stribeck curve plus viscous friction.
     """
     v = np.asarray(v, dtype=float)
-    return np.sign(v) * stribeck_curve(v, fp.F_c, fp.F_s, fp.v_s) + fp.sigma_2 * v
+    g = stribeck_curve_array(np.ascontiguousarray(v.ravel()), fp.F_c, fp.F_s, fp.v_s).reshape(v.shape)
+    return np.sign(v) * g + fp.sigma_2 * v
