@@ -286,8 +286,15 @@ def test_fmu_state_round_trips(plant_fmu: Path, tmp_path: Path) -> None:
     s.freeInstance()
 
 
-def test_closed_loop_fmu_equals_ehservo_run_in_a_process_without_ehservo(tmp_path: Path) -> None:
-    sc = load_scenario("paper-disturbance", ["sim.t_end=1.0"])  # the 1 kN step at 0.7 s included
+@pytest.mark.parametrize(("sets", "label"), [
+    (("sim.t_end=1.0",), "ideal chain"),
+    # the rig's measurement chain in C: position counts with seeded noise, two filtered 16-bit chamber-pressure
+    # transducers with offsets, a 16-bit DAC and one sample of delay; SMC+FB on a Kalman filter
+    (("sim.t_end=1.0", "sensing.profile=rig", "controller.estimator.type=kalman"), "rig chain, kalman"),
+])
+def test_closed_loop_fmu_equals_ehservo_run_in_a_process_without_ehservo(sets: tuple[str, ...], label: str,
+                                                                         tmp_path: Path) -> None:
+    sc = load_scenario("paper-disturbance", list(sets))  # the 1 kN step at 0.7 s included
     r = sc.run()
     ex = fmu_native_xml.generate(sc, closed_loop=True)
     write(ex, tmp_path / "out")
@@ -295,25 +302,37 @@ def test_closed_loop_fmu_equals_ehservo_run_in_a_process_without_ehservo(tmp_pat
     shutil.move(tmp_path / "out" / "closed_loop.fmu", fmu)
     shutil.rmtree(tmp_path / "out")
     assert validate_fmu(str(fmu)) == []
-    outs = ["x", "v", "p_L", "u", "u_cmd", "x_ref", "e1", "u_fb", "S"]
+    outs = ["x", "v", "p_L", "u", "u_cmd", "x_ref", "x_meas", "e1", "e2", "u_fb", "S"]
     res = simulate_isolated(fmu, r, sc.controller.Ts, {"F_ext": r["F_ext"]}, outs, tmp_path / "cwd")
     dx = float(np.max(np.abs(res["x"] - r["x"])))
-    print(f"\nnative closed-loop FMU vs ehservo run, paper-disturbance 1 s: max |dx| = {dx:.3g} m")
+    print(f"\nnative closed-loop FMU vs ehservo run, paper-disturbance 1 s, {label}: max |dx| = {dx:.3g} m")
     assert dx <= X_TOL
     for name in ("x", "v", "p_L"):
         assert same(res[name], r[name]), name
     # the controller's outputs at a communication point are those of the sample just before it
-    for name in ("u", "u_cmd", "x_ref", "e1", "u_fb", "S"):
+    for name in ("u", "u_cmd", "x_ref", "x_meas", "e1", "e2", "u_fb", "S"):
         assert same(res[name][1:], r[name][:-1]), name
     assert np.max(np.abs(r["F_ext"])) == 1000.0
+
+
+def test_a_plant_model_without_c_is_refused_in_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from ehservo.errors import ConfigError
+    from ehservo.export.fmu_native import plant_template
+
+    (tmp_path / "my_plant.py").write_text(
+        "from ehservo.plant.symmetric import Symmetric\n\n\nclass MyPlant(Symmetric):\n    name = 'my-plant'\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    model = importlib.import_module("my_plant").MyPlant
+    with pytest.raises(ConfigError) as err:
+        plant_template(model)
+    assert "has no C: add my_plant.c beside my_plant.py" in str(err.value) and "--python" in str(err.value)
+    assert "\n" not in str(err.value)
 
 
 def test_command_line_refuses_what_the_native_fmu_cannot_do(tmp_path: Path,
                                                           capsys: pytest.CaptureFixture[str]) -> None:
     cases = [
         (["--scenario", "chirp-open-loop", "--closed-loop"], "--closed-loop needs a feedback controller"),
-        (["--scenario", "paper-nominal", "--closed-loop", "--set", "sensing.profile=rig",
-          "--set", "controller.estimator.type=kalman"], "--python"),
         (["--scenario", "paper-nominal", "--set", "sim.h=1e-2"], "sim.h"),
     ]
     for i, (args, expected) in enumerate(cases):

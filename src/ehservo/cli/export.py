@@ -25,9 +25,8 @@ exit status:
 FMU_EPILOG = f"""\
 exit status:
   {codes.OK}    the files were written
-  {codes.USAGE}    bad input (scenario, --set, --out, --closed-loop with an open-loop law or, natively, with a
-       measurement chain other than 'ideal'; no C compiler; pythonfmu missing with --python): one line
-       names it; nothing is written
+  {codes.USAGE}    bad input (scenario, --set, --out, --closed-loop with an open-loop law; natively: a plant model
+       without C, no C compiler; pythonfmu missing with --python): one line names it; nothing is written
   {codes.INTERRUPTED}  interrupted (Ctrl-C); nothing is written
 """
 
@@ -78,8 +77,8 @@ def register(subparsers: Any) -> None:
                    "closed_loop.fmu")
     f.add_argument("--python", action="store_true",
                    help="build with pythonfmu: the FMU runs ehservo's compiled step in the Python that loads it "
-                   "(needs ehservo there); for a closed loop under a measurement chain other than 'ideal' "
-                   "(noise, filters, converters), which the native FMU does not have")
+                   "(needs ehservo there); for a plant model of your own without C, or a closed loop whose plant "
+                   "parameters are tunable through FMI, which the native FMU does not have")
     f.set_defaults(func=run_fmu)
 
 

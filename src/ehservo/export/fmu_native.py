@@ -11,7 +11,9 @@ scenario, each a zip with
   module, a line-by-line port of its ``derivatives``, ``output``, ``project`` — the integration
   step written from the scenario's Butcher tableau exactly as :mod:`ehservo.sim.kernel` writes
   its ``rk_step``, the divergence test, the variables), the standard FMI headers, and for the
-  closed loop the controller exported by :mod:`ehservo.export.c` and the reference table;
+  closed loop the controller exported by :mod:`ehservo.export.c`, the measurement chain's C
+  (``ehservo/sensing/chain.c`` with the compiled chain and its seeded noise as tables) and the
+  reference table;
 - ``binaries/linux64/<model identifier>.so`` compiled here with the system C compiler.
 
 The arithmetic is the simulation's, operation by operation (the C ports follow the compiled
@@ -102,7 +104,10 @@ def _substitute(text: str, mod: Any) -> str:
             raise ConfigError("plant.model", f"the C of {mod.__name__} names @{name}@, which the module does not "
                               "define")
         value = getattr(mod, name)
-        return repr(float(value.index(choice) if choice is not None else value))
+        if choice is not None:
+            return repr(value.index(choice))
+        # an int stays an int (an index, a mode code); a float reads back exactly
+        return repr(value) if isinstance(value, int) and not isinstance(value, bool) else c_double(float(value))
 
     return re.sub(r"@([A-Z_][A-Z0-9_]*)(?::([A-Za-z0-9_-]+))?@", number, text)
 
@@ -131,8 +136,49 @@ def plant_c(model: type[PlantModel]) -> str:
     return "\n".join(chunks).replace("PLANT_params", "ehs_plant_params").replace("PLANT_", "ehs_plant_")
 
 
-def _fmt_lit(x: float) -> str:
-    return repr(float(x))
+def c_double(x: float) -> str:
+    """A C double literal that reads back as ``x`` (shortest round trip; C99 INFINITY/NAN for the others)."""
+    x = float(x)
+    if np.isnan(x):
+        return "NAN"
+    if np.isinf(x):
+        return "INFINITY" if x > 0 else "(-INFINITY)"
+    return repr(x)
+
+
+_fmt_lit = c_double
+
+
+def chain_c(sc: Scenario) -> tuple[str, str]:
+    """(the measurement chain's C with the scenario's compiled chain as constants, its initial state initialiser).
+
+    ``ehservo/sensing/chain.c`` (a line-by-line port of ``acquire``) after the tables of the compiled
+    :class:`~ehservo.sensing.chain.ChainParams` the simulation acquires with (the same seeded noise).
+    """
+    from ehservo.sensing import chain as chain_mod
+
+    n_samples = round(sc.sim.t_end / sc.controller.Ts)
+    cc = sc.controller.compile(sc.design_model_numbers(), n_samples + 1, sc.sensing, *sc.sensing_plant_figures())
+    cp = cc.sensor.chain
+    chan = np.asarray(cp.chan, float)
+    noise = np.asarray(cp.noise, float).reshape(-1, chan.shape[0])
+
+    def table(a: np.ndarray) -> str:
+        return "{\n" + ",\n".join("    {" + ", ".join(c_double(v) for v in r) + "}" for r in a) + "\n}"
+
+    consts = [
+        f"/* the compiled measurement chain of scenario '{sc.name}' (sensing profile and keys), as the simulation's */",
+        f"static const double CHAIN_CHAN[{chan.shape[0]}][{chan.shape[1]}] = {table(chan)};",
+        *([f"static const double CHAIN_NOISE[{noise.shape[0]}][{noise.shape[1]}] = {table(noise)};",
+           f"#define CHAIN_NOISE_AT(k, c) ((k) < {noise.shape[0]}LL ? CHAIN_NOISE[k][c] : 0.0)"]
+          if noise.shape[0] else ["#define CHAIN_NOISE_AT(k, c) ((void)(k), 0.0)  /* no noise */"]),
+        f"#define CHAIN_PRESSURE_MODE {c_double(cp.pressure_mode)}", f"#define CHAIN_ALPHA {c_double(cp.alpha)}",
+        f"#define CHAIN_P_SPLIT {c_double(cp.P_split)}", f"#define CHAIN_I_PA {c_double(cp.i_pA)}",
+        f"#define CHAIN_I_PB {c_double(cp.i_pB)}", ""]
+    path = Path(chain_mod.__file__).with_suffix(".c")
+    text = "\n".join(consts) + _substitute(path.read_text(encoding="utf-8"), chain_mod)
+    state0 = "{" + ", ".join(c_double(v) for v in np.asarray(cc.sensor_state, float)[: chain_mod.N_CHAIN_STATE]) + "}"
+    return text.replace("CHAIN_", "ehs_chain_"), state0
 
 
 def _combination(ks: list[tuple[int, int]], q: int) -> str:
@@ -237,7 +283,8 @@ def generate_sources(sc: Scenario, kind: str) -> NativeFMU:
     else:
         variables, ctrl = nm.closed_loop_variables(sc)
     k = KINDS[kind]
-    header, body = nm.model_text(sc, kind, variables, ctrl, typedef=typedef, n=n, n_out=n_out,
+    header, body = nm.model_text(sc, kind, variables, ctrl, chain=chain_c(sc) if ctrl is not None else None,
+                                 typedef=typedef, n=n, n_out=n_out,
                                  params=_params_initialiser(vec), checks=_checks(sc, variables))
     core = _support("core.h")
     source = "\n".join([
@@ -247,8 +294,9 @@ def generate_sources(sc: Scenario, kind: str) -> NativeFMU:
     sources = {"ehs_model.h": header, "ehs_model.c": source}
     for name in FMI2_SUPPORT:
         sources[name] = _fmi2_support(name)
-    if ctrl is not None:
-        sources.update(ctrl.files)
+    if ctrl is not None:  # the controller library and its header (not its example program, README, scenario)
+        for name in (f"{ctrl.prefix}.h", *ctrl.library_sources):
+            sources[name] = ctrl.files[name]
     digest = hashlib.sha256("\0".join(f"{n_}\0{t}" for n_, t in sorted(sources.items())).encode()).hexdigest()
     guid = "{" + str(uuid.UUID(digest[:32])) + "}"
     sources["ehs_model.h"] = header.replace("@GUID@", guid)

@@ -8,8 +8,9 @@ initialisation: the parameter checks) and step (n integration steps). Their C fo
 - plant FMU (``PlantStepper``): u saturated to ±u_max once per communication step, then n
   times ``rk_step``, ``project`` and the fused divergence test;
 - closed-loop FMU (``ClosedLoopStepper``): at every tick k·n_sub not sampled yet, the plant's
-  outputs with the current F_ext go through the ``ideal`` measurement chain (``acquire``:
-  y + offset 0 + noise 0, no count, no converter) into the exported controller's ``step``
+  outputs with the current F_ext go through the scenario's measurement chain
+  (``ehservo/sensing/chain.c``, a port of ``acquire``: transducer dynamics, offsets, the seeded
+  noise table, counts, converters) into the exported controller's ``step``
   (:mod:`ehservo.export.c`; its u_applied models the rig's DAC and delay as ``actuate``
   does), and that voltage, saturated again like the plant stepper does, is held to the next
   sample. The reference is the scenario's on the sample grid, tabulated over ``sim.t_end``
@@ -25,7 +26,7 @@ import numpy as np
 from ehservo.config.time import GRID_RTOL, TIME_TOL
 from ehservo.errors import ConfigError
 from ehservo.export.fmu import PLANT, FMUVariable
-from ehservo.sensing.chain import ACC, FILTERED, HI, LO, LOAD, N_CHANNELS, OFFSET, PRESENT, RESOLUTION, VEL
+from ehservo.sensing.chain import N_CHAIN_STATE
 from ehservo.sim.stepper import MAX_STEPS_PER_CALL
 
 if TYPE_CHECKING:
@@ -46,27 +47,6 @@ def _c_str(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"').replace("%", "%%") + '"'
 
 
-def ideal_chain_problem(sc: Scenario) -> str | None:
-    """Why the scenario's measurement chain is not the ``ideal`` one (None if it is).
-
-    The closed-loop FMU feeds the plant's outputs to the controller as they are (what
-    ``acquire`` does under ``ideal``); transducer filters, offsets, noise, counts and converters
-    are not in C. The output path (DAC, delay) is: the exported controller models it.
-    """
-    n_samples = round(sc.sim.t_end / sc.controller.Ts)
-    cc = sc.controller.compile(sc.design_model_numbers(), n_samples + 1, sc.sensing, *sc.sensing_plant_figures())
-    cp = cc.sensor.chain
-    for c in range(N_CHANNELS):
-        row = cp.chan[c]
-        if row[FILTERED] != 0.0 or row[OFFSET] != 0.0 or row[RESOLUTION] != 0.0 or row[HI] > row[LO]:
-            return "a transducer filter, offset, count or converter"
-    if np.any(np.asarray(cp.noise) != 0.0):
-        return "measurement noise"
-    if cp.chan[VEL, PRESENT] == 0.0 or cp.chan[ACC, PRESENT] == 0.0 or cp.pressure_mode != LOAD:
-        return "channels other than x, v, a and a load-pressure transducer"
-    return None
-
-
 def closed_loop_variables(sc: Scenario) -> tuple[tuple[FMUVariable, ...], CExport]:
     """The closed-loop FMU's interface and the controller export it runs."""
     from ehservo.export import c as cexport
@@ -77,11 +57,6 @@ def closed_loop_variables(sc: Scenario) -> tuple[tuple[FMUVariable, ...], CExpor
         raise ConfigError("controller.type", f"--closed-loop needs a feedback controller; scenario '{sc.name}' "
                           f"runs {' + '.join(laws)} (a prescribed voltage): export the plant alone and drive its "
                           "input u")
-    why = ideal_chain_problem(sc)
-    if why is not None:
-        raise ConfigError("sensing.profile", f"the native closed-loop FMU has the 'ideal' measurement chain only; "
-                          f"scenario '{sc.name}' has {why}: use --set sensing.profile=ideal, or --python (the "
-                          "pythonfmu FMU runs the whole chain)")
     ex = cexport.generate(sc, prefix=CTRL_PREFIX)
     ref_doc = "reference {} at the last controller sample (the scenario's, plus x_ref_offset)"
     variables = [
@@ -133,6 +108,7 @@ def _header(sc: Scenario, kind: str, typedef: str, n: int, n_out: int, closed: b
         L += ["    double x_ref_offset;  /* input [m] */",
               "    double ref_row[4];    /* x_d, v_d, a_d, j_d of the last sample */",
               "    long long k_last;     /* the last controller sample taken, -1 before the first */",
+              f"    double chain[{N_CHAIN_STATE}];  /* the measurement chain's state (sensing.chain) */",
               f"    {CTRL_PREFIX}_state cs;", f"    {CTRL_PREFIX}_outputs co;"]
     L += ["} ehs_model;", "",
           "void ehs_model_defaults(ehs_model *m);",
@@ -224,8 +200,9 @@ def _reference_table(sc: Scenario) -> tuple[str, int]:
             f" (Ts = {Ts!r} s) */\nstatic const double EHS_REF[{ref.shape[0]}][4] = {{\n{rows}\n}};\n", ref.shape[0])
 
 
-def model_text(sc: Scenario, kind: str, variables: tuple[FMUVariable, ...], ex: CExport | None, *, typedef: str,
-               n: int, n_out: int, params: str, checks: list[str]) -> tuple[str, str]:
+def model_text(sc: Scenario, kind: str, variables: tuple[FMUVariable, ...], ex: CExport | None, *,
+               chain: tuple[str, str] | None, typedef: str, n: int, n_out: int, params: str,
+               checks: list[str]) -> tuple[str, str]:
     """(ehs_model.h, the model part of ehs_model.c) for the FMU ``kind`` of ``sc``."""
     from ehservo.sim.engine import ticks_per_sample
 
@@ -250,7 +227,10 @@ def model_text(sc: Scenario, kind: str, variables: tuple[FMUVariable, ...], ex: 
           f"    m->h = {_lit(sc.sim.h)};", f"    m->x0 = {_lit(sc.sim.x0)};", "    ehs_plant_derive(&m->p);",
           "    ehs_plant_initial_state(m->x0, &m->p, m->y);", "    ehs_plant_divergence_limits(&m->p, m->lim);"]
     if closed:
-        B += ["    m->k_last = -1;", f"    (void){CTRL_PREFIX}_init(&m->cs, {CTRL_PREFIX}_params_default());"]
+        assert chain is not None
+        B = [chain[0], f"static const double EHS_CHAIN0[{N_CHAIN_STATE}] = {chain[1]};", "", *B]
+        B += ["    m->k_last = -1;", "    memcpy(m->chain, EHS_CHAIN0, sizeof m->chain);",
+              f"    (void){CTRL_PREFIX}_init(&m->cs, {CTRL_PREFIX}_params_default());"]
     B += ["}", ""]
     B += ["/* end of initialisation: the parameters checked as --set checks them, then the run's initial state */",
           "int ehs_model_start(ehs_model *m, char *msg, size_t n)", "{", *checks,
@@ -260,6 +240,7 @@ def model_text(sc: Scenario, kind: str, variables: tuple[FMUVariable, ...], ex: 
           "    m->ticks = 0;", "    m->u_applied = 0.0;"]
     if closed:
         B += ["    m->u = 0.0;", "    m->k_last = -1;", "    memset(m->ref_row, 0, sizeof m->ref_row);",
+              "    memcpy(m->chain, EHS_CHAIN0, sizeof m->chain);",
               "    memset(&m->co, 0, sizeof m->co);",
               f"    if ({CTRL_PREFIX}_init(&m->cs, {CTRL_PREFIX}_params_default()) != 0) {{",
               '        snprintf(msg, n, "the controller\'s parameter check failed");', "        return 1;", "    }"]
@@ -280,9 +261,9 @@ def model_text(sc: Scenario, kind: str, variables: tuple[FMUVariable, ...], ex: 
               f"    const long long j = k < {n_ref} ? k : {n_ref - 1};", "    double o[EHS_N_OUTPUTS];",
               f"    {P}_inputs in;", "    for (int c = 0; c < 4; ++c) {", "        m->ref_row[c] = EHS_REF[j][c];",
               "    }", "    m->ref_row[0] += m->x_ref_offset;", "    ehs_plant_output(m->y, m->F_ext, &m->p, o);",
-              "    /* the ideal chain's acquire: each channel y + offset (0) + noise (0), no count or converter */",
-              "    in.x = o[0] + 0.0 + 0.0;", "    in.v = o[1] + 0.0 + 0.0;", "    in.a = o[2] + 0.0 + 0.0;",
-              "    in.p_L = o[3] + 0.0 + 0.0;", "    in.x_d = m->ref_row[0];", "    in.v_d = m->ref_row[1];",
+              "    /* the rig's transducers and converters (sensing.chain.acquire) */",
+              "    ehs_chain_acquire(m->chain, k, o, &in.x, &in.v, &in.a, &in.p_L);",
+              "    in.x_d = m->ref_row[0];", "    in.v_d = m->ref_row[1];",
               "    in.a_d = m->ref_row[2];", "    in.j_d = m->ref_row[3];",
               f"    {P}_step(&m->cs, {P}_params_default(), &in, &m->co);",
               "    m->u = m->co.u_applied;  /* actuate: saturation, DAC, delay */", "    m->k_last = k;", "}", "",
