@@ -43,19 +43,6 @@ pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc
 
 #: the issue's requirement on the position [m]
 X_TOL = 1e-9
-#: bit for bit "where the arithmetic is the same": the plant's C (ehservo/plant/friction.c) calls libm's exp and
-#: tanh as friction.py does; a friction.py that calls the vectorisable exp/tanh of ehservo.plant.vecmath
-#: (issue 18, in progress) computes them differently (within an ulp or three), and until friction.c ports them
-#: the FMU is then held to X_TOL and this relative bound on every state instead
-SAME_ARITHMETIC = not hasattr(importlib.import_module("ehservo.plant.friction"), "exp_nonpos")
-NEAR_RTOL = 1e-9
-
-
-def same(got: np.ndarray, want: np.ndarray) -> bool:
-    """Bit for bit where the arithmetic is the same (SAME_ARITHMETIC), else within NEAR_RTOL of the signal's scale."""
-    if SAME_ARITHMETIC:
-        return bool(np.array_equal(got, want))
-    return bool(np.max(np.abs(got - want)) <= NEAR_RTOL * max(1.0, float(np.max(np.abs(want)))))
 SHORT = "sim.t_end=0.5"
 STATES = ("x", "v", "p_L", "z", "x_v", "v_v")
 
@@ -154,13 +141,12 @@ def test_plant_fmu_equals_ehservo_run_in_a_process_without_ehservo(plant_fmu: Pa
                             tmp_path / "cwd")
     assert res["x"].size == r["t"].size
     dx = float(np.max(np.abs(res["x"] - r["x"])))
-    print(f"\nnative plant FMU vs ehservo run, chirp 0.5 s: max |dx| = {dx:.3g} m"
-          f"{'' if SAME_ARITHMETIC else ' (friction.py uses vecmath: not the C arithmetic)'}")
+    print(f"\nnative plant FMU vs ehservo run, chirp 0.5 s: max |dx| = {dx:.3g} m")
     assert dx <= X_TOL
     for name in (*STATES, "a", "F_f"):
         # bit for bit: the same IEEE operations in the same order (a failure here, within X_TOL, means the
         # plant's Python changed and ehservo/plant/symmetric.c was not changed with it)
-        assert same(res[name], r[name]), (name, float(np.max(np.abs(res[name] - r[name]))))
+        assert np.array_equal(res[name], r[name]), (name, float(np.max(np.abs(res[name] - r[name]))))
     assert np.array_equal(res["u_applied"][1:], r["u"][:-1])  # no plant arithmetic
 
 
@@ -180,14 +166,28 @@ def test_single_rod_plant_fmu_equals_ehservo_run(tmp_path: Path) -> None:
     print(f"\nnative single-rod plant FMU vs ehservo run, ident-chirp 0.5 s: max |dx| = {dx:.3g} m")
     assert dx <= X_TOL
     for name in names:
-        assert same(res[name], r[name]), (name, float(np.max(np.abs(res[name] - r[name]))))
+        assert np.array_equal(res[name], r[name]), (name, float(np.max(np.abs(res[name] - r[name]))))
     # a data-sheet parameter set through FMI derives w and omega_v as the parameter set does
     changed = load_scenario("ident-chirp", [SHORT, "plant.Q_N=2.5e-4", "plant.f_90=180"]).run()
     t = np.arange(changed["t"].size) * sc.controller.Ts
     got = fmpy.simulate_fmu(str(fmu), start_time=0.0, stop_time=float(t[-1]), step_size=sc.controller.Ts,
                             output_interval=sc.controller.Ts, input=zoh(t, u=changed["u"], F_ext=changed["F_ext"]),
                             output=["x", "p_A"], start_values={"plant.Q_N": 2.5e-4, "plant.f_90": 180.0})
-    assert same(got["x"], changed["x"]) and same(got["p_A"], changed["p_A"])
+    assert np.array_equal(got["x"], changed["x"]) and np.array_equal(got["p_A"], changed["p_A"])
+
+
+def test_static_friction_plant_fmu_equals_ehservo_run(tmp_path: Path) -> None:
+    """The static friction model's branch (vecmath's tanh, not reached by the LuGre scenarios) bit for bit."""
+    sc = load_scenario("chirp-open-loop", [SHORT, "plant.friction_model=static"])
+    r = sc.run()
+    write(fmu_native_xml.generate(sc), tmp_path / "out")
+    t = np.arange(r["t"].size) * sc.controller.Ts
+    res = fmpy.simulate_fmu(str(tmp_path / "out" / "plant.fmu"), start_time=0.0, stop_time=float(t[-1]),
+                            step_size=sc.controller.Ts, output_interval=sc.controller.Ts,
+                            input=zoh(t, u=r["u"], F_ext=r["F_ext"]), output=[*STATES, "F_f"])
+    assert np.max(np.abs(r["v"])) > 1e-3  # the piston moves: tanh(v/v_eps) over its whole range
+    for name in (*STATES, "F_f"):
+        assert np.array_equal(res[name], r[name]), (name, float(np.max(np.abs(res[name] - r[name]))))
 
 
 def test_parameters_set_through_fmi_act_like_set(plant_fmu: Path, chirp: tuple[Any, Result], tmp_path: Path) -> None:
@@ -205,7 +205,7 @@ def test_parameters_set_through_fmi_act_like_set(plant_fmu: Path, chirp: tuple[A
                                        F_ext=changed["F_ext"]),
                              output=["x"], start_values={"plant.m": 30.0, "plant.k_v": 4e-5, "sim.x0": 0.01})
     assert res["x"][0] == 0.01
-    assert same(res2["x"], changed["x"])
+    assert np.array_equal(res2["x"], changed["x"])
 
 
 def _instance(fmu: Path, unzip: Path) -> tuple[Any, dict[str, int], list[str]]:
@@ -308,10 +308,10 @@ def test_closed_loop_fmu_equals_ehservo_run_in_a_process_without_ehservo(sets: t
     print(f"\nnative closed-loop FMU vs ehservo run, paper-disturbance 1 s, {label}: max |dx| = {dx:.3g} m")
     assert dx <= X_TOL
     for name in ("x", "v", "p_L"):
-        assert same(res[name], r[name]), name
+        assert np.array_equal(res[name], r[name]), name
     # the controller's outputs at a communication point are those of the sample just before it
     for name in ("u", "u_cmd", "x_ref", "x_meas", "e1", "e2", "u_fb", "S"):
-        assert same(res[name][1:], r[name][:-1]), name
+        assert np.array_equal(res[name][1:], r[name][:-1]), name
     assert np.max(np.abs(r["F_ext"])) == 1000.0
 
 

@@ -1,5 +1,6 @@
 /* C of ehservo/plant/friction.py: LuGre friction (paper eqs. 6-7) or the static Stribeck model. A part of the
-   plant models' C (a line-by-line port: the same operations in the same order, the same libm exp and tanh). */
+   plant models' C (a line-by-line port: the same operations in the same order; exp and tanh are vecmath's, as
+   friction.py calls them: vecmath.c comes first). */
 
 /* friction.py: STATIC = FRICTION_MODELS.index("static") (the choice's index in the parameter vector) */
 #define PLANT_STATIC @STATIC@
@@ -8,7 +9,7 @@
 static inline double PLANT_stribeck_curve(double v, double F_c, double F_s, double v_s)
 {
     const double r = v / v_s;
-    return F_c + (F_s - F_c) * exp(-(r * r));
+    return F_c + (F_s - F_c) * PLANT_exp_nonpos(-(r * r));
 }
 
 /* friction.friction: F_f [N] and dz/dt [m/s]; the static model has no state (dz/dt = 0) */
@@ -16,7 +17,7 @@ static inline void PLANT_friction(double v, double z, const PLANT_params *p, dou
 {
     if (p->friction_model == PLANT_STATIC) {
         /* friction.static_force: tanh(v/v_eps) replaces sgn(v) (a fixed-step integrator cannot take the jump) */
-        *F_f = tanh(v / p->v_eps) * PLANT_stribeck_curve(v, p->F_c, p->F_s, p->v_s) + p->sigma_2 * v;
+        *F_f = PLANT_tanh(v / p->v_eps) * PLANT_stribeck_curve(v, p->F_c, p->F_s, p->v_s) + p->sigma_2 * v;
         *dz = 0.0;
         return;
     }

@@ -2,17 +2,17 @@
    chamber pressures, a 4-way valve per metering edge, cavitation limit, supply relief, LuGre friction and
    end stops.
 
-   ehservo plant parts: valve.c cylinder.c friction.c
+   ehservo plant parts: vecmath.c valve.c cylinder.c friction.c
 
    A line-by-line port of the compiled Python (single_rod.py and the parts above): the same IEEE double
-   operations in the same order, Python's min/max as ehs_min2/ehs_max2, the same libm calls, so an
-   integration step gives the simulation's state bit for bit. Do not "simplify" an expression here without
-   the same change in the Python (tests/integration/test_fmu_native.py).
+   operations in the same order, Python's min/max as ehs_min2/ehs_max2, the same libm calls (exp and tanh:
+   vecmath.py's, ported), so an integration step gives the simulation's state bit for bit. Do not "simplify"
+   an expression here without the same change in the Python (tests/integration/test_fmu_native.py).
 
-   PLANT_params is SingleRodVector (a choice field as its index; NAME:choice between at signs is that index in the generated
-   text, NAME between at signs a number of single_rod.py). State y (SI): x [m], v [m/s], p_A [Pa], p_B [Pa] (absolute),
-   z [m], x_v [m], v_v [m/s]. Outputs: x [m], v [m/s], a [m/s^2], p_L = p_A - alpha p_B [Pa], p_A [Pa],
-   p_B [Pa], F_f [N]. */
+   PLANT_params is SingleRodVector (a choice field as its index; NAME:choice between at signs is that index
+   in the generated text, NAME between at signs a number of single_rod.py). State y (SI): x [m], v [m/s],
+   p_A [Pa], p_B [Pa] (absolute), z [m], x_v [m], v_v [m/s]. Outputs: x [m], v [m/s], a [m/s^2],
+   p_L = p_A - alpha p_B [Pa], p_A [Pa], p_B [Pa], F_f [N]. */
 
 /* single_rod.bulk_modulus [Pa] at chamber pressure pc: 'smooth' cavitation lowers it over dp_cav above p_vap
    (C1 at the top of the band) to BETA_FLOOR_FRACTION beta_e; 'floor' keeps beta_e (the hold is in project) */

@@ -1,22 +1,23 @@
 /* C of the plant model "symmetric" (ehservo/plant/symmetric.py): the paper's double-ended cylinder
    driven by a servo-proportional valve, with LuGre friction and end stops.
 
-   ehservo plant parts: valve.c cylinder.c friction.c
+   ehservo plant parts: vecmath.c valve.c cylinder.c friction.c
 
    A line-by-line port of the compiled Python (symmetric.py and the parts above, each the C of the
    module of its name): the same IEEE double operations in the same order, Python's min/max as
    ehs_min2/ehs_max2 (the first argument unless the second compares greater/less, as numba evaluates
-   them), the same libm calls (sqrt, exp, tanh, copysign, fabs), so an integration step gives the
-   simulation's state bit for bit. Do not "simplify" an expression here without the same change in
-   the Python: the order of the operations is the contract (tests/integration/test_fmu_native.py).
+   them), the same libm calls (sqrt, copysign, fabs, floor; exp and tanh are vecmath.py's, ported),
+   so an integration step gives the simulation's state bit for bit. Do not "simplify" an expression
+   here without the same change in the Python: the order of the operations is the contract
+   (tests/integration/test_fmu_native.py).
 
    Assembled by ehservo.export.fmu_native: PLANT_params is the plant's compiled parameter vector
    (SymmetricVector, one double per field, a choice field as its index), PLANT_ the generated
-   prefix, a NAME between at signs a number of symmetric.py. State y (SI): x [m], v [m/s], p_L [Pa], z [m], x_v [m],
-   v_v [m/s]. Outputs: x [m], v [m/s], a [m/s^2], p_L [Pa], F_f [N]. */
+   prefix, a NAME between at signs a number of symmetric.py. State y (SI): x [m], v [m/s],
+   p_L [Pa], z [m], x_v [m], v_v [m/s]. Outputs: x [m], v [m/s], a [m/s^2], p_L [Pa], F_f [N]. */
 
-/* cylinder.pressure_rate (the symmetric plant's; single-rod has a continuity per chamber): dP_L/dt [Pa/s], continuity with compressibility and leakage, eq. (3):
-   Q_L = A v + C_tp P_L + V_t/(4 beta_e) dP_L/dt */
+/* cylinder.pressure_rate (the symmetric plant's; single-rod has a continuity per chamber): dP_L/dt [Pa/s],
+   continuity with compressibility and leakage, eq. (3): Q_L = A v + C_tp P_L + V_t/(4 beta_e) dP_L/dt */
 static inline double PLANT_pressure_rate(double Q_L, double v, double P_L, const PLANT_params *p)
 {
     return 4.0 * p->beta_e / p->V_t * (Q_L - p->A * v - p->C_tp * P_L);
