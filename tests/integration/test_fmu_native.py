@@ -6,12 +6,13 @@ sys.path = the standard library and the directory FMPy is installed in, where ``
 fail), from a working directory of its own, after every other file of the export has been deleted. It is
 driven with the voltage ``ehservo run`` logged, held at Ts, and must give the run's states: required |x_fmu −
 x_run| ≤ 1e-9 m at every sample; measured 0, every state bit for bit (the C is a line-by-line port of the
-compiled Python, the integration step written from the same Butcher tableau); the single-rod plant (``ident-
-chirp``) likewise. The closed-loop FMU of ``paper-disturbance`` (plant + the exported SMC + fuzzy PI
-controller, ideal measurement chain) is checked the same way against the run, with the run's force as its
-input. Also: FMPy's ``validate_fmu`` finds nothing, parameters set through FMI act like ``--set``, a bad
-parameter, a communication step off the grid and a diverging plant fail with their messages, FMU states round-
-trip, and the command line refuses what the native FMU cannot do in one line, writing nothing.
+compiled Python, the integration step written from the same Butcher tableau); the single-rod plant
+(``ident-chirp``) likewise. The closed-loop FMU of ``paper-disturbance`` (plant + the exported SMC + fuzzy PI
+controller, ideal and rig measurement chains) is checked the same way against the run, with the run's force as
+its input. Also: FMPy's ``validate_fmu`` finds nothing, parameters set through FMI act like ``--set``, a bad
+parameter, a communication step off the grid and a diverging plant fail with their messages, FMU states
+round-trip, a C host (dlopen, no Python, empty environment) reproduces the run, and the command line refuses
+what the native FMU cannot do in one line, writing nothing.
 """
 
 from __future__ import annotations
@@ -188,6 +189,79 @@ def test_static_friction_plant_fmu_equals_ehservo_run(tmp_path: Path) -> None:
     assert np.max(np.abs(r["v"])) > 1e-3  # the piston moves: tanh(v/v_eps) over its whole range
     for name in (*STATES, "F_f"):
         assert np.array_equal(res[name], r[name]), (name, float(np.max(np.abs(res[name] - r[name]))))
+
+
+#: a host that is not Python: dlopen the FMU's binary, instantiate, feed u per sample from a file, print x
+_C_HOST = r"""
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include "fmi2Functions.h"
+
+static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s, fmi2String c, fmi2String m, ...)
+{
+    (void)e; (void)n; (void)s; (void)c;
+    fprintf(stderr, "%s\n", m);
+}
+
+int main(int argc, char **argv)
+{
+    void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    fmi2InstantiateTYPE *inst;
+    fmi2DoStepTYPE *step;
+    fmi2SetRealTYPE *set;
+    fmi2GetRealTYPE *get;
+    fmi2Component c;
+    FILE *in = fopen(argv[3], "r");
+    unsigned int vu = (unsigned int)atoi(argv[4]), vx = (unsigned int)atoi(argv[5]);
+    double Ts = atof(argv[6]), u, x;
+    long k = 0;
+    if (lib == NULL || in == NULL) { fprintf(stderr, "%s\n", dlerror()); return 1; }
+    *(void **)&inst = dlsym(lib, "fmi2Instantiate");
+    *(void **)&step = dlsym(lib, "fmi2DoStep");
+    *(void **)&set = dlsym(lib, "fmi2SetReal");
+    *(void **)&get = dlsym(lib, "fmi2GetReal");
+    c = inst("host", fmi2CoSimulation, argv[2], "file:///nonexistent", &cb, fmi2False, fmi2False);
+    if (c == NULL) { return 2; }
+    ((fmi2SetupExperimentTYPE *)dlsym(lib, "fmi2SetupExperiment"))(c, fmi2False, 0.0, 0.0, fmi2False, 0.0);
+    ((fmi2EnterInitializationModeTYPE *)dlsym(lib, "fmi2EnterInitializationMode"))(c);
+    if (((fmi2ExitInitializationModeTYPE *)dlsym(lib, "fmi2ExitInitializationMode"))(c) != fmi2OK) { return 3; }
+    while (fscanf(in, "%lf", &u) == 1) {
+        get(c, &vx, 1, &x);
+        printf("%.17g\n", x);
+        set(c, &vu, 1, &u);
+        if (step(c, (double)k * Ts, Ts, fmi2True) != fmi2OK) { return 4; }
+        ++k;
+    }
+    ((fmi2FreeInstanceTYPE *)dlsym(lib, "fmi2FreeInstance"))(c);
+    return 0;
+}
+"""
+
+
+def test_a_host_that_is_not_python_runs_the_fmu(plant_fmu: Path, chirp: tuple[Any, Result], tmp_path: Path) -> None:
+    """A C program loads the FMU's binary with dlopen (no Python, no environment) and reproduces the run."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    assert cc is not None
+    sc, r = chirp
+    with zipfile.ZipFile(plant_fmu) as z:
+        z.extractall(tmp_path / "fmu")
+    md = fmpy.read_model_description(str(plant_fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    (tmp_path / "host.c").write_text(_C_HOST)
+    exe = tmp_path / "host"
+    subprocess.run([cc, "-std=c99", "-O2", "-I", str(tmp_path / "fmu" / "sources"), str(tmp_path / "host.c"), "-o",
+                    str(exe), "-ldl"], check=True, capture_output=True, text=True)
+    (tmp_path / "u.txt").write_text("\n".join(repr(float(v)) for v in r["u"][:-1]) + "\n")
+    so = tmp_path / "fmu" / "binaries" / "linux64" / "EhservoPlant.so"
+    proc = subprocess.run([str(exe), str(so), md.guid, str(tmp_path / "u.txt"), str(vr["u"]), str(vr["x"]),
+                           repr(sc.controller.Ts)], capture_output=True, text=True, env={}, cwd=tmp_path,
+                          check=False)
+    assert proc.returncode == 0, proc.stderr
+    x = np.array([float(v) for v in proc.stdout.split()])
+    assert np.array_equal(x, r["x"][:-1])
 
 
 def test_parameters_set_through_fmi_act_like_set(plant_fmu: Path, chirp: tuple[Any, Result], tmp_path: Path) -> None:
