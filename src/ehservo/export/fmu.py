@@ -1,4 +1,9 @@
-"""FMI 2.0 co-simulation FMUs of a scenario's plant and closed loop (``ehservo export fmu``).
+"""FMI 2.0 co-simulation FMUs that run ehservo in Python (``ehservo export fmu --python``), and the interface.
+
+The default of ``ehservo export fmu`` is the native FMU of C (:mod:`ehservo.export.fmu_native`,
+:mod:`ehservo.export.fmu_native_xml`), which shares this module's interface (:func:`plant_interface`,
+:class:`FMUVariable`, :func:`fmi_unit`, :func:`write`). This route is kept for a plant model without C
+and a closed loop with tunable parameters (docs/fmu.md, "The pythonfmu route").
 
 :func:`generate` packages, with `pythonfmu <https://github.com/NTNU-IHB/PythonFMU>`_, one
 or two FMUs of a :class:`~ehservo.scenario.Scenario` (user guide: docs/fmu.md):

@@ -322,7 +322,7 @@ def _checks(sc: Scenario, variables: tuple[FMUVariable, ...]) -> list[str]:
 
 # --------------------------------------------------------------------------- build
 def find_cc(cc: str | None = None) -> str:
-    """The C compiler: ``cc``, else ``$CC``, else ``cc``/``gcc`` on PATH (ConfigError if none)."""
+    """The C compiler: the one given, else ``$CC``, else ``cc`` or ``gcc`` on PATH (ConfigError if none)."""
     for cand in (cc, os.environ.get("CC"), "cc", "gcc"):
         if cand and shutil.which(cand):
             return cand
