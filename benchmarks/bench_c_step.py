@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ehservo.export import c as cexport
-from ehservo.scenario import load_scenario
+from ehservo.scenario import Scenario, load_scenario
 
 #: the estimator each law runs with under the rig profile (x and p_L measured)
 RIG_ESTIMATOR = {
@@ -111,12 +111,12 @@ int main(int argc, char **argv)
 """
 
 
-def input_stream(sc: object) -> np.ndarray:
+def input_stream(sc: Scenario) -> np.ndarray:
     """(n, 8): measured x, v, a, p_L and x_d, v_d, a_d, j_d on the sample grid (module docstring)."""
-    Ts = sc.controller.Ts  # type: ignore[attr-defined]
-    n = round(sc.sim.t_end / Ts) + 1  # type: ignore[attr-defined]
+    Ts = sc.controller.Ts
+    n = round(sc.sim.t_end / Ts) + 1
     t = np.arange(n) * Ts
-    ref = np.asarray(sc.reference.evaluate(t), float)  # type: ignore[attr-defined]
+    ref = np.asarray(sc.reference.evaluate(t), dtype=np.float64)
     w = 2.0 * np.pi * 3.0
     x = ref[0] + 50e-6 * np.sin(w * t)
     v = ref[1] + 50e-6 * w * np.cos(w * t)
