@@ -10,7 +10,9 @@ from ehservo.cli import codes
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("scenarios", help="list the built-in scenarios",
-                              description="List the built-in scenarios (names usable with 'ehservo run').")
+                              description="List the built-in scenarios (names usable with 'ehservo run'). Your own "
+                              "scenario is a TOML file: every table and key (unit, range, default) is in "
+                              "docs/scenario-format.md.")
     p.set_defaults(func=run)
 
 
