@@ -99,9 +99,9 @@ def test_a_batch_uses_lanes_and_gives_the_per_variant_table(base: Scenario, monk
     calls: list[int] = []
     real = runner.run_lanes
 
-    def counting(run: Any, lanes: Any) -> Any:
+    def counting(run: Any, lanes: Any, *judge: Any) -> Any:  # judge: the in-kernel plan and limits
         calls.append(len(lanes))
-        return real(run, lanes)
+        return real(run, lanes, *judge)
 
     monkeypatch.setattr(runner, "run_lanes", counting)
     variants = _draws(base, 6, seed=5)

@@ -60,12 +60,18 @@ __all__ = [
     "metric",
     "metric_columns",
     "moves",
+    "overshoot_segments",
     "overshoots",
+    "pre_step_level",
+    "recovery_record",
+    "recovery_spans",
     "recovery_time",
     "rest_windows",
     "rms_error",
     "sample_step",
     "scalar_metrics",
+    "seq_sum",
+    "seq_trapezoid",
     "settled_span",
     "sliding_surface_stats",
     "steady_state_errors",
@@ -276,9 +282,28 @@ def settled_span(w: Window) -> tuple[int, int]:
 # --------------------------------------------------------------------------------------
 # the metrics as functions (lists and dicts), then as registered scalars
 # --------------------------------------------------------------------------------------
+def seq_sum(a: FloatArray) -> float:
+    """Σ a, added left to right (0 for no values).
+
+    Why not ``np.sum``: numpy adds pairwise, in an order that depends on the length; the
+    Monte Carlo kernel judges a run while it runs (:mod:`ehservo.analysis.online`) and can
+    only add in time order. Summed the same way here, a batch row and the same run judged
+    afterwards are equal bit for bit (the difference to pairwise is ~1e-15 relative).
+    """
+    a = np.asarray(a, dtype=float)
+    return float(np.cumsum(a)[-1]) if a.size else 0.0
+
+
+def seq_trapezoid(y: FloatArray, t: FloatArray) -> float:
+    """∫ y dt by the trapezoidal rule, the terms as ``np.trapezoid`` forms them, added in time order."""
+    y, t = np.asarray(y, dtype=float), np.asarray(t, dtype=float)
+    return seq_sum(np.diff(t) * (y[1:] + y[:-1]) / 2.0)
+
+
 def rms_error(r: Result) -> float:
     """RMS of e1 over the whole run [m]."""
-    return float(np.sqrt(np.mean(_e1(r) ** 2)))
+    e = _e1(r)
+    return float(np.sqrt(seq_sum(e * e) / e.size))
 
 
 def max_abs_error(r: Result) -> float:
@@ -305,17 +330,9 @@ def overshoots(r: Result) -> list[dict[str, float]]:
     target one millisecond before the end, which would count as overshoot of a run that
     tracks perfectly. ``overshoot_pct`` is relative to the move's size |target − start| [%].
     """
-    x, xr = r["x"], r["x_ref"]
-    rests = rest_windows(r, min_duration=0.0)
+    x = r["x"]
     out = []
-    for mv in moves(r):
-        start = float(xr[max(mv.i0 - 1, 0)])
-        target = float(xr[mv.i1] if mv.i1 < xr.size else xr[-1])
-        direction = np.sign(target - start)
-        if direction == 0:
-            continue
-        after = next((w for w in rests if w.i0 >= mv.i1), None)
-        i1 = after.i1 if after is not None else x.size
+    for mv, start, target, direction, i1 in overshoot_segments(r):
         seg = x[mv.i0 : i1]
         over = max(0.0, float(np.max(direction * (seg - target))))
         out.append(
@@ -328,6 +345,28 @@ def overshoots(r: Result) -> list[dict[str, float]]:
                 "overshoot_pct": 100.0 * over / abs(target - start),
             }
         )
+    return out
+
+
+def overshoot_segments(r: Result) -> list[tuple[Window, float, float, float, int]]:
+    """Per move with a direction: (move, start, target, direction ±1.0, end index) of its overshoot segment.
+
+    The segment is samples [move.i0, end): the move and the rest window after it. Only the
+    reference decides them, so the in-kernel judge (:mod:`ehservo.analysis.online`) plans them
+    before the run.
+    """
+    xr = r["x_ref"]
+    n = r.t.size
+    rests = rest_windows(r, min_duration=0.0)
+    out = []
+    for mv in moves(r):
+        start = float(xr[max(mv.i0 - 1, 0)])
+        target = float(xr[mv.i1] if mv.i1 < xr.size else xr[-1])
+        direction = float(np.sign(target - start))
+        if direction == 0:
+            continue
+        after = next((w for w in rests if w.i0 >= mv.i1), None)
+        out.append((mv, start, target, direction, after.i1 if after is not None else n))
     return out
 
 
@@ -408,25 +447,52 @@ def recovery_time(
     return dict(found) if found is not None else None
 
 
-def _compute_recovery(r: Result, floor: float, settle_limit: float) -> dict[str, Any] | None:
+def recovery_spans(r: Result) -> tuple[int, int, int] | None:
+    """(onset i_d, first pre-step sample, end of the onset's rest window) [sample indices], or None.
+
+    The pre-step level is judged on [first, i_d), the recovery on [i_d, end). Only the
+    reference and F_ext decide them (the in-kernel judge plans them before the run).
+    """
     i_d = disturbance_onset_index(r)
     if i_d is None:
         return None
-    t = r.t
+    n = r.t.size
+    end = next((w.i1 for w in rest_windows(r, min_duration=0.0) if w.i0 <= i_d < w.i1), n)
+    return i_d, max(i_d - _samples(PRE_STEP_WINDOW, r.t), 0), end
+
+
+def pre_step_level(pre_max: float | None, floor: float) -> float:
+    """The pre-step level [m]: max |e1| before the onset (None: no samples), never below ``floor``."""
+    return max(pre_max if pre_max is not None else 0.0, floor)
+
+
+def _compute_recovery(r: Result, floor: float, settle_limit: float) -> dict[str, Any] | None:
+    spans = recovery_spans(r)
+    if spans is None:
+        return None
+    i_d, i_pre, end = spans
     e = _abs_e1(r)
-    n_pre = _samples(PRE_STEP_WINDOW, t)
-    pre = e[max(i_d - n_pre, 0) : i_d]
-    level = max(float(pre.max()) if pre.size else 0.0, floor)
-    end = next((w.i1 for w in rest_windows(r, min_duration=0.0) if w.i0 <= i_d < w.i1), t.size)
+    pre = e[i_pre:i_d]
+    level = pre_step_level(float(pre.max()) if pre.size else None, floor)
     seg = e[i_d:end]
     above = np.flatnonzero(seg > level)
+    return recovery_record(r.t, i_d, level, int(pre.size), float(seg.max()), int(above[-1]) if above.size else -1,
+                           seg.size, float(e[i_d:].max()), settle_limit)
+
+
+def recovery_record(t: FloatArray, i_d: int, level: float, pre_samples: int, peak: float, last_above: int,
+                    seg_size: int, peak_after: float, settle_limit: float) -> dict[str, Any]:
+    """The :func:`recovery_time` record from what the recovery segment gave (shared with the in-kernel judge).
+
+    ``last_above`` is the index in the segment [i_d, end) of the last |e1| above ``level`` (-1: none).
+    """
     settled = level <= settle_limit
-    if above.size == 0:
+    if last_above < 0:
         t_below, reason = 0.0, REASON_SETTLED_NO_EXCURSION
-    elif above[-1] == seg.size - 1:
+    elif last_above == seg_size - 1:
         t_below, reason = math.inf, REASON_NEVER
     else:
-        t_below, reason = float(t[i_d + above[-1] + 1] - t[i_d]), REASON_RECOVERED
+        t_below, reason = float(t[i_d + last_above + 1] - t[i_d]), REASON_RECOVERED
     t_rec = t_below if settled else NAN
     if not settled:
         reason = REASON_NOT_SETTLED
@@ -434,10 +500,10 @@ def _compute_recovery(r: Result, floor: float, settle_limit: float) -> dict[str,
         "onset": float(t[i_d]),
         "onset_index": i_d,
         "pre_step_level": level,
-        "pre_step_samples": int(pre.size),
+        "pre_step_samples": pre_samples,
         "settle_limit": float(settle_limit),
-        "peak_abs_e1": float(seg.max()),
-        "peak_abs_e1_after_onset": float(e[i_d:].max()),
+        "peak_abs_e1": peak,
+        "peak_abs_e1_after_onset": peak_after,
         "recovery_time": t_rec,
         "time_below_level": t_below,
         "settled": bool(settled),
@@ -449,17 +515,17 @@ def _compute_recovery(r: Result, floor: float, settle_limit: float) -> dict[str,
 def control_stats(r: Result) -> dict[str, float]:
     """Control range [V] and total variation Σ|Δu| [V] (a chattering measure)."""
     u = r["u"]
-    return {"u_min": float(u.min()), "u_max": float(u.max()), "u_total_variation": float(np.sum(np.abs(np.diff(u))))}
+    return {"u_min": float(u.min()), "u_max": float(u.max()), "u_total_variation": seq_sum(np.abs(np.diff(u)))}
 
 
 def iae(r: Result) -> float:
     """∫|e1| dt [m·s]."""
-    return float(np.trapezoid(_abs_e1(r), r.t))
+    return seq_trapezoid(_abs_e1(r), r.t)
 
 
 def itae(r: Result) -> float:
     """∫t·|e1| dt [m·s²]."""
-    return float(np.trapezoid(r.t * _abs_e1(r), r.t))
+    return seq_trapezoid(r.t * _abs_e1(r), r.t)
 
 
 def _sat_signal(r: Result) -> FloatArray:
@@ -563,7 +629,8 @@ def _chattering(r: Result, ctx: RunContext) -> float:
 
 @metric("u_rms", "V", "RMS of the applied control u", applies=_has("u"))
 def _u_rms(r: Result, ctx: RunContext) -> float:
-    return float(np.sqrt(np.mean(np.asarray(r["u"], dtype=float) ** 2)))
+    u = np.asarray(r["u"], dtype=float)
+    return float(np.sqrt(seq_sum(u * u) / u.size))
 
 
 @metric("iae", "m*s", "integral of |e1| dt (trapezoidal)", applies=_has(*_ERR))

@@ -257,6 +257,8 @@ class RawRun:
     message: str
     y_final: np.ndarray
     t_fail: float | None = None
+    #: a lane judged in the kernel: (accumulators, the limit-cycle rows) for :func:`ehservo.analysis.online.row_from`
+    judged: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def _call(run: PreparedRun, log: np.ndarray, sig: np.ndarray, abort: np.ndarray) -> tuple[Any, ...]:
@@ -356,7 +358,14 @@ def lanes_supported(run: PreparedRun) -> bool:
     return all(type(v) is float for v in run.p)
 
 
-def run_lanes(run: PreparedRun, lanes: list[Lane]) -> list[RawRun]:
+def online_plan(run: PreparedRun) -> Any:
+    """The in-kernel judging plan of a prepared run (:func:`ehservo.analysis.online.plan_for`), or None."""
+    from ehservo.analysis import online
+
+    return online.plan_for(run.columns, run.ref, run.f_ext, run.n_rows, run.log_every, run.n_sub, run.h)
+
+
+def run_lanes(run: PreparedRun, lanes: list[Lane], plan: Any = None, consts: np.ndarray | None = None) -> list[RawRun]:
     """Many runs in one compiled call: ``run`` with each lane's plant values, state copies and log.
 
     A structure of arrays (one row per lane) feeds the generated ``run_lanes``, which calls the
@@ -365,16 +374,21 @@ def run_lanes(run: PreparedRun, lanes: list[Lane]) -> list[RawRun]:
     after another in the call: a study parallelises over chunks of lanes on its process pool or
     Dask, where the per-lane metrics (Python) run in parallel too. Ctrl-C stops the call within
     one controller sample (:class:`KeyboardInterrupt`, no lane becomes a result).
+
+    With a ``plan`` (:func:`online_plan`) and each lane's ``consts`` (``plan.constants``) the
+    kernel judges the rows while it runs instead of logging them: each RawRun has an empty
+    log and ``judged`` set (:mod:`ehservo.analysis.online`).
     """
     if not lanes_supported(run):
         raise TypeError("the lanes kernel needs an all-float plant vector; run these variants one by one")
     out: list[RawRun] = []
     for i in range(0, len(lanes), LANES_PER_CALL):
-        out += _run_lanes(run, lanes[i : i + LANES_PER_CALL])
+        part = consts[i : i + LANES_PER_CALL] if consts is not None else None
+        out += _run_lanes(run, lanes[i : i + LANES_PER_CALL], plan, part)
     return out
 
 
-def _run_lanes(run: PreparedRun, lanes: list[Lane]) -> list[RawRun]:
+def _run_lanes(run: PreparedRun, lanes: list[Lane], plan: Any, consts: np.ndarray | None) -> list[RawRun]:
     if not lanes:
         return []
     n = len(lanes)
@@ -386,7 +400,16 @@ def _run_lanes(run: PreparedRun, lanes: list[Lane]) -> list[RawRun]:
     law_args: list[Any] = []
     for P, S in zip(run.law_params, run.law_states):
         law_args += [P, np.repeat(np.asarray(S, float)[None, :], n, axis=0)]
-    LOG = np.full((n, run.n_rows, len(run.columns)), np.nan)
+    judge = plan is not None
+    # judged in the kernel: one scratch row per lane for log_row, instead of the full log
+    LOG = np.full((n, 1 if judge else run.n_rows, len(run.columns)), np.nan)
+    if judge:
+        assert consts is not None
+        ACC, JCOLS, JK, JPLAN, JMV = plan.initial(n), plan.cols, np.ascontiguousarray(consts), plan.plan, plan.mv
+        LC = np.full((n, plan.lc_rows.size, 2), np.nan)
+    else:
+        ACC, JCOLS, JK = np.zeros((n, 0)), np.full(7, -1, dtype=np.int64), np.zeros((n, 7))
+        JPLAN, JMV, LC = np.zeros((0, 4), dtype=np.int64), np.zeros((0, 3)), np.zeros((n, 0, 2))
     SIG = np.zeros((n, run.n_signals))
     NLOG = np.zeros(n, dtype=np.int64)
     FAIL = np.zeros(n, dtype=np.int64)
@@ -396,9 +419,13 @@ def _run_lanes(run: PreparedRun, lanes: list[Lane]) -> list[RawRun]:
 
     def call() -> None:
         run.module.run_lanes(Y0, PV, UMAX, run.sensor, SS, *law_args, run.ref, run.f_ext, run.h, run.n_sub,
-                             run.n_samples, run.log_every, LIM, LOG, SIG, abort, NLOG, FAIL, STATUS, YF)
+                             run.n_samples, run.log_every, LIM, LOG, SIG, abort, NLOG, FAIL, STATUS, YF, ACC, JCOLS, JK,
+                             JPLAN, JMV, LC)
 
     _run_abortable(call, n * _evaluations(run), abort)
+    if judge:
+        return [dataclasses.replace(_raw(run, LOG[i, :0], 0, int(FAIL[i]), int(STATUS[i]), YF[i].copy(), LIM[i]),
+                                    judged=(ACC[i], LC[i])) for i in range(n)]
     return [_raw(run, LOG[i], int(NLOG[i]), int(FAIL[i]), int(STATUS[i]), YF[i].copy(), LIM[i]) for i in range(n)]
 
 
@@ -519,6 +546,7 @@ __all__ = [
     "lane_of",
     "lanes_supported",
     "max_stable_step",
+    "online_plan",
     "prepare",
     "run_lanes",
     "run_prepared",

@@ -51,7 +51,7 @@ from ehservo.sim.integrators import ButcherTableau
 from ehservo.sim.lanes import lanes_source
 
 #: bump when the generated text changes shape
-KERNEL_FORMAT = 5
+KERNEL_FORMAT = 6
 #: status codes returned by the generated run()
 COMPLETED, DIVERGED, ABORTED = -1, -2, -3
 
@@ -123,6 +123,7 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
         "import numpy as np",
         "from ehservo._jit import jit, jit_inline",
         "from ehservo.sim.lanes import jit_lanes",
+        "from ehservo.analysis.online import accumulate as _judge",
         "from ehservo.sensing.chain import acquire as _acquire",
         "from ehservo.sensing.chain import actuate as _actuate",
         "from ehservo.control.sensor import make_meas as _make_meas",

@@ -11,7 +11,15 @@ their initial state and limits) in one compiled call:
   written as selects so the loop body has no branch of its own;
 - at each sample boundary the controller (measurement chain, estimator, laws, actuation)
   and the log run per lane, scalar, on the lane's own state arrays, exactly as ``run``
-  runs them.
+  runs them;
+- judging a study row (``ACC`` with columns): each row ``log_row`` writes goes to one scratch
+  row per lane and to :func:`ehservo.analysis.online.accumulate` instead of a full log.
+
+What vectorises (checked on the AVX-512 machine of issue 18 with ``inspect_asm``): the whole
+``rk_lanes`` loop body, the plant's friction included since its exp/tanh are
+:mod:`ehservo.plant.vecmath` (with numpy's exp/tanh LLVM split every vector into 8 libm
+calls); not the controller, which runs per lane and sample (scalar branches, the fuzzy
+inference, libm tanh of the SMC).
 
 Why a flat block (``W``) and not one array per state: numba does not mark array arguments
 as non-aliasing, so a loop that loads from 40 arrays and stores to 8 would need hundreds
@@ -110,9 +118,11 @@ def lanes_source(n: int, n_par: int, n_laws: int, has_project: bool, aborted: in
     L += [
         "", "@jit",
         f"def run_lanes(Y0, PV, UMAX, sp, SS{law_args}, ref, f_ext, h, n_sub, n_samples, log_every, LIM, LOG,",
-        "              SIG, abort, NLOG, FAIL, STATUS, YF):",
-        "    # lane l: the run() of row l of every per-lane array (see ehservo.sim.lanes)",
+        "              SIG, abort, NLOG, FAIL, STATUS, YF, ACC, JCOLS, JK, JPLAN, JMV, LC):",
+        "    # lane l: the run() of row l of every per-lane array (see ehservo.sim.lanes); with ACC (judge)",
+        "    # each logged row goes to the lane's one scratch row and ehservo.analysis.online.accumulate",
         "    n_lanes = Y0.shape[0]",
+        "    judge = ACC.shape[1] > 0",
         f"    n_blocks = (n_lanes + {B - 1}) // {B}",
         f"    W = np.zeros((n_blocks, {o['size']}))",
         f"    for lane in range(n_blocks * {B}):",
@@ -128,7 +138,7 @@ def lanes_source(n: int, n_par: int, n_laws: int, has_project: bool, aborted: in
         f"        w[{oa} + l] = 1.0 if lane < n_lanes else 0.0",
         f"        w[{of} + l] = -1.0",
         "    UPREV = np.zeros(n_lanes)",
-        "    n_rows = LOG.shape[1]",
+        "    n_rows = JPLAN.shape[0] if judge else LOG.shape[1]",
         "    to_log = 0",
         "    for k in range(n_samples + 1):",
         "        if abort[0] != 0:",
@@ -155,7 +165,10 @@ def lanes_source(n: int, n_par: int, n_laws: int, has_project: bool, aborted: in
         "            u = _actuate(sp.chain, sv[0], u_cmd, UMAX[lane])",
         f"            w[{ou} + l] = u",
         "            if to_log == 0 and NLOG[lane] < n_rows:",
-        "                log_row(LOG[lane, NLOG[lane]], i0 * h, ref[k], y, o, u, f_ext[i0], sig)",
+        "                row = LOG[lane, 0 if judge else NLOG[lane]]",
+        "                log_row(row, i0 * h, ref[k], y, o, u, f_ext[i0], sig)",
+        "                if judge:",
+        "                    _judge(ACC[lane], NLOG[lane], row, JCOLS, JK[lane], JPLAN, JMV, LC[lane])",
         "                NLOG[lane] += 1",
         "        if k == n_samples or live == 0:",
         "            break",
@@ -170,8 +183,10 @@ def lanes_source(n: int, n_par: int, n_laws: int, has_project: bool, aborted: in
         f"                            y = ({y_l},)",
         f"                            p = _Vec({vec_l})",
         "                            o = _out(y, f_ext[i], p)",
-        f"                            log_row(LOG[lane, NLOG[lane]], i * h, ref[k], y, o, w[{ou} + l], f_ext[i],"
-        " SIG[lane])",
+        "                            row = LOG[lane, 0 if judge else NLOG[lane]]",
+        f"                            log_row(row, i * h, ref[k], y, o, w[{ou} + l], f_ext[i], SIG[lane])",
+        "                            if judge:",
+        "                                _judge(ACC[lane], NLOG[lane], row, JCOLS, JK[lane], JPLAN, JMV, LC[lane])",
         "                            NLOG[lane] += 1",
         "                to_log = log_every",
         "            to_log -= 1",

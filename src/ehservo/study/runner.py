@@ -15,7 +15,9 @@ flags (thresholds: :class:`ehservo.analysis.claims.PassCriteria`). Every run goe
 through the single-run code (:func:`ehservo.sim.engine.prepare` →
 :func:`~ehservo.sim.engine.run_prepared` → :func:`~ehservo.sim.engine.build_result`);
 metrics are computed where the run happened, so a batch of 10 000 runs never holds more
-than one run's signals per worker.
+than one run's signals per worker. Variants run as lanes of one compiled call are judged
+inside the kernel while it runs (:mod:`ehservo.analysis.online`: no full log, the same row
+bit for bit; ``EHSERVO_POST_HOC=1`` judges them from the log instead).
 
 Execution (:mod:`ehservo.study.execution`): rows are cut into chunks; chunks run here,
 on a local process pool or on a Dask cluster, and with ``out_dir`` each finished chunk
@@ -51,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from ehservo import __version__
+from ehservo.analysis import online
 from ehservo.analysis.claims import PassCriteria
 from ehservo.analysis.context import RunContext
 from ehservo.analysis.diagnostics import DIAGNOSTIC_COLUMNS, diagnose, diagnostic_columns
@@ -70,6 +73,7 @@ from ehservo.sim.engine import (
     lane_of,
     lanes_supported,
     max_stable_step,
+    online_plan,
     prepare,
     run_lanes,
     run_prepared,
@@ -135,6 +139,8 @@ STATUSES = (STATUS_COMPLETED, STATUS_DIVERGED, STATUS_ERROR, STATUS_EXCEPTION)
 MAX_ROWS = 10_000_000
 #: set to 1 to run every variant on its own prepared run (no lanes; for benchmarks and bisecting)
 NO_LANES_ENV = "EHSERVO_NO_LANES"
+#: set to 1 to judge every row after its run from the full log (no in-kernel judging; for benchmarks and tests)
+POST_HOC_ENV = "EHSERVO_POST_HOC"
 #: auto step: try Ts/(n_sub+1), Ts/(n_sub+2), ... down to Ts/(this multiple of n_sub)
 MAX_STEP_REFINEMENT = 16
 
@@ -414,8 +420,12 @@ def _adjusted(sc: Scenario, options: RunOptions) -> tuple[Scenario, list[str]]:
     return sc, notes
 
 
-def _flags(result: Result, ctx: RunContext, metrics: Mapping[str, float], criteria: PassCriteria) -> dict[str, float]:
-    """The claim-style pass flags of a completed run (NaN where a claim does not apply)."""
+def _flags(rec: Mapping[str, Any] | None, ctx: RunContext, metrics: Mapping[str, float],
+           criteria: PassCriteria) -> dict[str, float]:
+    """The claim-style pass flags of a completed run (NaN where a claim does not apply).
+
+    ``rec`` is the run's recovery record at ``criteria.ss_limit`` (None: no disturbance onset).
+    """
     nan = math.nan
     flags = {c.name: nan for c in FLAG_COLUMNS}
     phi = ctx.boundary_layer  # the controller's own answer (None: no law has a boundary layer)
@@ -424,7 +434,6 @@ def _flags(result: Result, ctx: RunContext, metrics: Mapping[str, float], criter
     if not math.isnan(metrics["ss_abs_e1"]):
         flags["pass_steady_state"] = float(metrics["ss_abs_e1"] <= criteria.ss_limit)
     # "back below its pre-step level" only means recovery if the run was settled before the step
-    rec = recovery_time(result, settle_limit=criteria.ss_limit) if result.t.size else None
     if rec is not None:
         flags["pass_recovery"] = float(rec["settled"] and rec["recovery_time"] <= criteria.recovery_limit)
     applicable = [flags[c.name] for c in FLAG_COLUMNS[:-1] if not math.isnan(flags[c.name])]
@@ -443,7 +452,9 @@ def metric_row(result: Result, criteria: PassCriteria | None = None) -> dict[str
     if missing:  # pragma: no cover - the registry is the only source of both
         raise RuntimeError(f"metrics {missing} are registered but not computed")
     out: dict[str, float] = {c.name: metrics[c.name] for c in metric_columns()}
-    out.update(_flags(result, ctx, metrics, criteria or PassCriteria()))
+    criteria = criteria or PassCriteria()
+    rec = recovery_time(result, settle_limit=criteria.ss_limit) if result.t.size else None
+    out.update(_flags(rec, ctx, metrics, criteria))
     out.update(diagnostic_columns(diagnose(result, ctx)))
     return out
 
@@ -496,6 +507,22 @@ def _judged(raw: RawRun, run: PreparedRun, sc: Scenario, notes: list[str], optio
     result = build_result(raw, run, sc, record_config=False)  # judged here, never saved
     row: dict[str, Any] = {"h": sc.sim.h, "Ts": sc.controller.Ts, "status": STATUS_COMPLETED, "message": message}
     row.update(metric_row(result, options.criteria))
+    return row
+
+
+def _judged_online(raw: RawRun, sc: Scenario, notes: list[str], options: RunOptions, plan: online.Plan,
+                   ) -> dict[str, Any]:
+    """:func:`_judged` of a lane the kernel judged while it ran (:mod:`ehservo.analysis.online`): the same row."""
+    message = "; ".join([raw.message, *notes])
+    if raw.status is not Status.COMPLETED:
+        return _failed_row(raw.status.value, message, sc)
+    assert raw.judged is not None
+    ctx = sc.context()
+    values, rec = online.row_from(*raw.judged, plan, ctx, options.criteria)
+    row: dict[str, Any] = {"h": sc.sim.h, "Ts": sc.controller.Ts, "status": STATUS_COMPLETED, "message": message}
+    row.update({c.name: values[c.name] for c in metric_columns()})
+    row.update(_flags(rec, ctx, values, options.criteria))
+    row.update({c.name: values[c.name] for c in DIAG_COLUMNS})
     return row
 
 
@@ -611,8 +638,14 @@ def _run_group(members: list[_Variant], options: RunOptions) -> dict[int, dict[s
             laned.append(v)
         else:
             rows[v.index] = lane
-    for v, raw in zip(laned, run_lanes(run, lanes)):
-        rows[v.index] = _guarded(v.sc, lambda v=v, raw=raw: _judged(raw, run, v.sc, v.notes, options))
+    plan = online_plan(run) if os.environ.get(POST_HOC_ENV, "") in ("", "0") else None
+    if plan is None:
+        for v, raw in zip(laned, run_lanes(run, lanes)):
+            rows[v.index] = _guarded(v.sc, lambda v=v, raw=raw: _judged(raw, run, v.sc, v.notes, options))
+        return rows
+    consts = np.array([plan.constants(v.sc.context()) for v in laned])
+    for v, raw in zip(laned, run_lanes(run, lanes, plan, consts)):
+        rows[v.index] = _guarded(v.sc, lambda v=v, raw=raw: _judged_online(raw, v.sc, v.notes, options, plan))
     return rows
 
 

@@ -1,0 +1,314 @@
+"""A study row judged while the kernel runs: the metrics, flags and diagnostic columns without the full log.
+
+Why: a Monte Carlo row needs ~40 numbers, but judging it afterwards needs the whole log
+(~25 signals x 2501 rows), a :class:`~ehservo.sim.result.Result` around it and ~30 numpy
+passes over it, in Python: as much time as the simulation itself once the plant step is
+vectorised. Here the lanes kernel (:mod:`ehservo.sim.lanes`) hands every row it would log
+(the same ``log_row``, into one scratch row) to :func:`accumulate`, which keeps what the
+metrics need in a few floats per lane.
+
+One definition of every window: the rest windows, moves, overshoot segments, disturbance
+onset and recovery spans depend on the reference and F_ext only, so :func:`plan_for`
+computes them before the run with the metrics module's own functions, applied to the
+reference on the log's grid (:class:`_RefView`); :func:`row_from` turns the accumulators into
+the row with the metrics module's own record builders (``recovery_record``,
+``pre_step_level``) and the diagnostics' own column map. The two checks that need a signal's
+shape rather than a number (the limit cycle's spectrum) get the rows of the settled halves of
+the rest windows, two signals (x, u), kept by the kernel, and run the diagnostics' own code.
+
+Equal to the post-hoc row exactly, bit for bit (tested: ``tests/unit/test_online.py``): sums
+are added in time order on both sides (:func:`ehservo.analysis.metrics.seq_sum`), maxima
+propagate NaN as ``np.max``, counts are integers.
+
+Used only when the registries hold exactly the metrics and diagnostics known here
+(:data:`KNOWN_METRICS`, :data:`KNOWN_CODES`): a metric a user registers makes every row be
+judged post-hoc again, never silently missing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import TYPE_CHECKING, Any, cast
+
+import numpy as np
+
+from ehservo._jit import jit
+from ehservo.analysis import diagnostics as D
+from ehservo.analysis import metrics as M
+from ehservo.analysis.context import RunContext
+
+if TYPE_CHECKING:
+    from ehservo.analysis.claims import PassCriteria
+    from ehservo.sim.result import Result
+
+KNOWN_METRICS = ("rms_e1", "max_abs_e1", "ss_abs_e1", "overshoot", "max_abs_S", "max_abs_S_pre", "time_outside_layer",
+                 "recovery_time", "peak_abs_e1_dist", "u_total_variation", "chattering", "u_rms", "iae", "itae",
+                 "sat_fraction")
+KNOWN_CODES = ("reference_start", "reference_stroke", "end_stop", "saturation", "valve_travel", "valve_rate",
+               "outside_layer", "limit_cycle")
+
+# accumulator slots (per lane)
+N, SE2, MAXE, SU2, TV, UPREV, IAE, ITAE, TPREV, AEPREV, YPREV, SAT, MAXS, MAXS_PRE, NS_OUT, PRE_MAX, PRE_N, SEG_MAX, \
+    SEG_N, LAST_ABOVE, LEVEL, AFTER_MAX, END_N, XV_N, VV_N = range(25)
+N_FIXED = 25
+# columns of a row (-1: not logged)
+C_X, C_XREF, C_U, C_SAT, C_S, C_XV, C_VV = range(7)
+# per-lane constants
+K_UMAX, K_PHI, K_XMIN, K_XMAX, K_XV, K_VV, K_FLOOR = range(7)
+# per-row plan: steady-state window, overshoot segment, limit-cycle slot, flags
+P_SS, P_MV, P_LC, P_FLAGS = range(4)
+F_PRE_ONSET, F_PRE_STEP, F_RECOVERY = 1, 2, 4
+
+
+@jit
+def _max(m: float, a: float) -> float:
+    # np.max semantics: a NaN anywhere makes the maximum NaN
+    return a if (a > m or a != a) else m
+
+
+@jit
+def accumulate(acc: Any, r: int, row: Any, cols: Any, k: Any, plan: Any, mv: Any, lc: Any) -> None:
+    """Fold logged row ``r`` (its values as ``log_row`` wrote them) into one lane's accumulators."""
+    t = row[0]
+    n = acc[N]
+    pr = plan[r]
+    flags = pr[P_FLAGS]
+    if cols[C_X] >= 0 and cols[C_XREF] >= 0:
+        x = row[cols[C_X]]
+        e = x - row[cols[C_XREF]]
+        ae = abs(e)
+        acc[SE2] += e * e
+        acc[MAXE] = _max(acc[MAXE], ae)
+        y = t * ae
+        if n > 0:
+            d = t - acc[TPREV]
+            acc[IAE] += d * (ae + acc[AEPREV]) / 2.0
+            acc[ITAE] += d * (y + acc[YPREV]) / 2.0
+        acc[AEPREV] = ae
+        acc[YPREV] = y
+        if pr[P_SS] >= 0:
+            acc[N_FIXED + pr[P_SS]] = _max(acc[N_FIXED + pr[P_SS]], ae)
+        if pr[P_MV] >= 0:
+            j = pr[P_MV]  # mv[j] = (direction, target, accumulator slot)
+            slot = int(mv[j, 2])
+            acc[slot] = _max(acc[slot], mv[j, 0] * (x - mv[j, 1]))
+        if flags & F_PRE_STEP:
+            acc[PRE_MAX] = _max(acc[PRE_MAX], ae)
+            acc[PRE_N] += 1.0
+        if flags & F_RECOVERY:
+            if acc[SEG_N] == 0.0:
+                acc[LEVEL] = max(acc[PRE_MAX] if acc[PRE_N] > 0.0 else 0.0, k[K_FLOOR])
+            acc[SEG_MAX] = _max(acc[SEG_MAX], ae)
+            if ae > acc[LEVEL]:
+                acc[LAST_ABOVE] = acc[SEG_N]
+            acc[SEG_N] += 1.0
+        if not flags & F_PRE_ONSET:
+            acc[AFTER_MAX] = _max(acc[AFTER_MAX], ae)
+        if x > k[K_XMAX] or x < k[K_XMIN]:
+            acc[END_N] += 1.0
+        if pr[P_LC] >= 0:
+            lc[pr[P_LC], 0] = x
+    if cols[C_U] >= 0:
+        u = row[cols[C_U]]
+        acc[SU2] += u * u
+        if n > 0:
+            acc[TV] += abs(u - acc[UPREV])
+        acc[UPREV] = u
+        if pr[P_LC] >= 0:
+            lc[pr[P_LC], 1] = u
+    if cols[C_SAT] >= 0 and abs(row[cols[C_SAT]]) >= k[K_UMAX]:
+        acc[SAT] += 1.0
+    if cols[C_S] >= 0:
+        aS = abs(row[cols[C_S]])
+        acc[MAXS] = _max(acc[MAXS], aS)
+        if flags & F_PRE_ONSET:
+            acc[MAXS_PRE] = _max(acc[MAXS_PRE], aS)
+        if aS > k[K_PHI]:
+            acc[NS_OUT] += 1.0
+    if cols[C_XV] >= 0 and abs(row[cols[C_XV]]) >= k[K_XV]:
+        acc[XV_N] += 1.0
+    if cols[C_VV] >= 0 and abs(row[cols[C_VV]]) >= k[K_VV]:
+        acc[VV_N] += 1.0
+    acc[TPREV] = t
+    acc[N] = n + 1.0
+
+
+class _RefView:
+    """Signals on the log's grid, read by the metrics' and diagnostics' own functions as a Result is read."""
+
+    def __init__(self, t: np.ndarray, signals: dict[str, np.ndarray]) -> None:
+        self.t = t
+        self._signals = signals
+        self.derived_cache: dict[Any, Any] = {}
+        self.meta: dict[str, Any] = {}
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._signals
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._signals[name]
+
+
+def _as_result(view: _RefView) -> Result:
+    # the metrics and diagnostics read a Result only through t, [name], `in` and derived_cache
+    return cast("Result", view)
+
+
+#: signals a plan needs in the log (the paper plant and every law log them; else: judged post-hoc)
+_NEEDED = ("x", "x_ref", "v_ref", "a_ref", "u", "F_ext")
+_MAXIMA = (MAXE, MAXS, MAXS_PRE, PRE_MAX, SEG_MAX, AFTER_MAX)
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """What the kernel needs to judge the rows of one prepared run, decided before it runs (module docstring)."""
+
+    ref: _RefView
+    names: frozenset[str]
+    cols: np.ndarray
+    plan: np.ndarray
+    mv: np.ndarray
+    n_ss: int
+    lc_rows: np.ndarray
+    onset: int | None
+
+    @property
+    def n_rows(self) -> int:
+        return int(self.plan.shape[0])
+
+    @property
+    def n_acc(self) -> int:
+        return N_FIXED + self.n_ss + self.mv.shape[0]
+
+    def initial(self, n_lanes: int) -> np.ndarray:
+        """Fresh accumulators for ``n_lanes`` lanes."""
+        acc = np.zeros((n_lanes, self.n_acc))
+        acc[:, list(_MAXIMA)] = -math.inf
+        acc[:, N_FIXED:] = -math.inf
+        acc[:, LAST_ABOVE] = -1.0
+        return acc
+
+    def constants(self, ctx: RunContext) -> np.ndarray:
+        """One lane's limits, in the order :func:`accumulate` reads them."""
+        lim = ctx.limits
+        phi = ctx.boundary_layer if ctx.boundary_layer is not None else math.inf
+        return np.array([lim.u_max, phi, lim.x_min, lim.x_max, lim.xv_max * (1.0 - D.VALVE_RTOL),
+                         lim.xv_rate_max * (1.0 - D.VALVE_RTOL), M.RECOVERY_FLOOR])
+
+
+def supported() -> bool:
+    """Whether the registries hold exactly what :func:`row_from` computes (else rows are judged post-hoc)."""
+    return tuple(M.METRICS) == KNOWN_METRICS and tuple(D.CODES) == KNOWN_CODES and tuple(
+        c.__name__ for c in D._CHECKS) == tuple(f"_{c}" for c in KNOWN_CODES)
+
+
+def plan_for(columns: tuple[tuple[str, str], ...], ref: np.ndarray, f_ext: np.ndarray, n_rows: int, log_every: int,
+             n_sub: int, h: float) -> Plan | None:
+    """The plan of a prepared run's rows (None: judge post-hoc; see :func:`supported`)."""
+    names = [c for c, _ in columns]
+    if not supported() or any(s not in names for s in _NEEDED) or names[:4] != ["t", "x_ref", "v_ref", "a_ref"]:
+        return None
+    i = np.arange(n_rows) * log_every  # the integration step of each logged row, as the kernel logs it
+    t = i * h
+    k = i // n_sub
+    view = _RefView(t, {"x_ref": ref[k, 0], "v_ref": ref[k, 1], "a_ref": ref[k, 2], "F_ext": f_ext[i]})
+    plan = np.full((n_rows, 4), -1, dtype=np.int64)
+    plan[:, P_FLAGS] = 0
+    windows = M.rest_windows(_as_result(view))
+    lc_rows = []
+    for w_index, w in enumerate(windows):
+        i0, i1 = M.settled_span(w)
+        plan[i0:i1, P_SS] = w_index
+        lc_rows.append(np.arange(i0, i1))
+    rows = np.concatenate(lc_rows) if lc_rows else np.zeros(0, dtype=np.int64)
+    plan[rows, P_LC] = np.arange(rows.size)
+    segments = M.overshoot_segments(_as_result(view))
+    mv = np.zeros((len(segments), 3))
+    for j, (move, _start, target, direction, end) in enumerate(segments):
+        if np.any(plan[move.i0:end, P_MV] >= 0):
+            return None  # overlapping segments: never with a reference of moves and rests
+        plan[move.i0:end, P_MV] = j
+        mv[j] = (direction, target, N_FIXED + len(windows) + j)
+    spans = M.recovery_spans(_as_result(view))
+    onset = None
+    if spans is None:
+        plan[:, P_FLAGS] |= F_PRE_ONSET
+    else:
+        onset, i_pre, end = spans
+        plan[:onset, P_FLAGS] |= F_PRE_ONSET
+        plan[i_pre:onset, P_FLAGS] |= F_PRE_STEP
+        plan[onset:end, P_FLAGS] |= F_RECOVERY
+    cols = np.array([names.index(c) if c in names else -1
+                     for c in ("x", "x_ref", "u", "u_cmd" if "u_cmd" in names else "u", "S", "x_v", "v_v")],
+                    dtype=np.int64)
+    return Plan(view, frozenset(names), cols, plan, mv, len(windows), rows.astype(np.int64), onset)
+
+
+def _fired(code: str, value: float) -> D.Diagnostic:
+    return D.Diagnostic(code, D.WARNING, "", value=value)
+
+
+def row_from(acc: np.ndarray, lc: np.ndarray, plan: Plan, ctx: RunContext,
+             criteria: PassCriteria) -> tuple[dict[str, float], dict[str, Any] | None]:
+    """(metrics by name, the recovery record at ``criteria.ss_limit``), and the diagnostic columns in the first.
+
+    Equal to ``scalar_metrics``/``diagnose`` of the logged run (module docstring); the caller adds the flags.
+    """
+    n = int(acc[N])
+    if n != plan.n_rows:
+        raise RuntimeError(f"the kernel judged {n} rows of {plan.n_rows}")
+    t = plan.ref.t
+    names = plan.names
+    out = {name: math.nan for name in KNOWN_METRICS}
+    dt = M.sample_step(t)
+    out["rms_e1"] = float(np.sqrt(acc[SE2] / n))
+    out["max_abs_e1"] = float(acc[MAXE])
+    ss = [float(acc[N_FIXED + w]) for w in range(plan.n_ss)]
+    if ss:
+        out["ss_abs_e1"] = max(ss)
+    overs = [max(0.0, float(acc[int(s)])) for s in plan.mv[:, 2]]
+    if overs:
+        out["overshoot"] = max(overs)
+    has_S = "S" in names
+    phi = ctx.boundary_layer
+    if has_S:
+        out["max_abs_S"] = float(acc[MAXS])
+        out["max_abs_S_pre"] = math.nan if plan.onset == 0 else float(acc[MAXS_PRE])
+        if phi is not None:
+            out["time_outside_layer"] = float(int(acc[NS_OUT]) * dt)
+    rec = rec_flags = None
+    if plan.onset is not None:
+        args = (t, plan.onset, float(acc[LEVEL]), int(acc[PRE_N]), float(acc[SEG_MAX]), int(acc[LAST_ABOVE]),
+                int(acc[SEG_N]), float(acc[AFTER_MAX]))
+        rec = M.recovery_record(*args, M.SS_LIMIT)
+        rec_flags = M.recovery_record(*args, criteria.ss_limit)
+        out["recovery_time"] = float(rec["recovery_time"])
+        out["peak_abs_e1_dist"] = float(rec["peak_abs_e1"])
+    out["u_total_variation"] = float(acc[TV])
+    if n > 1 and t[-1] > t[0]:
+        out["chattering"] = float(acc[TV]) / float(t[-1] - t[0])
+    out["u_rms"] = float(np.sqrt(acc[SU2] / n))
+    out["iae"] = float(acc[IAE])
+    out["itae"] = float(acc[ITAE])
+    out["sat_fraction"] = float(acc[SAT] / n)
+    # diagnostics: the reference's own checks on the reference, counts for the rest, the limit cycle on its rows
+    diags = D._reference_start(_as_result(plan.ref), ctx) + D._reference_stroke(_as_result(plan.ref), ctx)
+    if acc[END_N] > 0:
+        diags.append(_fired("end_stop", float(int(acc[END_N]) * dt)))
+    if acc[SAT] / n > D.SAT_REPORT_FRACTION:
+        diags.append(_fired("saturation", float(acc[SAT] / n)))
+    if "x_v" in names and acc[XV_N] > 0:
+        diags.append(_fired("valve_travel", float(int(acc[XV_N]) * dt)))
+    if "v_v" in names and acc[VV_N] > 0:
+        diags.append(_fired("valve_rate", float(int(acc[VV_N]) * dt)))
+    if has_S and phi is not None and acc[NS_OUT] > 0:
+        diags.append(_fired("outside_layer", float(int(acc[NS_OUT]) * dt)))
+    x = np.full(n, math.nan)
+    u = np.full(n, math.nan)
+    x[plan.lc_rows] = lc[:, 0]
+    u[plan.lc_rows] = lc[:, 1]
+    shapes = _RefView(t, {**plan.ref._signals, "x": x, "u": u})
+    diags += D._limit_cycle(_as_result(shapes), ctx)
+    out.update(D.diagnostic_columns(diags))
+    return out, rec_flags
