@@ -119,6 +119,7 @@ def test_sensing_profiles_are_checked() -> None:
         assert info.value.key == "--sensing" and "\n" not in str(info.value)
     with pytest.raises(ConfigError, match="--sensing"):
         CompareConfig(laws=("pid",), sensing=("nosuch",))
+    assert CompareConfig(laws=("pid",), sensing="position-only,rig").sensing == ("position-only", "rig")
     with pytest.raises(ConfigError, match="chosen by --sensing"):
         CompareConfig(laws=("pid",), sets=("sensing.profile=rig",))
 

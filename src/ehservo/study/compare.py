@@ -302,8 +302,8 @@ class CompareConfig:
             dup = sorted({x for x in items if list(items).count(x) > 1})
             if dup:
                 raise ConfigError(what, f"{dup[0]!r} is named twice")
-        if isinstance(self.sensing, str) or not isinstance(self.sensing, Sequence):
-            raise ConfigError("--sensing", f"must be a list of sensing profiles, got {self.sensing!r}")
+        if not isinstance(self.sensing, str | Sequence):
+            raise ConfigError("--sensing", f"must be a list of sensing profiles (or 'rig,ideal'), got {self.sensing!r}")
         object.__setattr__(self, "sensing", parse_sensing(self.sensing))
         sensing_sets(self.sets)  # --set sensing.profile is refused: --sensing chooses it
 
