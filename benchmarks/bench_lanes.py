@@ -10,7 +10,8 @@ times ``--seq`` sequential :meth:`Scenario.run` calls on the same draws in one p
 issue's baseline: a single run, not judged) and ``Scenario.run`` + the row's judging, and
 prints the ratios. Each configuration runs in a fresh interpreter after a warm-up batch
 (kernels compiled or loaded from the cache, pool started). Wall time depends on the
-machine's load: the load average is printed before and after each measurement.
+machine's load: the load average is printed before and after each measurement, and so is the
+CPU time per run (of every process of the study), which other processes change far less.
 """
 
 from __future__ import annotations
@@ -26,20 +27,30 @@ SEED = 2024
 WARM_N = 40
 GOALS = {"smc+fuzzy": (1500.0, 6.0), "smc": (3000.0, 0.0)}
 
-_MC = r"""
+# CPU seconds of this process and its finished children (the pool's workers, joined at the end
+# of each study): unlike wall time, hardly changed by other processes on the machine
+_CPU = r"""
+import resource
+def cpu():
+    s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
+"""
+
+_MC = _CPU + r"""
 import json, sys, time
 from ehservo.study.montecarlo import MonteCarloConfig, run_montecarlo
 n, workers, warm, seed = (int(a) for a in sys.argv[1:5])
 scenario, law = sys.argv[5], sys.argv[6]
 sets = ("controller.type=" + law,)
 run_montecarlo(MonteCarloConfig(scenario, n=warm, seed=seed + 1, sets=sets), workers=workers)
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), cpu()
 table = run_montecarlo(MonteCarloConfig(scenario, n=n, seed=seed, sets=sets), workers=workers)
-wall = time.perf_counter() - t0
-print(json.dumps({"wall": wall, "completed": float(sum(1 for s in table["status"] if s == "completed")) / n}))
+wall, cpu_s = time.perf_counter() - t0, cpu() - c0
+print(json.dumps({"wall": wall, "cpu": cpu_s / n,
+                  "completed": float(sum(1 for s in table["status"] if s == "completed")) / n}))
 """
 
-_SEQ = r"""
+_SEQ = _CPU + r"""
 import json, sys, time
 from ehservo.scenario import load_scenario
 from ehservo.study.montecarlo import MonteCarloConfig
@@ -51,14 +62,14 @@ base = load_scenario(scenario, list(sets))
 cfg = MonteCarloConfig(scenario, n=n, seed=seed, sets=sets)
 scs = [base.with_overrides(cfg.draw(i, base)[1]) for i in range(n)]
 scs[0].run()  # compile or load the kernel
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), cpu()
 results = [sc.run() for sc in scs]
-run_s = (time.perf_counter() - t0) / n
+run_s, run_cpu = (time.perf_counter() - t0) / n, (cpu() - c0) / n
 t0 = time.perf_counter()
 for sc in scs:
     metric_row(sc.run())
 judged_s = (time.perf_counter() - t0) / n
-print(json.dumps({"run": run_s, "judged": judged_s}))
+print(json.dumps({"run": run_s, "judged": judged_s, "run_cpu": run_cpu}))
 """
 
 
@@ -67,7 +78,7 @@ def _child(code: str, *args: object) -> dict[str, float]:
                          check=False, env={**os.environ})
     if out.returncode != 0:
         raise SystemExit(f"benchmark child failed:\n{out.stderr[-2000:]}")
-    return json.loads(out.stdout.strip().splitlines()[-1])  # type: ignore[no-any-return]
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
@@ -92,6 +103,9 @@ def main() -> None:
               f"({100 * mc['completed']:.1f} % completed)")
         print(f"  ratio to sequential Scenario.run(): x{ratio:.2f}; to sequential judged runs: "
               f"x{rate * seq['judged']:.2f}")
+        print(f"  CPU per run: sequential Scenario.run() {1e3 * seq['run_cpu']:.2f} ms, Monte Carlo "
+              f"{1e3 * mc['cpu']:.2f} ms (all processes): x{seq['run_cpu'] / mc['cpu']:.2f} per CPU second; "
+              f"{args.workers} idle cores would give ~{args.workers / mc['cpu']:.0f} runs/s")
         verdict = "met" if rate >= goal_rate and ratio >= goal_ratio else "NOT met"
         print(f"  goal >= {goal_rate:.0f} runs/s" + (f" and >= {goal_ratio:.0f}x" if goal_ratio else "")
               + f": {verdict}")
