@@ -11,7 +11,10 @@ float64 arrays the server sent) and checked against runs of the command line:
   for bit, and the exported CSV equals that run's signals.csv;
 - a Monte Carlo from the page gives the table of ``ehservo montecarlo`` with the same seed
   (pass count and every histogram value);
-- a bad value shows the validation message in a visible alert, the page stays whole.
+- a bad value shows the validation message in a visible alert, the page stays whole;
+- the page opens on the ``rig`` sensing profile with the estimator that fits (the command it
+  shows says so), ``ideal`` is one choice away and is ``ehservo run`` of the scenario bit for
+  bit, and an estimator that cannot serve the laws on the rig is a one-line alert.
 
 Set ``EHSERVO_DASHBOARD_SCREENSHOTS=DIR`` to save screenshots of the views there (docs/img; all of them
 with ``-m "slow or not slow"``). Two checks beyond the issue's list are marked slow (CI runs them).
@@ -201,11 +204,32 @@ def _download(browser: Any, suffix: str, before: set[str]) -> Path:
     return _wait(browser, ready)
 
 
+def _choose(browser: Any, ident: str, label: str) -> None:
+    """Pick a menu entry as a person does: open the menu, click the entry whose text starts with ``label``."""
+    browser.find_element(By.ID, ident).click()
+    option = _wait(browser, lambda d: next((o for o in d.find_elements(By.CSS_SELECTOR, "[role=option]")
+                                            if o.is_displayed() and o.text.strip().startswith(label)), False))
+    option.click()
+
+
+def _page_command(browser: Any, out: Path) -> list[str]:
+    """The ``ehservo run`` command the page shows, writing to ``out`` (argv without the program name)."""
+    argv = shlex.split(browser.find_element(By.ID, "command").text)
+    argv[argv.index("--out") + 1] = str(out)
+    assert argv[:2] == ["ehservo", "run"], argv
+    return argv[1:]
+
+
 def test_the_page_loads_without_console_errors(server: str, browser: Any) -> None:
     _load(browser, server)
     shown = _current(_traces(browser) or [])
     assert {"x", "x_ref", "e1", "u", "u_eq", "u_sw", "u_fb", "S", "x_v", "p_L"} <= set(shown)
-    assert browser.find_element(By.ID, "status").text.startswith("completed: no diagnostics")
+    status = browser.find_element(By.ID, "status").text
+    # a person who opens the dashboard sees what a rig would do: the rig's sensors, the observer that fits
+    assert status.startswith("completed: no diagnostics") and "sensing rig, estimator eso" in status, status
+    assert browser.find_element(By.ID, "sensing").text.startswith("sensing 'rig': x (count 1e-06 m")
+    command = browser.find_element(By.ID, "command").text
+    assert "--set sensing.profile=rig --set controller.estimator.type=eso" in command
     assert browser.find_element(By.ID, "alert").get_attribute("hidden") is not None
     _shot(browser, "response")
     assert _errors(browser) == []
@@ -225,7 +249,10 @@ def test_moving_a_slider_changes_the_plotted_data(server: str, browser: Any, tmp
     # (log10(3500) = 3.544 lies between positions: dash 4 goes 3.55 … 3.59 = 3890.0 in five steps)
     p = round(math.log10(float(value)) / 0.01) * 0.01
     assert float(value) == float(f"{10 ** p:.4g}") and 3.55 <= p <= 3.595, value
-    assert cli(["run", "paper-nominal", "--out", str(tmp_path / "k"), "--set", f"controller.smc.K={value}"]) == 0
+    _wait(browser, lambda d: f"controller.smc.K={value}" in d.find_element(By.ID, "command").text)
+    argv = _page_command(browser, tmp_path / "k")
+    assert argv[1:2] == ["paper-nominal"] and "sensing.profile=rig" in argv  # on the rig, as plotted
+    assert cli(argv) == 0
     ref = _read_csv((tmp_path / "k" / "signals.csv").read_text())
     # the plotted run becomes exactly the command line's run with that gain
     _wait(browser, lambda d: np.array_equal(_current(_traces(d) or [])["e1"][1], ref["e1"] * 1e6))
@@ -305,6 +332,34 @@ def test_a_monte_carlo_from_the_page_matches_the_cli(server: str, browser: Any, 
         name, scale = trace["meta"]["metric"], trace["meta"]["scale"]
         values = table[name][np.isfinite(table[name])]
         np.testing.assert_array_equal(_values(trace["x"]), values * scale, err_msg=name)
+    assert _errors(browser) == []
+
+
+def test_ideal_is_one_choice_away_and_is_ehservo_run(server: str, browser: Any, tmp_path: Path) -> None:
+    _load(browser, server)
+    rig = _current(_traces(browser) or [])
+    status = browser.find_element(By.ID, "status")
+    _choose(browser, "sensing-profile", "ideal")
+    _wait(browser, lambda d: "sensing ideal, estimator direct" in status.text and "completed" in status.text)
+    _wait(browser, lambda d: not np.array_equal(_current(_traces(d) or [])["e1"][1], rig["e1"][1]))
+    assert cli(["run", "paper-nominal", "--out", str(tmp_path / "ideal")]) == 0  # the scenario as published
+    ref = _read_csv((tmp_path / "ideal" / "signals.csv").read_text())
+    shown = _current(_traces(browser) or [])
+    for name, (t, y, scale) in shown.items():
+        np.testing.assert_array_equal(t, ref["t"])
+        np.testing.assert_array_equal(y, ref[name] * scale, err_msg=name)
+    assert "--set sensing.profile=ideal" in browser.find_element(By.ID, "command").text
+    _shot(browser, "ideal")
+    # an estimator that cannot give the SMC its velocity and acceleration on the rig: one line, no run
+    _choose(browser, "sensing-profile", "rig")
+    _wait(browser, lambda d: "sensing rig, estimator eso" in status.text)
+    _choose(browser, "estimator", "direct")
+    alert = browser.find_element(By.ID, "alert")
+    _wait(browser, lambda d: alert.is_displayed() and "law 'smc' needs velocity (v), acceleration (a)" in alert.text)
+    assert alert.text.startswith("controller.estimator.type: ") and "\n" not in alert.text.strip()
+    assert "Traceback" not in browser.page_source
+    _choose(browser, "estimator", "auto")
+    _wait(browser, lambda d: not alert.is_displayed() and "sensing rig, estimator eso" in status.text)
     assert _errors(browser) == []
 
 

@@ -112,11 +112,22 @@ def _settings(overrides: list[list[Any]], sets: list[str] | None = None,
 
 
 def run_request(live: Live, values: dict[str, Any] | None = None, pins: Any = None, controller: str = "",
-                scenario: str = SCENARIO, headers: dict[str, str] | None = None) -> tuple[int, dict[str, Any], float]:
+                scenario: str = SCENARIO, headers: dict[str, str] | None = None, profile: Any = "rig",
+                estimator: Any = "auto") -> tuple[int, dict[str, Any], float]:
     inputs, states = _value_inputs(values or {})
     return live.callback("signals.figure", [inputs, {"id": "pins", "property": "data", "value": pins or []}],
                          [states, {"id": "scenario", "property": "value", "value": scenario},
-                          {"id": "controller", "property": "value", "value": controller}], headers)
+                          {"id": "controller", "property": "value", "value": controller},
+                          {"id": "sensing-profile", "property": "value", "value": profile},
+                          {"id": "estimator", "property": "value", "value": estimator}], headers)
+
+
+def panel_request(live: Live, controller: Any = "", profile: Any = "rig",
+                  estimator: Any = "auto") -> tuple[int, dict[str, Any], float]:
+    return live.callback("panel.children", [{"id": "scenario", "property": "value", "value": SCENARIO},
+                                            {"id": "controller", "property": "value", "value": controller},
+                                            {"id": "sensing-profile", "property": "value", "value": profile},
+                                            {"id": "estimator", "property": "value", "value": estimator}])
 
 
 def alert(props: dict[str, Any], component: str = "alert") -> str:
@@ -200,9 +211,14 @@ def test_an_import_path_is_refused_and_nothing_is_imported(live: Live) -> None:
     path = f"{live.marker_module}:X"
     cases: list[tuple[str, Any]] = []
     # the controller menu and panel take the names the page offers
-    s, p, _ = live.callback("panel.children", [{"id": "scenario", "property": "value", "value": SCENARIO},
-                                               {"id": "controller", "property": "value", "value": path}])
+    s, p, _ = panel_request(live, controller=path)
     assert s == 200 and "import paths" in str(p["panel"]["children"])
+    # nor as the estimator, in the menu, the run or a pinned record (only registered names)
+    s, p, _ = panel_request(live, estimator=path)
+    assert s == 200 and "must be auto or a registered estimator" in str(p["panel"]["children"])
+    cases.append(("run estimator", run_request(live, estimator=path)))
+    for key, est in (("controller.estimator.type", path), ("controller.estimator", {"type": path})):
+        cases.append((f"pin {key}", run_request(live, pins=[{"label": "x", "settings": _settings([[key, est]])}])))
     s, p, _ = live.callback("controller.options", [{"id": "scenario", "property": "value", "value": path}])
     assert s == 200 and "not one this dashboard offers" in str(p["description"]["children"])
     # the run: as the controller, and inside pinned settings (every key that takes a registered name)
@@ -280,7 +296,19 @@ def test_a_file_path_is_refused_and_never_read(live: Live) -> None:
         {"id": "mc-uncertainty", "property": "value", "value": "0.5"},
         {"id": "mc-vary", "property": "value", "value": f"reference.path=choice:{csv}"}])
     texts.append(_refused(s, p, "mc-alert"))
-    assert len(texts) == 14
+    # as a sensing profile: only the shipped names (the server has no --allow-files), nothing is read
+    profile = live.secret_dir / "profile.toml"
+    profile.write_text(f"# {live.token}\n[sensing]\ndelay = 0\n", encoding="utf-8")
+    for name in (str(profile), "../private/profile.toml", "private/profile.toml"):
+        status, props, elapsed = run_request(live, profile=name)
+        texts.append(_refused(status, props))
+        assert texts[-1].startswith("sensing.profile: must be a sensing profile this dashboard offers: ideal, "
+                                    "position-only, rig") and elapsed < REFUSED_WITHIN_S
+        s, p, _ = panel_request(live, profile=name)
+        texts.append(str(p["panel"]["children"]))
+        pin = {"label": "x", "settings": _settings([["sensing.profile", name]])}
+        texts.append(_refused(*run_request(live, pins=[pin])[:2]))
+    assert len(texts) == 23
     for text in texts:
         assert live.token not in text and str(live.secret_dir) not in text, text
     assert all(live.token not in r and str(live.secret_dir) not in r for r in live.responses)

@@ -48,11 +48,16 @@ from ehservo.dashboard.model import (
 )
 from ehservo.dashboard.security import Limits, Policy
 from ehservo.errors import ConfigError
+from ehservo.estimators import ESTIMATORS
 from ehservo.scenario import Scenario, load_scenario
 from ehservo.study.montecarlo import run_montecarlo
 from ehservo.study.summary import pass_rates, summarise, wilson_interval
 
 SCENARIO = "paper-nominal"
+#: what the page's default (rig, auto) adds to every run of the paper's SMC + fuzzy PI: the rig measures
+#: no velocity or acceleration, so auto runs the laws' observer
+RIG = ["sensing.profile=rig", "controller.estimator.type=eso"]
+RIG_SETS = " ".join(f"--set {s}" for s in RIG)
 
 
 @pytest.fixture(scope="module")
@@ -95,8 +100,9 @@ def test_controls_come_from_the_metadata_and_keep_plant_and_design_apart(model: 
     # an open upper bound is never offered: b_uncertainty must stay below 1
     bu = controls["controller.smc.b_uncertainty"].slider
     assert bu is not None and bu.scale == "linear" and bu.lo == 0.0 and bu.hi < 1.0
-    # a zero without a scale (an ideal sensor) gets the text box only
-    assert controls["sensing.position.resolution"].slider is None
+    # a zero without a scale (an ideal sensor) gets the text box only; the rig's encoder count a slider
+    assert {c.key: c for c in model.controls(SCENARIO, "", "ideal")}["sensing.position.resolution"].slider is None
+    assert controls["sensing.position.resolution"].value == 1e-6 and controls["sensing.position.resolution"].slider
 
 
 def test_slider_positions() -> None:
@@ -111,14 +117,17 @@ def test_slider_positions() -> None:
 def test_page_values_mean_what_set_means(model: Model) -> None:
     ids, values = _page(model, **{"controller.smc.K": "3e3", "plant.m": "36"})
     settings = model.settings(SCENARIO, "", dict(zip((L.override_key(i["key"]) for i in ids), values)))
-    assert settings.overrides == (("controller.smc.K", 3000.0), ("plant.m", 36))  # only what differs
+    # only what differs, after the sensing and estimator choice (always recorded: the run assumes them)
+    assert settings.overrides == (("sensing.profile", "rig"), ("controller.estimator.type", "eso"),
+                                  ("controller.smc.K", 3000.0), ("plant.m", 36))
     sc = model.scenario(settings)
     assert sc.controller.law("smc").K == 3000.0
     assert sc.plant["m"] == 36.0 and sc.design["m"] == 24.0  # the controller keeps its design
     cli_sc = load_scenario(SCENARIO, settings.set_lines())
     assert cli_sc.resolved_config() == sc.resolved_config()
-    assert settings.run_command() == ("ehservo run paper-nominal --out out --set controller.smc.K=3000.0 "
-                                      "--set plant.m=36")
+    assert settings.run_command() == (f"ehservo run paper-nominal --out out {RIG_SETS} "
+                                      "--set controller.smc.K=3000.0 --set plant.m=36")
+    assert settings.changes() == "smc.K=3000.0, plant.m=36 (rig, eso)"
     design = model.settings(SCENARIO, "", {"design.m": "36"})
     assert model.scenario(design).design["m"] == 36.0 and model.scenario(design).plant["m"] == 24.0
     assert Settings.from_json(settings.to_json()) == settings
@@ -135,6 +144,157 @@ def test_controller_choice(model: Model) -> None:
     ids, values = _page(model, "pid")
     out = C.run_outputs(model, SCENARIO, "pid", ids, values, [])
     assert "controller pid" in out["status"] and "--set controller.type=pid" in out["command"]
+
+
+def _shown(out: dict[str, Any]) -> dict[str, tuple[np.ndarray, float]]:
+    """signal -> (the plotted values of the current run, their display scale)."""
+    return {t["meta"]["signal"]: (_decode(t["y"]), t["meta"]["scale"]) for t in out["figure"]["data"]
+            if t["meta"]["run"] == "current"}
+
+
+def test_the_page_opens_on_a_rig_with_the_estimator_that_fits(model: Model) -> None:
+    from ehservo.dashboard.application import create_app
+    from ehservo.sensing.chain import profile_names
+
+    assert model.default_profile == "rig"
+    layout = create_app(model=model, warm=False).layout
+    menus = {c.id: c for c in layout._traverse() if getattr(c, "id", None) in (L.SENSING_PROFILE, L.ESTIMATOR)}
+    assert (menus[L.SENSING_PROFILE].value, menus[L.ESTIMATOR].value) == ("rig", "auto")
+    assert [o["value"] for o in menus[L.SENSING_PROFILE].options] == profile_names()
+    assert [o["value"] for o in menus[L.ESTIMATOR].options] == ["auto", *sorted(ESTIMATORS.names())]
+    out = C.run_outputs(model, SCENARIO, "", *_page(model), [])  # the page's first request: rig, auto
+    rig = load_scenario(SCENARIO).under_sensing("rig")  # what compare and tune run under the rig
+    assert rig.controller.estimator.ref == "eso"
+    view = model.run(model.from_page(out["settings"]))
+    assert view.scenario.resolved_config() == rig.resolved_config()
+    r = rig.run()
+    for name, (y, scale) in _shown(out).items():
+        np.testing.assert_array_equal(y, r[name] * scale, err_msg=name)
+    assert RIG_SETS in out["command"]
+    assert "sensing rig, estimator eso" in out["status"]
+    assert out["sensing"] == f"{rig.sensing.describe()} — the controller runs estimator eso (auto: fits the laws " \
+        "under this profile)"
+    # the scenario's own profile is the page's default where the scenario (or a --set line) names one
+    assert Model(SCENARIO, ["sensing.profile=position-only", "controller.estimator.type=eso"]).default_profile == \
+        "position-only"
+
+
+def test_ideal_is_ehservo_run_under_ideal_bit_for_bit(model: Model, tmp_path: Path) -> None:
+    out = C.run_outputs(model, SCENARIO, "", *_page_under(model, "ideal"), [], "ideal", "auto")
+    assert "--set sensing.profile=ideal --set controller.estimator.type=direct" in out["command"]
+    assert cli(["run", SCENARIO, "--out", str(tmp_path / "ideal")]) == 0  # the scenario as published: ideal
+    saved = (tmp_path / "ideal" / "signals.csv").read_text().splitlines()
+    cols = [c.split(" [")[0] for c in saved[0].split(",")]
+    data = np.array([[float(v) for v in line.split(",")] for line in saved[1:]])
+    shown = _shown(out)
+    assert {"x", "e1", "u", "p_L"} <= set(shown)
+    r = load_scenario(SCENARIO).run()
+    for name, (y, scale) in shown.items():
+        np.testing.assert_array_equal(y, r[name] * scale, err_msg=name)
+        # ehservo run's signals.csv holds the same numbers (17 significant digits: exact)
+        np.testing.assert_array_equal(r[name], data[:, cols.index(name)], err_msg=name)
+    # the rig is another run; the panel shows the rig's transducers
+    rig = C.run_outputs(model, SCENARIO, "", *_page(model), [])
+    assert not np.array_equal(_shown(rig)["e1"][0], shown["e1"][0])
+    assert {c.key: c.value for c in model.controls(SCENARIO, "", "rig")}["sensing.position.resolution"] == 1e-6
+
+
+def _page_under(model: Model, profile: str, estimator: str = "auto",
+                controller: str = "") -> tuple[list[dict[str, str]], list[object]]:
+    """The page's ids and values after the sensing menu (and estimator menu) rebuilt the panel."""
+    ids, values = [], []
+    for c in model.controls(SCENARIO, controller, profile, estimator):
+        ids.append({"type": L.VALUE, "key": L.dom_key(c.key)})
+        values.append((["on"] if c.value else []) if c.kind == "bool" else c.value if c.kind == "choice" else c.text())
+    return ids, values
+
+
+def test_the_estimators_controls_follow_the_choice(model: Model) -> None:
+    def keys(estimator: str) -> set[str]:
+        return {c.key.removeprefix("controller.estimator.") for c in model.controls(SCENARIO, "", "rig", estimator)
+                if c.key.startswith("controller.estimator.")}
+
+    from ehservo.config.fields import fields_of
+    from ehservo.estimators.base import estimator_class
+
+    for name in ("eso", "kalman", "levant"):
+        assert keys(name) == {i.key for i in fields_of(estimator_class(name, "x").Config)
+                              if i.choices is not None or i.kind in (float, int, bool)}, name
+    assert keys("auto") == keys("eso") and "omega_o" in keys("eso") and "omega_o" not in keys("kalman")
+    s = model.settings(SCENARIO, "", {"controller.estimator.omega_o": "400"}, "rig", "eso")
+    assert model.scenario(s).controller.estimator.config.omega_o == 400.0
+    assert model.from_page(s.to_json()) == s
+    assert "--set controller.estimator.omega_o=400" in s.run_command()
+    with pytest.raises(ConfigError, match="not a control"):  # another estimator's key
+        model.settings(SCENARIO, "", {"controller.estimator.omega_o": "400"}, "rig", "kalman")
+    out = C.run_outputs(model, SCENARIO, "", *_page_under(model, "rig", "kalman"), [], "rig", "kalman")
+    assert "estimator kalman" in out["status"] and "runs estimator kalman" in out["sensing"]
+    assert "(auto" not in out["sensing"] and "--set controller.estimator.type=kalman" in out["command"]
+
+
+def test_a_choice_not_offered_is_refused_in_one_line(model: Model, tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    name, hit = _marker(tmp_path, monkeypatch)
+    profile_file = tmp_path / "mine.toml"
+    profile_file.write_text("[sensing]\ndelay = 0\n")
+    ids, values = _page(model)
+    cases = [
+        (("rig", "no-such-estimator"),
+         "controller.estimator.type: must be auto or a registered estimator: differentiator, direct, "),
+        (("rig", f"{name}:X"), "controller.estimator.type: must be auto or a registered estimator"),
+        (("rig", None), "controller.estimator.type: must be auto or a registered estimator"),
+        (("no-such-profile", "auto"), "sensing.profile: must be a sensing profile this dashboard offers: ideal, "
+                                      "position-only, rig"),
+        ((str(profile_file), "auto"), "sensing.profile: must be a sensing profile this dashboard offers"),
+        (("../../etc/passwd", "auto"), "sensing.profile: must be a sensing profile this dashboard offers"),
+        ((None, "auto"), "sensing.profile: must be a sensing profile this dashboard offers"),
+        # a registered estimator that cannot serve the laws under the profile: the engine's own line
+        (("rig", "direct"), "controller.estimator.type: law 'smc' needs velocity (v), acceleration (a), which "
+                            "estimator 'direct' does not provide with sensing profile 'rig'"),
+    ]
+    for (profile, estimator), message in cases:
+        shown = C._guarded(lambda p=profile, e=estimator: C.run_outputs(model, SCENARIO, "", ids, values, [], p, e),
+                           lambda m: m)()
+        assert isinstance(shown, str) and shown.startswith(message) and "\n" not in shown, shown
+        assert str(tmp_path) not in shown and name not in shown
+        panel = C._guarded(lambda p=profile, e=estimator: C.panel(model, SCENARIO, "", p, e), lambda m: m)()
+        assert isinstance(panel, str) and panel.startswith(message), panel
+        record = {"scenario": SCENARIO, "sets": [], "overrides": [["sensing.profile", profile],
+                                                                   ["controller.estimator.type", estimator]]}
+        with pytest.raises(ConfigError):
+            model.from_page(record)
+    with pytest.raises(ConfigError, match="profile files are not accepted"):
+        C.add_profile_file(model, str(profile_file), [])
+    assert not hit.exists() and name not in sys.modules
+
+
+def test_profile_files_only_inside_the_allowed_directory(tmp_path: Path) -> None:
+    from ehservo.sensing.chain import PROFILES_DIR
+
+    allowed = tmp_path / "allowed"
+    allowed.mkdir()
+    text = (PROFILES_DIR / "rig.toml").read_text().replace("delay = 1", "delay = 0")
+    (allowed / "my-rig.toml").write_text(text)
+    (tmp_path / "outside.toml").write_text(text)
+    (allowed / "escape.toml").symlink_to(tmp_path / "outside.toml")
+    m = Model(SCENARIO, policy=Policy(files_dir=allowed))
+    options, value = C.add_profile_file(m, "my-rig.toml", [{"value": "rig", "label": "rig"}])
+    assert value == str((allowed / "my-rig.toml").resolve()) and options[-1] == {"value": value,
+                                                                                 "label": "my-rig.toml (file)"}
+    s = m.settings(SCENARIO, "", {}, value)
+    sc = m.scenario(s)
+    assert sc.sensing.delay == 0 and sc.sensing.pressure.mode == "chambers"
+    assert m.from_page(s.to_json()) == s and s.changes() == "as in the scenario (my-rig.toml, eso)"
+    for outside in (str(tmp_path / "outside.toml"), "../outside.toml", "escape.toml", "missing.toml"):
+        with pytest.raises(ConfigError) as err:
+            m.settings(SCENARIO, "", {}, outside)
+        assert str(err.value) == ("sensing.profile: must be an existing file inside the directory the server allows "
+                                  "(--allow-files)")
+    (allowed / "not-a-profile.toml").write_text("[plant]\nm = 1.0\n")
+    with pytest.raises(ConfigError, match=r"sensing\.profile"):
+        C.add_profile_file(m, "not-a-profile.toml", [])
 
 
 def test_bad_values_are_one_visible_line(model: Model) -> None:
@@ -166,7 +326,7 @@ def test_bad_values_are_one_visible_line(model: Model) -> None:
 def test_the_plotted_data_is_the_run(model: Model) -> None:
     ids, values = _page(model, **{"controller.smc.K": "3000"})
     out = C.run_outputs(model, SCENARIO, "", ids, values, [])
-    r = load_scenario(SCENARIO, ["controller.smc.K=3000"]).run()
+    r = load_scenario(SCENARIO, [*RIG, "controller.smc.K=3000"]).run()
     traces = [t for t in out["figure"]["data"] if t["meta"]["run"] == "current"]
     names = {t["meta"]["signal"] for t in traces}
     assert {"x", "x_ref", "e1", "u", "u_eq", "u_sw", "u_fb", "S", "x_v", "p_L"} <= names
@@ -180,7 +340,7 @@ def test_the_plotted_data_is_the_run(model: Model) -> None:
     assert out["status"].startswith("completed: no diagnostics") and out["status_class"] == "status clean"
     # a pinned run is drawn dotted over the current one, from the same cache
     pins = C.pins_after(model, L.PIN, out["settings"], [])
-    assert pins[0]["label"] == "smc.K=3000"
+    assert pins[0]["label"] == "smc.K=3000 (rig, eso)"
     again = C.run_outputs(model, SCENARIO, "", *_page(model), pins)
     dotted = [t for t in again["figure"]["data"] if t["meta"]["run"] == "pin1"]
     assert {t["meta"]["signal"] for t in dotted} == {"x", "e1", "u", "S", "x_v", "p_L"}
@@ -258,7 +418,12 @@ def test_the_monte_carlo_of_the_page_is_run_montecarlo(model: Model) -> None:
         np.testing.assert_array_equal(_decode(trace["x"]), values * scale, err_msg=name)
     job = MonteCarloJob(config, config.base())
     assert job.command() == ("ehservo montecarlo paper-nominal --out mc --n 4 --seed 11 --uncertainty 0.5 "
-                             "--set controller.smc.K=3000")
+                             f"{RIG_SETS} --set controller.smc.K=3000")
+    assert job.base.sensing.profile == "rig" and job.base.controller.estimator.ref == "eso"  # the page's rig
+    # ... and under the profile chosen on the page (ideal: the paper's own assumption)
+    ideal = monte_carlo_config(model.settings(SCENARIO, "", {}, "ideal"), "4", "11", "0.5", "")
+    assert ideal.base().sensing.profile == "ideal" and "sensing.profile=ideal" in MonteCarloJob(
+        ideal, ideal.base()).command()
     for bad, key in ((("0", "1", "0.5", ""), "--n"), (("4", "-1", "0.5", ""), "--seed"),
                      (("4", "1", "lots", ""), "--uncertainty"), (("4", "1", "0.5", "plant.m=wide:1"), "plant.m")):
         with pytest.raises(ConfigError) as err:
@@ -460,6 +625,11 @@ def test_the_page_may_set_only_the_keys_of_its_panel(model: Model, tmp_path: Pat
         [["plant.m", -1.0]],  # a key of the panel, outside its declared range
         [["sim.method", "rk45"]],
         [["scenario.name", "x"]],
+        [["sensing.profile", str(secret)]],
+        [["sensing.profile", "../../tmp/x.toml"]],
+        [["controller.estimator.type", "os:getcwd"]],
+        [["controller.estimator", {"type": "eso", "omega_o": 1.0}]],  # only a type: the keys are the panel's
+        [["sensing.seed", 3]],  # the profile's, not a control
     ]
     for overrides in attacks:
         with pytest.raises(ConfigError) as err:
@@ -469,7 +639,7 @@ def test_the_page_may_set_only_the_keys_of_its_panel(model: Model, tmp_path: Pat
     for scenario in (str(secret), "../paper-nominal", "builtin:paper-nominal"):
         with pytest.raises(ConfigError, match="not one this dashboard offers"):
             model.from_page({"scenario": scenario, "sets": [], "overrides": []})
-    assert len(attacks) == 13
+    assert len(attacks) == 18
 
 
 def test_files_only_inside_the_allowed_directory(tmp_path: Path) -> None:
@@ -488,7 +658,7 @@ def test_files_only_inside_the_allowed_directory(tmp_path: Path) -> None:
     m = Model(SCENARIO, policy=Policy(files_dir=allowed))
     assert m.controls(SCENARIO)[0].key != key and key in {c.key for c in m.controls(SCENARIO)}
     s = m.settings(SCENARIO, "", {key: "mine.fis"})
-    assert s.overrides == ((key, str((allowed / "mine.fis").resolve())),)
+    assert s.overrides[-1:] == ((key, str((allowed / "mine.fis").resolve())),)
     assert m.scenario(s).controller.law("fuzzy-pi").system_name
     messages = set()
     for outside in (str(data / "servo_3x3.fis"), "../allowed/../../etc/passwd", "escape.fis", "missing.fis",
@@ -497,7 +667,7 @@ def test_files_only_inside_the_allowed_directory(tmp_path: Path) -> None:
             m.settings(SCENARIO, "", {key: outside})
         messages.add(str(err.value))
     assert messages == {f"{key}: must be an existing file inside the directory the server allows (--allow-files)"}
-    assert m.settings(SCENARIO, "", {key: "paper"}).overrides == ()  # the built-in name is no file
+    assert key not in dict(m.settings(SCENARIO, "", {key: "paper"}).overrides)  # the built-in name is no file
     with pytest.raises(ConfigError, match="--allow-files: must be an existing directory"):
         Policy(files_dir=tmp_path / "nope")
 
@@ -550,10 +720,14 @@ def test_work_limits_are_checked_before_anything_runs(tmp_path: Path) -> None:
 def test_overflowing_values_are_one_line_errors(model: Model) -> None:
     """plant.k_v=1e308 (an OverflowError in the page's slider, issue 20) and its kin: one line, or a run."""
     tiny = math.ulp(0.0)
-    wide = Model(SCENARIO, ["plant.k_v=1e308"])  # was an OverflowError while building the page
-    k_v = next(c for c in wide.controls(SCENARIO) if c.key == "plant.k_v")
-    assert k_v.value == 1e308 and k_v.slider is None
-    view = wide.run(Settings(SCENARIO, ("plant.k_v=1e308",)))
+    # was an OverflowError while building the page; now the scenario itself refuses a model (5) with an infinite b
+    with pytest.raises(ConfigError, match=r"plant\.k_v: .*plant\.k_v=1e\+?308: they give a non-finite b_gain"):
+        Model(SCENARIO, ["plant.k_v=1e308"]).warm()
+    heavy = Model(SCENARIO, ["plant.m=1e308"])  # a finite model whose slider (two decades around it) would overflow
+    m = next(c for c in heavy.controls(SCENARIO) if c.key == "plant.m")
+    assert m.value == 1e308 and m.slider is None
+    wide = Model(SCENARIO, ["plant.P_s=1e308"])  # a finite model whose run diverges at once, to 1e140 m/s
+    view = wide.run(Settings(SCENARIO, ("plant.P_s=1e308",)))
     assert view.worst == "diverged"
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # its huge last values overflow when scaled: no warning in the server's log
@@ -672,7 +846,11 @@ def test_any_json_in_any_argument_is_a_one_line_refusal(model: Model) -> None:
                   ("import", lambda a=a: C.add_import_path(model, S, a, a)),
                   ("value", lambda a=a: C.run_outputs(model, S, "", [{"type": "value", "key": "plant/m"}], [a], [])),
                   ("id", lambda a=a: C.run_outputs(model, S, "", [a], ["24"], [])),
-                  ("pinned", lambda a=a: C.run_outputs(model, S, "", [], [], [{"label": a, "settings": a}]))]
+                  ("pinned", lambda a=a: C.run_outputs(model, S, "", [], [], [{"label": a, "settings": a}])),
+                  ("profile", lambda a=a: C.run_outputs(model, S, "", [], [], [], a)),
+                  ("estimator", lambda a=a: C.run_outputs(model, S, "", [], [], [], "rig", a)),
+                  ("sensing panel", lambda a=a: C.panel(model, S, "", a, a)),
+                  ("profile file", lambda a=a: C.add_profile_file(model, a, a))]
         for pos in range(5):
             run_args: list[Any] = [S, "", [], [], []]
             run_args[pos] = a
@@ -692,4 +870,4 @@ def test_any_json_in_any_argument_is_a_one_line_refusal(model: Model) -> None:
         for job in list(model.jobs.values()):  # one study at a time: let a started one finish
             job._thread.join(timeout=60)
             assert job.error is None or not job.error.startswith("internal"), (name, job.error)
-    assert not failures and len(calls) == 25 * 22
+    assert not failures and len(calls) == 25 * 26

@@ -28,6 +28,8 @@ from ehservo.analysis.metrics import METRICS
 from ehservo.dashboard import figures
 from ehservo.dashboard import layout as L
 from ehservo.dashboard.model import (
+    AUTO,
+    DEFAULT_PROFILE,
     SLIDER_DIGITS,
     Model,
     RunView,
@@ -67,10 +69,16 @@ def show_value(value: float, unit: str) -> str:
     return f"{value:.4g}" + ("" if unit in ("-", "") else f" {unit}")
 
 
+def profile_label(profile: str) -> str:
+    """A profile as the page names it: a shipped name, or a profile file's name (not the server's directory)."""
+    return profile.replace("\\", "/").rsplit("/", 1)[-1]
+
+
 def status_line(view: RunView) -> tuple[str, str]:
     """(text, css class) of the banner above the plots: how the run ended and the worst diagnostic."""
     sc = view.scenario
-    what = f"{sc.name}, controller {sc.controller.type}"
+    what = (f"{sc.name}, controller {sc.controller.type}, sensing {profile_label(sc.sensing.profile)}, "
+            f"estimator {sc.controller.estimator.ref}")
     worst = view.worst
     if worst == "diverged":
         return f"DIVERGED — {view.result.message} ({what})", "status diverged"
@@ -80,6 +88,15 @@ def status_line(view: RunView) -> tuple[str, str]:
     if worst == "info":
         return f"completed; notes below ({what})", "status info"
     return f"completed: no diagnostics ({what})", "status clean"
+
+
+def sensing_line(view: RunView, estimator: Any = AUTO) -> str:
+    """What the controller measures (``SensingConfig.describe``) and which estimator runs, in one line."""
+    sc = view.scenario
+    est = sc.controller.estimator.ref
+    how = " (auto: fits the laws under this profile)" if estimator == AUTO else ""
+    text = sc.sensing.describe().replace(f"'{sc.sensing.profile}'", f"'{profile_label(sc.sensing.profile)}'")
+    return f"{text} — the controller runs estimator {est}{how}"
 
 
 def diagnostics_view(view: RunView) -> list[Any]:
@@ -120,20 +137,41 @@ def add_import_path(model: Model, scenario: str, path: Any, options: Any) -> tup
     return [*shown, {"value": path, "label": f"{path} (import path)"}], path
 
 
-def panel(model: Model, scenario: str, controller: str | None) -> tuple[list[Any], dict[str, Any]]:
-    controls = model.controls(scenario, controller)
+def add_profile_file(model: Model, path: Any, options: Any) -> tuple[list[dict[str, str]], str]:
+    """The sensing menu with a profile file added and chosen (``--allow-files DIR`` only, a file inside DIR).
+
+    The file is checked where it lies (:meth:`~ehservo.dashboard.security.Policy.file_value`)
+    and read as a profile here, so a file that is none is a one-line error, not a menu entry.
+    """
+    if model.policy.files_dir is None:
+        raise ConfigError("sensing.profile", "profile files are not accepted from the page (the server's "
+                          "--allow-files DIR flag allows files inside DIR)")
+    if not isinstance(path, str) or not path.strip().endswith(".toml"):
+        raise ConfigError("sensing.profile", "type the name of a .toml profile file inside the allowed directory "
+                          "and press Enter")
+    value = model.policy.file_value("sensing.profile", path)
+    model.base(model.initial, "", value)  # reads it as a profile: one line if it is none
+    shown = [{"value": str(o.get("value", "")), "label": str(o.get("label", ""))} for o in options
+             if isinstance(o, Mapping) and o.get("value") != value] if isinstance(options, list) else []
+    return [*shown, {"value": value, "label": f"{profile_label(value)} (file)"}], value
+
+
+def panel(model: Model, scenario: str, controller: str | None, profile: Any = DEFAULT_PROFILE,
+          estimator: Any = AUTO) -> tuple[list[Any], dict[str, Any]]:
+    controls = model.controls(scenario, controller, profile, estimator)
     return L.param_panel(controls), L.slider_specs(controls)
 
 
 def run_outputs(model: Model, scenario: str, controller: str | None, ids: Sequence[Any], values: Sequence[Any],
-                pins: Sequence[Mapping[str, Any]] | None) -> dict[str, Any]:
+                pins: Sequence[Mapping[str, Any]] | None, profile: Any = DEFAULT_PROFILE,
+                estimator: Any = AUTO) -> dict[str, Any]:
     """Read the page, run, and build everything shown about the run (raises ConfigError for a bad value)."""
     t0 = time.perf_counter()
     if not isinstance(ids, Sequence) or not isinstance(values, Sequence) or len(ids) != len(values):
         raise ConfigError("page", "sent inputs the server cannot read; reload the page")
     pin_list_ = _pins(pins)
     model.limits.check_pins(len(pin_list_))  # before any run: 20 pins cost nothing to refuse
-    settings = model.settings(scenario, controller, check_values(zip(ids, values)))
+    settings = model.settings(scenario, controller, check_values(zip(ids, values)), profile, estimator)
     pinned_settings = [model.from_page(p.get("settings")) for p in pin_list_]  # all checked before any runs
     cached = model.is_cached(settings)
     view = model.run(settings)
@@ -145,6 +183,7 @@ def run_outputs(model: Model, scenario: str, controller: str | None, ids: Sequen
     timing = f"server: {run}, whole update {total * 1e3:.0f} ms"
     return {
         "figure": figure, "status": text, "status_class": css, "design_rule": view.scenario.design_rule(),
+        "sensing": sensing_line(view, estimator),
         "diagnostics": diagnostics_view(view), "metrics": metrics_view(view), "settings": settings.to_json(),
         "command": settings.run_command(), "timing": timing, "seconds": total,
     }
@@ -227,6 +266,8 @@ def poll_mc(model: Model, job_id: Any) -> dict[str, Any]:
                   html.Span(f"({s['passed']} of {s['n']} runs pass; 95 % Wilson interval "
                             f"{100 * lo:.1f}–{100 * hi:.1f} %)", id="mc-interval")]),
         html.Div(f"status: {counts}", className="muted", id="mc-status"),
+        html.Div(f"every run on sensing {profile_label(job.base.sensing.profile)} with estimator "
+                 f"{job.base.controller.estimator.ref}, as the page's settings", className="muted", id="mc-sensing"),
         html.Div("claims: " + ", ".join(
             f"{k.removeprefix('pass_')} {v['pass']}/{v['applicable']}" if v["applicable"] else
             f"{k.removeprefix('pass_')} n/a" for k, v in s["claims"].items()), id="mc-claims"),
@@ -347,10 +388,21 @@ def register(app: dash.Dash, model: Model) -> None:
             return _guarded(lambda: (*add_import_path(model, scenario, path, options), NO),
                             lambda m: (NO, NO, m))()
 
+    if model.policy.files_dir is not None:
+        @app.callback(Output(L.SENSING_PROFILE, "options"), Output(L.SENSING_PROFILE, "value"),
+                      Output(L.ALERT, "children", allow_duplicate=True),
+                      Output(L.ALERT, "hidden", allow_duplicate=True), Input(L.SENSING_PATH, "value"),
+                      State(L.SENSING_PROFILE, "options"), prevent_initial_call=True)
+        def _profile_file(path: Any, options: Any) -> Any:
+            return _guarded(lambda: (*add_profile_file(model, path, options), "", True),
+                            lambda m: (NO, NO, m, False))()
+
     @app.callback(Output(L.PANEL, "children"), Output(L.SLIDER_SPECS, "data"),
-                  Input(L.SCENARIO, "value"), Input(L.CONTROLLER, "value"), prevent_initial_call=True)
-    def _panel(scenario: str, controller: str) -> Any:
-        return _guarded(lambda: panel(model, scenario, controller), lambda m: (html.Div(m, className="alert"), NO))()
+                  Input(L.SCENARIO, "value"), Input(L.CONTROLLER, "value"), Input(L.SENSING_PROFILE, "value"),
+                  Input(L.ESTIMATOR, "value"), prevent_initial_call=True)
+    def _panel(scenario: str, controller: str, profile: Any, estimator: Any) -> Any:
+        return _guarded(lambda: panel(model, scenario, controller, profile, estimator),
+                        lambda m: (html.Div(m, className="alert"), NO))()
 
     # in the page: a round trip to the server here would delay every run behind it
     app.clientside_callback(SYNC_JS, Output({"type": L.VALUE, "key": MATCH}, "value"),
@@ -366,19 +418,21 @@ def register(app: dash.Dash, model: Model) -> None:
     run_out = [Output(L.SIGNALS, "figure"), Output(L.STATUS, "children"), Output(L.STATUS, "className"),
                Output(L.DESIGN_RULE, "children"), Output(L.DIAGNOSTICS, "children"), Output(L.METRICS, "children"),
                Output(L.SETTINGS, "data"), Output(L.COMMAND, "children"), Output(L.TIMING, "children"),
-               Output(L.ALERT, "children"), Output(L.ALERT, "hidden")]
+               Output(L.SENSING_LINE, "children"), Output(L.ALERT, "children"), Output(L.ALERT, "hidden")]
 
     @app.callback(*run_out, Input({"type": L.VALUE, "key": ALL}, "value"), Input(L.PINS, "data"),
-                  State({"type": L.VALUE, "key": ALL}, "id"), State(L.SCENARIO, "value"), State(L.CONTROLLER, "value"))
-    def _run(values: list[Any], pins: Any, ids: list[Any], scenario: str, controller: str) -> Any:
+                  State({"type": L.VALUE, "key": ALL}, "id"), State(L.SCENARIO, "value"), State(L.CONTROLLER, "value"),
+                  State(L.SENSING_PROFILE, "value"), State(L.ESTIMATOR, "value"))
+    def _run(values: list[Any], pins: Any, ids: list[Any], scenario: str, controller: str, profile: Any,
+             estimator: Any) -> Any:
         def ok() -> Any:
-            o = run_outputs(model, scenario, controller, ids, values, pins)
+            o = run_outputs(model, scenario, controller, ids, values, pins, profile, estimator)
             return (o["figure"], o["status"], o["status_class"], o["design_rule"], o["diagnostics"], o["metrics"],
-                    o["settings"], o["command"], o["timing"], "", True)
+                    o["settings"], o["command"], o["timing"], o["sensing"], "", True)
 
         def bad(message: str) -> Any:
             return (NO, "NOT RUN: a value was rejected (the plots show the last valid settings)", "status rejected",
-                    NO, NO, NO, None, NO, NO, message, False)
+                    NO, NO, NO, None, NO, NO, NO, message, False)
 
         return _guarded(ok, bad)()
 

@@ -15,6 +15,7 @@ from typing import Any
 from dash import dcc, html
 
 from ehservo.dashboard.model import (
+    AUTO,
     SECTION_CONTROLLER,
     SECTION_DESIGN,
     SECTION_GAINS,
@@ -23,6 +24,8 @@ from ehservo.dashboard.model import (
     Control,
     Model,
     controller_choices,
+    estimator_choices,
+    profile_choices,
 )
 
 VALUE = "value"
@@ -32,6 +35,13 @@ SCENARIO = "scenario"
 CONTROLLER = "controller"
 #: the import-path box beside the controller menu (only with ``ehservo dashboard --allow-imports``)
 CONTROLLER_PATH = "controller-path"
+#: the rig's measurement chain (a shipped profile) and the estimator the controller runs
+SENSING_PROFILE = "sensing-profile"
+ESTIMATOR = "estimator"
+#: the profile-file box beside the sensing menu (only with ``ehservo dashboard --allow-files DIR``)
+SENSING_PATH = "sensing-path"
+#: the line under the status: what the controller measures and which estimator runs
+SENSING_LINE = "sensing"
 DESCRIPTION = "description"
 PANEL = "panel"
 SLIDER_SPECS = "slider-specs"
@@ -79,7 +89,7 @@ MC_DEFAULT_SEED = 1
 
 SECTION_TITLES = {
     SECTION_GAINS: "Controller gains",
-    SECTION_CONTROLLER: "Controller: sample time and sensor (controller.*)",
+    SECTION_CONTROLLER: "Controller: sample time, estimator and sensors (controller.*, sensing.*)",
     SECTION_PLANT: "Plant — the SIMULATED plant (plant.*)",
     SECTION_DESIGN: "Design model — what the controller is DESIGNED on (design.*)",
     SECTION_SIM: "Simulation: duration, step, method (sim.*)",
@@ -219,7 +229,7 @@ def slider_specs(controls: Sequence[Control]) -> dict[str, Any]:
 
 def page(model: Model) -> html.Div:
     sc = model.base(model.initial)
-    controls = model.controls(model.initial)
+    controls = model.controls(model.initial, "", model.default_profile, AUTO)
     left = html.Div([
         html.Label("Scenario", className="field-label", htmlFor=SCENARIO),
         dcc.Dropdown(id=SCENARIO, options=model.scenarios, value=model.initial, clearable=False),
@@ -231,6 +241,20 @@ def page(model: Model) -> html.Div:
         *([dcc.Input(id=CONTROLLER_PATH, type="text", debounce=True, spellCheck=False, style={"width": "100%"},
                      placeholder="or a law by import path: package.module:Class (Enter)")]
           if model.policy.allow_imports else []),
+        html.Div([
+            html.Div([html.Label("Sensing (what the rig measures)", className="field-label", htmlFor=SENSING_PROFILE),
+                      dcc.Dropdown(id=SENSING_PROFILE, options=[{"value": v, "label": t} for v, t in profile_choices()],
+                                   value=model.default_profile, clearable=False)], style={"flex": "1"}),
+            html.Div([html.Label("Estimator", className="field-label", htmlFor=ESTIMATOR),
+                      dcc.Dropdown(id=ESTIMATOR, options=[{"value": v, "label": t} for v, t in estimator_choices()],
+                                   value=AUTO, clearable=False)], style={"flex": "1"}),
+        ], className="row"),
+        *([dcc.Input(id=SENSING_PATH, type="text", debounce=True, spellCheck=False, style={"width": "100%"},
+                     placeholder="or a profile file inside the allowed directory: NAME.toml (Enter)")]
+          if model.policy.files_dir is not None else []),
+        html.Div("ideal = true x, v, a, p_L (the paper's assumption); rig = an industrial axis (position and "
+                 "chamber pressures with noise, converters, one sample of delay). auto = the controller's own "
+                 "estimator if it fits the profile, else one that does.", className="note"),
         html.Div("Hover a name for its meaning, range and source. Text boxes read values like --set "
                  "(3e3, 0.5); press Enter or leave the box to apply.", className="note"),
         html.Div(param_panel(controls), id=PANEL),
@@ -239,6 +263,7 @@ def page(model: Model) -> html.Div:
     response = html.Div([
         html.Div(id=ALERT, className="alert", role="alert", hidden=True),
         html.Div("starting…", id=STATUS, className="status info"),
+        html.Div(id=SENSING_LINE, className="note"),
         html.Div(id=DESIGN_RULE, className="note"),
         html.Div([
             html.Button("Pin this run", id=PIN), html.Button("Clear pins", id=CLEAR_PINS),
@@ -265,7 +290,8 @@ def page(model: Model) -> html.Div:
             html.H3("Monte Carlo of the current settings"),
             html.Div("Each run draws the coefficients a1, a2, a3, b of eq. (5) uniformly within ±δ and realises "
                      "them in the simulated plant (the controller keeps its design), or draws the parameters "
-                     "of the vary lines instead; it runs in this server on one core.", className="note"),
+                     "of the vary lines instead; every run is on the sensing profile and estimator chosen on the "
+                     "left; it runs in this server on one core.", className="note"),
             html.Div([
                 html.Label("runs N", htmlFor=MC_N), dcc.Input(id=MC_N, type="text", value=str(MC_DEFAULT_N)),
                 html.Label("seed", htmlFor=MC_SEED), dcc.Input(id=MC_SEED, type="text", value=str(MC_DEFAULT_SEED)),

@@ -11,7 +11,14 @@ The page is untrusted (:mod:`ehservo.dashboard.security`): :meth:`Model.settings
 only the keys of the controls the server built from the parameter metadata, and
 :meth:`Model.from_page` rebuilds every settings record the page sends back (pins, exports,
 Monte Carlo) through it, so a hand-crafted request can name no other key, scenario, law,
-import path or file, and no run over the server's :class:`~ehservo.dashboard.security.Limits`.
+estimator, sensing profile, import path or file, and no run over the server's
+:class:`~ehservo.dashboard.security.Limits`.
+
+The page runs every scenario on a rig (:data:`DEFAULT_PROFILE`, ``rig``; ``ideal`` one choice
+away) with the estimator ``auto`` picks (:func:`sensing_override`, the choice
+:meth:`Scenario.under_sensing` makes), and records both as ``sensing.profile`` and
+``controller.estimator.type`` overrides: the ``--set`` command and the exported TOML say what
+the plotted run assumed.
 """
 
 from __future__ import annotations
@@ -37,8 +44,10 @@ from ehservo.control.base import LAWS, law_class
 from ehservo.control.composite import COMPOSITES, SamplingConfig
 from ehservo.dashboard.security import DEFAULT_LIMITS, Limits, Policy, RunWork
 from ehservo.errors import ConfigError, EhservoError
+from ehservo.estimators import ESTIMATORS
 from ehservo.fuzzy.system import MamdaniSystem
 from ehservo.scenario import Scenario, builtin_names, load_scenario
+from ehservo.sensing.chain import SensingConfig, profile_names
 from ehservo.sim.engine import SimConfig
 from ehservo.sim.result import Result
 from ehservo.study.execution import Progress
@@ -48,6 +57,8 @@ from ehservo.study.summary import failed_mask, pass_rates, status_counts, wilson
 from ehservo.study.table import BatchTable
 
 __all__ = [
+    "AUTO",
+    "DEFAULT_PROFILE",
     "LOG_SPAN",
     "MAX_MC_RUNS",
     "MAX_PINS",
@@ -62,11 +73,15 @@ __all__ = [
     "Slider",
     "controller_choices",
     "controls_for",
+    "estimator_choices",
     "fuzzy_systems",
     "mc_summary",
     "override_text",
     "parse_page_value",
+    "profile_choices",
     "scenario_toml",
+    "sensing_of",
+    "sensing_override",
     "shown_signals_csv",
 ]
 
@@ -79,6 +94,8 @@ LOG_SPAN = 10.0
 SLIDER_DIGITS = 4
 #: Tolerance [steps] of "this end is on the step grid already" (float round-off of log10)
 GRID_TOL = 1e-9
+#: Scenario variants (scenario x controller x sensing x estimator) kept for the panel and the runs.
+MAX_BASES = 256
 #: Most integer values an integer slider offers (wider integer ranges get the text box only).
 MAX_INT_SLIDER = 1000
 #: Pinned runs drawn over the current one by default (each is a run kept in the cache; ``--max-pins``).
@@ -101,6 +118,18 @@ MAX_KEY_CHARS = 80
 MAX_PAGE_INT = 2**63
 #: Signals the page plots and exports as CSV (those the run has, in this order).
 SHOWN_SIGNALS = ("t", "x_ref", "x", "e1", "u", "u_cmd", "S", "x_v", "p_L")
+
+#: The sensing profile the page starts with: what a rig measures (issue 17), not the ideal sensors.
+DEFAULT_PROFILE = "rig"
+#: The estimator choice "what fits": the controller's own if the laws get what they need under
+#: the profile, else the laws' default or the first fallback observer (ControllerSpec.estimator_for).
+AUTO = "auto"
+#: The overrides a settings record carries the sensing and estimator choices in.
+PROFILE_KEY = "sensing.profile"
+ESTIMATOR_KEY = "controller.estimator.type"
+SENSING_KEYS = (PROFILE_KEY, ESTIMATOR_KEY, "controller.estimator")
+#: Overrides that are menu choices, not values typed into the panel (a numeric failure is not theirs).
+CHOICE_KEYS = ("controller.type", "controller.laws", *SENSING_KEYS)
 
 #: The sections of the parameter panel, in page order.
 SECTION_GAINS = "gains"
@@ -307,6 +336,86 @@ def controller_of(overrides: Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
     return "", rest
 
 
+def profile_choices() -> list[tuple[str, str]]:
+    """(value, label) of the sensing menu: the shipped profiles, each labelled with the channels it measures."""
+    out = []
+    for name in profile_names():
+        measured = SensingConfig.from_config({"profile": name}).measured
+        out.append((name, f"{name} (measures {', '.join(c for c in ('x', 'v', 'a', 'p_L') if c in measured)})"))
+    return out
+
+
+def estimator_choices() -> list[tuple[str, str]]:
+    """(value, label) of the estimator menu: "auto" (what fits the laws under the profile), then each registered one."""
+    return [(AUTO, "auto (the controller's own if it fits the profile, else one that does)"),
+            *((name, name) for name in sorted(ESTIMATORS.names()))]
+
+
+def _profile_value(profile: Any, policy: Policy) -> str:
+    """A shipped profile name, or (``--allow-files`` only) a profile file inside the allowed directory, resolved."""
+    if isinstance(profile, str) and profile in profile_names():
+        return profile
+    if isinstance(profile, str) and profile.strip().endswith(".toml") and policy.files_dir is not None:
+        return policy.file_value(PROFILE_KEY, profile)  # the one check of every file the page names
+    # the value sent is not echoed: it may be a path the page probes for
+    allowed = ", ".join(profile_names())
+    if policy.files_dir is not None:
+        allowed += ", or a .toml profile file inside the directory the server allows"
+    raise ConfigError(PROFILE_KEY, f"must be a sensing profile this dashboard offers: {allowed}")
+
+
+def sensing_override(sc: Scenario, profile: Any, estimator: Any, policy: Policy | None = None) -> dict[str, Any]:
+    """The overrides that put ``sc`` (a scenario with its controller choice) on a rig of ``profile`` with ``estimator``.
+
+    ``profile``: a shipped profile (a file only where ``policy.files_dir`` allows it, inside
+    that directory); ``estimator``: :data:`AUTO` or a registered estimator name — nothing is
+    imported. "auto" resolves here, as :meth:`Scenario.under_sensing` chooses, and the
+    record keeps the resolved name: the ``--set`` lines then repeat the run without the
+    dashboard. The scenario's own ``[sensing]`` keys stay on top of the profile, as with
+    ``--set sensing.profile=...``. A combination the estimator cannot serve under the
+    profile is the engine's one-line ConfigError (when the variant is built).
+    """
+    policy = policy or Policy()
+    profile = _profile_value(profile, policy)
+    if not isinstance(estimator, str) or (estimator != AUTO and estimator not in ESTIMATORS.names()):
+        names = ", ".join(sorted(ESTIMATORS.names()))
+        raise ConfigError(ESTIMATOR_KEY, f"must be {AUTO} or a registered estimator: {names}")
+    if estimator == AUTO:
+        own = {k: v for k, v in dict(sc.table.get("sensing", {}) or {}).items() if k != "profile"}
+        estimator = sc.controller.estimator_for(SensingConfig.from_config({**own, "profile": profile}))
+    out: dict[str, Any] = {PROFILE_KEY: profile}
+    table = sc.table.get("controller", {}).get("estimator", {})
+    own_keys = set(table) - {"type"} if isinstance(table, Mapping) else set()
+    if own_keys and estimator != sc.controller.estimator.ref:
+        # the scenario configures another estimator's keys: they would be unknown to this one
+        out["controller.estimator"] = {"type": estimator}
+    else:
+        out[ESTIMATOR_KEY] = estimator
+    return out
+
+
+def sensing_of(overrides: Mapping[str, Any]) -> tuple[str, str, dict[str, Any]]:
+    """The sensing profile and estimator recorded in settings' overrides (as :func:`sensing_override` wrote
+    them), and the rest; a record without them means the page's defaults (:data:`DEFAULT_PROFILE`, :data:`AUTO`)."""
+    rest = dict(overrides)
+    profile = rest.pop(PROFILE_KEY, DEFAULT_PROFILE)
+    estimator = rest.pop(ESTIMATOR_KEY, AUTO)  # an explicit null stays null: refused where it is used
+    if "controller.estimator" in rest:
+        table = rest.pop("controller.estimator")
+        if ESTIMATOR_KEY in overrides or not (isinstance(table, Mapping) and set(table) == {"type"}):
+            raise ConfigError("settings", "the page sent settings the server cannot read; reload the page")
+        estimator = table["type"]
+    # both are checked where they are used (sensing_override): registered names and offered profiles only
+    return profile, estimator, rest
+
+
+def choices_of(overrides: Mapping[str, Any]) -> tuple[str, Any, Any, dict[str, Any]]:
+    """The controller, sensing profile and estimator choices of settings' overrides, and the page's values."""
+    controller, rest = controller_of(overrides)
+    profile, estimator, values = sensing_of(rest)
+    return controller, profile, estimator, values
+
+
 def parse_page_value(control: Control, raw: Any) -> Any:
     """The value of one page input, read like ``--set`` (TOML: ``3e3``, ``true``; a bare word is text)."""
     key = control.key
@@ -357,6 +466,8 @@ def _toml_value(value: Any) -> str:
         return json.dumps(value)  # a JSON string with the usual escapes is a TOML basic string
     if isinstance(value, list | tuple):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, Mapping):  # a whole table (controller.estimator={type = "eso"}): an inline table
+        return "{" + ", ".join(f"{json.dumps(str(k))} = {_toml_value(v)}" for k, v in value.items()) + "}"
     raise ConfigError("override", f"cannot write a value of type {type(value).__name__}")
 
 
@@ -374,11 +485,19 @@ class Settings:
         return [*self.sets, *(override_text(k, v) for k, v in self.overrides)]
 
     def changes(self) -> str:
-        """A short label of what differs from the scenario (for pins and file headers)."""
+        """A short label of what differs from the scenario (for pins and file headers), then the rig it ran on:
+        ``plant.m=96 (rig, eso)``."""
         def short(key: str) -> str:
             return key.removeprefix("controller.") if key.count(".") > 1 else key
 
-        return ", ".join(f"{short(k)}={_toml_value(v)}" for k, v in self.overrides) or "as in the scenario"
+        choice = dict(self.overrides)
+        table = choice.get("controller.estimator")
+        estimator = choice.get(ESTIMATOR_KEY, table.get("type") if isinstance(table, Mapping) else None)
+        rig = [str(v).replace("\\", "/").rsplit("/", 1)[-1] for v in (choice.get(PROFILE_KEY), estimator)
+               if v is not None]
+        text = ", ".join(f"{short(k)}={_toml_value(v)}" for k, v in self.overrides
+                         if k not in SENSING_KEYS) or "as in the scenario"
+        return text + (f" ({', '.join(rig)})" if rig else "")
 
     def run_command(self, out: str = "out") -> str:
         parts = ["ehservo", "run", _shell(self.scenario), "--out", _shell(out)]
@@ -650,13 +769,23 @@ class Model:
         self._runs: collections.OrderedDict[str, RunView] = collections.OrderedDict()
         self._lock = threading.Lock()
         self._slots = threading.BoundedSemaphore(MAX_CONCURRENT_RUNS)
-        self._bases: dict[tuple[str, str], Scenario] = {}
+        self._bases: dict[tuple[str, str, Any, Any], Scenario] = {}
+        self._choices: dict[tuple[str, str, Any, Any], dict[str, Any]] = {}
         self.jobs: dict[str, MonteCarloJob] = {}
         self._job_count = 0
         names = builtin_names()
         self.scenarios = names if self.initial in names else [self.initial, *names]
         sc = self.base(self.initial)  # a bad scenario or --set: one line before anything is served
         self.policy.limits.check_run(RunWork.of(sc), f"the scenario {self.initial}")
+        # a scenario (or --set line) that names its rig is shown on that rig; any other on the default one
+        own = (sc.table.get("sensing") or {}).get("profile")
+        self.default_profile = own if isinstance(own, str) and own in profile_names() else DEFAULT_PROFILE
+        try:
+            self.base(self.initial, "", self.default_profile)
+        except ConfigError:
+            # no estimator gives this controller what it needs on that rig: open on the scenario's own
+            # sensing rather than not at all (the menu shows the refusal when the rig is chosen)
+            self.default_profile = sc.sensing.profile if sc.sensing.profile in profile_names() else "ideal"
 
     @property
     def limits(self) -> Limits:
@@ -665,38 +794,79 @@ class Model:
     def sets_for(self, scenario: str) -> tuple[str, ...]:
         return self.initial_sets if scenario == self.initial else ()
 
-    def base(self, scenario: str, controller: str | None = "") -> Scenario:
-        """The scenario with its start-up ``--set`` lines and the controller choice (cached)."""
+    def base(self, scenario: str, controller: str | None = "", profile: Any = None, estimator: Any = AUTO) -> Scenario:
+        """The scenario with its start-up ``--set`` lines, the controller choice and (unless ``profile`` is
+        None: the scenario's own sensing) the sensing and estimator choice (:func:`sensing_override`); cached."""
         if not isinstance(scenario, str) or not scenario or scenario not in self.scenarios:
             # the value sent is not echoed: it may be a path the page probes for
             raise ConfigError("scenario", "is not one this dashboard offers; one of " + ", ".join(self.scenarios))
         if controller is not None and not isinstance(controller, str):
             raise ConfigError("controller", "must be a composite or law name chosen in the controller menu")
-        key = (scenario, controller or "")
+        if profile is not None:
+            # validated before the key is built: only names and checked files are cache keys
+            profile = _profile_value(profile, self.policy)
+            if not isinstance(estimator, str):
+                raise ConfigError(ESTIMATOR_KEY, f"must be {AUTO} or a registered estimator")
+        key = (scenario, controller or "", profile, estimator if profile is not None else None)
         with self._lock:
             cached = self._bases.get(key)
         if cached is not None:
             return cached
-        with _computable((), self.sets_for(scenario)):
-            sc = load_scenario(scenario, self.sets_for(scenario)).with_overrides(
-                controller_override(controller, self.policy))
+        if profile is None:
+            with _computable((), self.sets_for(scenario)):
+                sc = load_scenario(scenario, self.sets_for(scenario)).with_overrides(
+                    controller_override(controller, self.policy))
+        else:
+            own = self.base(scenario, controller)
+            choice = sensing_override(own, profile, estimator, self.policy)
+            with _computable(tuple(choice.items()), self.sets_for(scenario)):
+                sc = own.with_overrides(choice)
+            with self._lock:
+                self._choices[key] = choice
         with self._lock:
+            if len(self._bases) >= MAX_BASES:  # a page cycling through menus must not grow the server without bound
+                old = next(iter(self._bases))
+                self._bases.pop(old)
+                self._choices.pop(old, None)
             self._bases[key] = sc
         return sc
 
-    def controls(self, scenario: str, controller: str | None = "") -> list[Control]:
-        return controls_for(self.base(scenario, controller), files=self.policy.files_dir is not None)
+    def sensing_choice(self, scenario: str, controller: str | None, profile: Any, estimator: Any) -> dict[str, Any]:
+        """The ``sensing.profile`` and estimator overrides of a choice ("auto" resolved), validated."""
+        if profile is None:
+            return {}
+        for _ in range(2):  # another thread may evict the entry between the two lookups: build it again
+            self.base(scenario, controller, profile, estimator)
+            key = (scenario, controller or "", _profile_value(profile, self.policy), estimator)
+            with self._lock:
+                choice = self._choices.get(key)
+            if choice is not None:
+                return dict(choice)
+        own = self.base(scenario, controller)
+        return sensing_override(own, profile, estimator, self.policy)
 
-    def settings(self, scenario: str, controller: str | None, values: Mapping[str, Any]) -> Settings:
+    def controls(self, scenario: str, controller: str | None = "", profile: Any = DEFAULT_PROFILE,
+                 estimator: Any = AUTO) -> list[Control]:
+        """The panel's controls: those of the scenario under the controller, sensing and estimator choice."""
+        profile = _profile_value(profile, self.policy)  # the page names one (None would be the scenario's own)
+        return controls_for(self.base(scenario, controller, profile, estimator),
+                            files=self.policy.files_dir is not None)
+
+    def settings(self, scenario: str, controller: str | None, values: Mapping[str, Any],
+                 profile: Any = DEFAULT_PROFILE, estimator: Any = AUTO) -> Settings:
         """The page's values as settings: each read like ``--set``, kept where it differs from the scenario.
 
         Only the keys of :meth:`controls` are accepted, each within its declared range, and
         the run they make must be within the limits. Raises ConfigError (naming the key and
-        its range, or the limit) otherwise.
+        its range, or the limit) otherwise. The controller, sensing profile and estimator
+        choices are always recorded (the estimator resolved when "auto"), so the settings
+        say what the run assumed.
         """
-        base = self.base(scenario, controller)
+        profile = _profile_value(profile, self.policy)  # the page always names one (None is no choice of its)
+        base = self.base(scenario, controller, profile, estimator)
         by_key = {c.key: c for c in controls_for(base, files=self.policy.files_dir is not None)}
         overrides: dict[str, Any] = dict(controller_override(controller, self.policy))
+        overrides.update(self.sensing_choice(scenario, controller, profile, estimator))
         for key, raw in values.items():
             control = by_key.get(key) if isinstance(key, str) else None
             if control is None:
@@ -719,14 +889,15 @@ class Model:
         """Settings the page sends back (its store, a pin, an export or Monte Carlo request), rebuilt.
 
         The record is the page's, so untrusted: it is read back through :meth:`settings`
-        (offered scenario, controller menu choice, control keys within range, limits) and
-        the server's own ``--set`` lines replace whatever it says about them.
+        (offered scenario, controller menu choice, offered sensing profile, registered
+        estimator, control keys within range, limits) and the server's own ``--set`` lines
+        replace whatever it says about them.
         """
         s = Settings.from_json(data)
         if len({k for k, _ in s.overrides}) != len(s.overrides):  # a key twice: not a record this server wrote
             raise ConfigError("settings", "the page sent settings the server cannot read; reload the page")
-        controller, values = controller_of(dict(s.overrides))
-        return self.settings(s.scenario, controller, values)
+        controller, profile, estimator, values = choices_of(dict(s.overrides))
+        return self.settings(s.scenario, controller, values, profile, estimator)
 
     def check(self, sc: Scenario, what: str = "a run") -> None:
         """Raise ConfigError if a run of ``sc`` is over the limits (before anything runs)."""
@@ -772,9 +943,9 @@ class Model:
         return view
 
     def warm(self) -> float:
-        """Run the first scenario once (compiles or loads its kernel); returns the seconds it took."""
+        """Run the first page's run once (compiles or loads its kernel); returns the seconds it took."""
         t0 = time.perf_counter()
-        self.run(Settings(self.initial, self.initial_sets))
+        self.run(self.settings(self.initial, "", {}, self.default_profile))
         return time.perf_counter() - t0
 
     # -- Monte Carlo ----------------------------------------------------------------
@@ -790,8 +961,8 @@ class Model:
             if any(j.running for j in self.jobs.values()):
                 raise ConfigError("montecarlo", "a Monte Carlo study is already running; wait for it to finish")
         config = monte_carlo_config(settings, n, seed, uncertainty, vary, max_runs=self.limits.max_mc_runs)
-        controller, _ = controller_of(dict(settings.overrides))
-        varied = {c.key: c for c in self.controls(settings.scenario, controller)
+        controller, profile, estimator, _ = choices_of(dict(settings.overrides))
+        varied = {c.key: c for c in self.controls(settings.scenario, controller, profile, estimator)
                   if c.section != SECTION_SIM and not c.info.path and c.kind in ("float", "int", "bool", "choice")}
         for key, _dist in config.vary:
             if key not in varied:
@@ -832,9 +1003,13 @@ def _computable(overrides: Sequence[tuple[str, Any]], sets: Sequence[str] = ()) 
             yield
     except NUMERIC_FAILURES as exc:
         # the page's changes, or (for the server's own scenario) its --set lines
-        keys = [k for k, _ in overrides] or [str(line).split("=", 1)[0].strip() for line in sets]
+        # blame the values typed into the panel, else the server's --set lines, and only then the menu
+        # choices (every record carries the sensing and estimator choice; they rarely break the numbers)
+        typed = [(k, v) for k, v in overrides if k not in CHOICE_KEYS]
+        blamed = typed or ([] if sets else list(overrides))
+        keys = [k for k, _ in blamed] or [str(line).split("=", 1)[0].strip() for line in sets]
         key = keys[0] if len(keys) == 1 else "values"
-        what = ", ".join(f"{k}={_toml_value(v)}" for k, v in overrides) or ", ".join(map(str, sets)) or "the scenario"
+        what = ", ".join(f"{k}={_toml_value(v)}" for k, v in blamed) or ", ".join(map(str, sets)) or "the scenario"
         raise ConfigError(key, f"the model's numbers cannot be computed with {what} ({type(exc).__name__}: an "
                           "overflow, a division by zero or a non-finite matrix); choose values nearer the "
                           "scenario's") from None
