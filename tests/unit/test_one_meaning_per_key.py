@@ -86,7 +86,7 @@ def test_the_controller_is_compiled_on_the_design_and_the_plant_simulated_on_the
                               r"'controller\.smc\.K'"),
         ("controller.lambda=80", r"^controller\.lambda: .*'controller\.smc\.lambda'"),
         ("controller.N_e1=1000", r"^controller\.N_e1: .*'controller\.fuzzy-pi\.N_e1'"),
-        ("controller.quantisation=1e-6", r"^controller\.quantisation: .*'controller\.sensor\.quantisation'"),
+        ("controller.quantisation=1e-6", r"^controller\.quantisation: .*'sensing\.position\.resolution'"),
     ],
 )
 def test_errors_name_the_key_as_given(override: str, match: str) -> None:

@@ -378,23 +378,36 @@ def _check_finite_model(model: Any, params: Any, section: str) -> None:
 
     Every field has its own range, but products of several extreme ones (``plant.A=1e308``
     squared in ω_h, ``design.m=5e-324`` dividing b) overflow or divide by zero: that is bad
-    input, said in one line naming the section and the derived number, never an arithmetic
-    traceback or a NaN in the loop.
+    input, said in one line naming the values that differ from the model's defaults (the
+    suspects: the error names the key when there is one), never an arithmetic traceback or a
+    NaN in the loop.
     """
     what = "the design model (5)"
+    bad: list[str] = []
     try:
         dm = model.design_model(params)
         what = "the operating limits"
         lim = model.operating_limits(params)
     except (ArithmeticError, ValueError) as exc:
-        raise ConfigError(section, f"these values give no finite values of {what} ({exc}): bring the extreme "
-                          "values back towards a physical plant (ehservo params lists the ranges)") from None
-    numbers = {**{f.name: getattr(dm, f.name) for f in dataclasses.fields(dm)},
-               **{f"limits.{f.name}": getattr(lim, f.name) for f in dataclasses.fields(lim)}}
-    bad = [k for k, v in numbers.items() if isinstance(v, float) and not math.isfinite(v)]
-    if bad:
-        raise ConfigError(section, f"these values give a non-finite {', '.join(bad)} of the model (5): bring the "
-                          "extreme values back towards a physical plant (ehservo params lists the ranges)")
+        bad = [f"no finite {what} ({type(exc).__name__})"]
+    else:
+        numbers = {**{f.name: getattr(dm, f.name) for f in dataclasses.fields(dm)},
+                   **{f"limits.{f.name}": getattr(lim, f.name) for f in dataclasses.fields(lim)}}
+        non_finite = [k for k, v in numbers.items() if isinstance(v, float) and not math.isfinite(v)]
+        if non_finite:
+            bad = [f"a non-finite {', '.join(non_finite)} of the model (5)"]
+    if not bad:
+        return
+    try:
+        default = dict(type(params).default().items())
+        values = dict(params.items())
+        changed = [k for k, v in values.items() if v != default.get(k)]
+    except Exception:  # a user's parameter set without usable defaults: blame the section
+        changed, values = [], {}
+    suspects = ", ".join(f"{section}.{k}={values[k]!r}" for k in changed)
+    key = f"{section}.{changed[0]}" if len(changed) == 1 else section
+    raise ConfigError(key, f"the model's numbers cannot be computed with {suspects or 'these values'}: they give "
+                      f"{bad[0]}; choose values nearer a physical plant (ehservo params lists the defaults)")
 
 
 def builtin_names() -> list[str]:
