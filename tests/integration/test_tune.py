@@ -11,7 +11,7 @@ import pytest
 
 from ehservo.cli import main
 from ehservo.errors import ConfigError
-from ehservo.scenario import Scenario, load_scenario
+from ehservo.scenario import load_scenario
 from ehservo.study.compare import parse_law
 from ehservo.study.runner import metric_row
 from ehservo.study.tune import (
@@ -113,16 +113,16 @@ def test_tune_runs_under_rig_and_tuned_toml_reruns_it(tmp_path: Path) -> None:
     path = tmp_path / "tuned.toml"
     path.write_text(gains_toml(config, gains), encoding="utf-8")
     tables = tomllib.loads(path.read_text(encoding="utf-8"))
-    assert tables["sensing"] == {"profile": "rig"}
+    assert tables["sensing"]["profile"] == "rig"
     assert tables["controller"]["estimator"]["type"] == expected.controller.estimator.ref
-    sc = Scenario.from_table(tables, str(path))  # what load_scenario builds from the file's tables
+    # tuned.toml is the training scenario with the gains, under the same sensing and estimator
+    sc = load_scenario(path)
     assert sc.sensing.profile == "rig" and sc.controller.estimator.ref == expected.controller.estimator.ref
-    # the tuned.toml's tables on the training scenario rerun the objective's nominal run exactly (seeded noise)
-    rerun = base.with_overrides({"sensing": tables["sensing"], "controller.laws": tables["controller"]["laws"],
-                                 "controller.estimator": tables["controller"]["estimator"], **gains})
-    assert rerun.resolved_config() == expected.with_overrides(gains).resolved_config()
+    a, b = sc.resolved_config(), expected.with_overrides(gains).resolved_config()
+    assert {k: v for k, v in a.items() if k != "scenario"} == {k: v for k, v in b.items() if k != "scenario"}
+    # and reruns the objective's nominal run exactly (seeded noise)
     (e,) = evaluate_many(config, [gains], draws=0, seed=5, execution=Execution(workers=1), work_dir=None)
-    assert e.rms_each[0] == metric_row(rerun.run())["rms_e1"]
+    assert e.rms_each[0] == metric_row(sc.run())["rms_e1"]
     # an estimator chosen with --set is recorded with every key, so the rerun estimates as the tuning did
     kalman = TuneConfig(law="arc", scenarios=("paper-nominal",), draws=0, seed=5,
                         sets=("controller.estimator.type=kalman", "controller.estimator.use_pressure=false"))

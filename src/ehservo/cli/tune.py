@@ -1,7 +1,8 @@
 """``ehservo tune LAW``: robust gains by differential evolution over scenarios × Monte Carlo draws.
 
-Writes ``OUT/tuned.toml`` (``[controller] laws`` + ``[controller.<law>]`` gains; a
-loadable scenario file, each value also a ``--set``), ``OUT/tune.json`` (configuration,
+Writes ``OUT/tuned.toml`` (the first training scenario with the tuned gains, under the
+tuning's ``[sensing]`` and ``[controller.estimator]``, every value resolved: a scenario
+file that runs as it is; each gain also a ``--set``), ``OUT/tune.json`` (configuration,
 gains, training and validation pass rates with Wilson intervals, convergence history,
 the Pareto front), ``OUT/convergence.png``, ``OUT/pareto.csv`` and ``OUT/pareto.png``
 (nominal RMS e1 against pass rate: the non-dominated candidates, a few validated on

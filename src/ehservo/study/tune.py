@@ -19,8 +19,9 @@ states), placed there as :meth:`Scenario.under_sensing` does
 (:func:`ehservo.study.compare.sensing_overrides`): the controller keeps its estimator
 (the scenario's, or ``--set controller.estimator.*``) when it provides what the laws need
 under the profile, else it runs the laws' default estimator or the first fallback
-observer. ``tuned.toml`` records the ``[sensing]`` table and the estimator that ran, so it
-loads and reruns under the same sensing.
+observer. ``tuned.toml`` (:func:`gains_toml`) is the first training scenario with the
+tuned gains, its ``[sensing]`` table and the estimator that ran, so it loads and reruns
+under the same sensing.
 
 Common random numbers: every candidate sees the same draws (row i is the plant of
 ``SeedSequence(seed, spawn_key=(i,))``), so J is a deterministic function of g and
@@ -60,6 +61,7 @@ import hashlib
 import io
 import json
 import math
+import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -110,6 +112,7 @@ __all__ = [
     "parse_gain",
     "parse_weights",
     "tune",
+    "tuned_scenario",
     "tuned_sensing",
     "validate",
     "validate_front",
@@ -699,6 +702,9 @@ def factor_names() -> tuple[str, ...]:
     return tuple(f.name for f in dataclasses.fields(CoefficientFactors))
 
 
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
 def _toml_value(value: Any) -> str:
     """A TOML value (tables inline) of what a scenario table holds: bool, int, float, str, list, table."""
     if isinstance(value, bool):
@@ -731,27 +737,51 @@ def tuned_sensing(config: TuneConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     return dict(head["sensing"]), base.with_overrides(head).controller.estimator.to_config()
 
 
-def gains_toml(config: TuneConfig, gains: Mapping[str, float], comment: str = "") -> str:
-    """The tuned gains as TOML: ``[sensing]``, ``[controller] laws = [...]``, ``[controller.estimator]``
-    and one ``[controller.<law>]`` table per law.
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.fullmatch(key) else json.dumps(key)
 
-    Loadable as a scenario file (``load_scenario(path)``: it runs on the tuning's sensing
-    profile with the estimator the tuning ran, :func:`tuned_sensing`), or pasted into one;
-    each value also works as ``--set controller.<law>.<key>=<value>`` (with
-    ``--set sensing.profile=...`` and ``--set controller.estimator.type=...``).
+
+def _toml_table(table: Mapping[str, Any], name: str) -> list[str]:
+    """``[name]`` with its values, then each sub-table as ``[name.sub]`` (arrays of tables inline)."""
+    lines = [f"[{name}]"]
+    lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in table.items() if not isinstance(v, Mapping)]
+    for k, v in table.items():
+        if isinstance(v, Mapping):
+            lines += ["", *_toml_table(v, f"{name}.{_toml_key(k)}")]
+    return lines
+
+
+def tuned_scenario(config: TuneConfig, gains: Mapping[str, float]) -> Scenario:
+    """The first training scenario (with ``--set``) under the tuning's sensing and estimator, with ``gains``.
+
+    Its nominal run is the run the objective scored on that scenario (tested).
     """
-    sensing, estimator = tuned_sensing(config)
+    from ehservo.scenario import load_scenario
+
+    base = load_scenario(config.scenarios[0], list(config.sets))
+    return base.with_overrides({**config.head(base), **dict(gains)})
+
+
+def gains_toml(config: TuneConfig, gains: Mapping[str, float], comment: str = "") -> str:
+    """The tuned design as a complete scenario file: :func:`tuned_scenario`, every value resolved.
+
+    Tables ``[scenario]``, ``[sim]``, ``[plant]``, ``[design]``, ``[sensing]`` (the
+    tuning's profile, every key), ``[controller]`` with ``laws``, ``[controller.estimator]``
+    (the estimator the tuning ran, every key) and one ``[controller.<law>]`` table per law
+    (the tuned gains), ``[reference]``, ``[disturbance]``. ``load_scenario(path).run()``
+    is the tuning's nominal run of its first scenario, under the same sensing (tested);
+    the ``[controller]`` tables can be pasted into another scenario, and each gain also
+    works as ``--set controller.<law>.<key>=<value>`` (with ``--set sensing.profile=...``
+    and ``--set controller.estimator.type=...``).
+    """
+    sc = tuned_scenario(config, gains)
+    cfg = sc.resolved_config()
+    cfg["scenario"] = {"name": sc.name, "description": f"{sc.name} with the gains of ehservo tune {config.choice.name} "
+                       f"(sensing {sc.sensing.profile}, estimator {sc.controller.estimator.ref})"}
     lines = [f"# {line}" for line in comment.splitlines()] if comment else []
-    lines += ["[sensing]"] + [f"{json.dumps(k)} = {_toml_value(v)}" for k, v in sensing.items()]
-    lines += ["", "[controller]", "laws = [" + ", ".join(json.dumps(x) for x in config.choice.laws) + "]"]
-    lines += ["", "[controller.estimator]"] + [f"{json.dumps(k)} = {_toml_value(v)}" for k, v in estimator.items()]
-    by_table: dict[str, list[tuple[str, float]]] = {}
-    for key, value in gains.items():
-        _, table, name = key.split(".", 2)
-        by_table.setdefault(table, []).append((name, value))
-    for table, items in by_table.items():
-        lines += ["", f"[controller.{table}]"] + [f"{name} = {float(v)!r}" for name, v in items]
-    return "\n".join(lines) + "\n"
+    for name, table in cfg.items():
+        lines += [*_toml_table(table, name), ""]
+    return "\n".join(lines)
 
 
 # ----------------------------------------------------------------------------- Pareto front
