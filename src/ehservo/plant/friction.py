@@ -82,10 +82,16 @@ def stribeck_curve_array(v: np.ndarray, F_c: float, F_s: float, v_s: float) -> n
 
 
 @jit
+def lugre_dz_at(v: float, z: float, s: float, p: PlantVector) -> float:
+    """:func:`lugre_dz` given the Stribeck value s = σ0·g(v) [N] (computed once per call of :func:`friction`)."""
+    g = s / p.sigma_0
+    return v - abs(v) * z / g
+
+
+@jit
 def lugre_dz(v: float, z: float, p: PlantVector) -> float:
     """Bristle-deflection rate dz/dt [m/s], eq. (7): dz/dt = v − |v|·z/g(v)."""
-    g = stribeck_curve(v, p.F_c, p.F_s, p.v_s) / p.sigma_0
-    return v - abs(v) * z / g
+    return lugre_dz_at(v, z, stribeck_curve(v, p.F_c, p.F_s, p.v_s), p)
 
 
 @jit
@@ -95,13 +101,19 @@ def lugre_force(v: float, z: float, dz: float, p: PlantVector) -> float:
 
 
 @jit
+def static_force_at(v: float, s: float, p: PlantVector) -> float:
+    """:func:`static_force` given the Stribeck value s [N]."""
+    return tanh(v / p.v_eps) * s + p.sigma_2 * v
+
+
+@jit
 def static_force(v: float, p: PlantVector) -> float:
     """Static Coulomb + Stribeck + viscous friction [N].
 
     sgn(v) is replaced by tanh(v/v_eps): a fixed-step integrator cannot integrate the
     jump of an ideal Coulomb law (it would chatter at v = 0).
     """
-    return tanh(v / p.v_eps) * stribeck_curve(v, p.F_c, p.F_s, p.v_s) + p.sigma_2 * v
+    return static_force_at(v, stribeck_curve(v, p.F_c, p.F_s, p.v_s), p)
 
 
 @jit
@@ -109,10 +121,13 @@ def friction(v: float, z: float, p: PlantVector) -> tuple[float, float]:
     """Friction force [N] and dz/dt [m/s] for the selected model.
 
     The static model has no internal state: its dz/dt is 0 so z stays at its initial value.
+    Both models share one Stribeck value: where the lanes evaluate both branches (as a
+    select, the model being a per-lane value) that is one exp per stage instead of two.
     """
+    s = stribeck_curve(v, p.F_c, p.F_s, p.v_s)
     if p.friction_model == STATIC:
-        return static_force(v, p), 0.0
-    dz = lugre_dz(v, z, p)
+        return static_force_at(v, s, p), 0.0
+    dz = lugre_dz_at(v, z, s, p)
     return lugre_force(v, z, dz, p), dz
 
 

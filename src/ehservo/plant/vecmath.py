@@ -32,12 +32,24 @@ EXP_MIN_ARG = -746.0
 _K1_MAX = 1022
 
 
+#: Taylor coefficients 1/(i+1)! of (exp(r) − 1)/r, i = 0..12
+_A = tuple(1.0 / math.factorial(i + 1) for i in range(13))
+
+
 @jit_inline
 def _expm1_reduced(r: float) -> float:
-    """exp(r) − 1 for |r| <= ln(2)/2, Taylor to degree 13 (truncation < 1e-18 relative)."""
-    return r * (1.0 + r * (1.0 / 2 + r * (1.0 / 6 + r * (1.0 / 24 + r * (1.0 / 120 + r * (
-        1.0 / 720 + r * (1.0 / 5040 + r * (1.0 / 40320 + r * (1.0 / 362880 + r * (
-            1.0 / 3628800 + r * (1.0 / 39916800 + r * (1.0 / 479001600 + r * (1.0 / 6227020800)))))))))))))
+    """exp(r) − 1 for |r| <= ln(2)/2, Taylor to degree 13 (truncation < 1e-18 relative).
+
+    Horner for the four leading terms (where rounding matters), Estrin's tree for the small
+    rest: the friction's exp lies on the critical path of every Runge-Kutta stage of a single
+    (scalar) run, and a 13-step Horner chain of dependent multiply-adds cost ~3 ms per paper
+    run more than libm's exp (measured); the tree halves that chain.
+    """
+    a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12 = _A
+    r2 = r * r
+    r4 = r2 * r2
+    high = ((a4 + a5 * r) + (a6 + a7 * r) * r2) + ((a8 + a9 * r) + (a10 + a11 * r) * r2 + a12 * r4) * r4
+    return r * (a0 + r * (a1 + r * (a2 + r * (a3 + r * high))))
 
 
 @jit_inline
