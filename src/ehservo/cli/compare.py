@@ -52,7 +52,7 @@ def register(subparsers: Any) -> None:
         description="Run every law choice on every scenario (nominal plant) and, with --mc N, on N draws of the "
         "paper's ±50 % coefficient uncertainty (the same draws for every law). A law choice is a built-in "
         "composite (smc, smc+fuzzy, pid, fuzzy-pi) or a '+'-joined list of registered law names or import "
-        "paths 'pkg.mod:Class' (e.g. smc+fuzzy-pi, super-twisting+fuzzy-pi). Each runs under every --sensing "
+        "paths 'pkg.mod:Class' (e.g. smc+fuzzy-pi, stsmc+fuzzy-pi). Each runs under every --sensing "
         "profile (default: rig, then ideal), with the estimator that fits its laws there.",
     )
     p.add_argument("--laws", nargs="+", default=None, metavar="LAW",
@@ -122,7 +122,7 @@ def _compare(args: argparse.Namespace, config: CompareConfig, names: dict[str, s
     n_runs = sum(len(t) for t in result.runs.values())
     print(f"{NAME}: {len(config.laws)} laws x {len(config.scenarios)} scenarios x {len(config.sensing)} sensing "
           f"profiles, {n_runs} runs in {wall:.1f} s; "
-          f"wrote {out / 'table.csv'}, table.md and figures")
+          f"wrote {out / 'table.csv'}, table.md" + ("" if args.no_figures else " and figures"))
     failed = any(s not in ("completed", "diverged") for s in result.table["status"])
     return codes.FAILED if failed else codes.OK
 

@@ -77,7 +77,7 @@ def register(subparsers: Any) -> None:
         "evolution, then validate the best gains on fresh draws (another seed).",
     )
     p.add_argument("law", nargs="?", default=None,
-                   help="law choice as in 'ehservo compare' (smc+fuzzy, pid, super-twisting+fuzzy-pi, ...); "
+                   help="law choice as in 'ehservo compare' (smc+fuzzy, pid, stsmc+fuzzy-pi, ...); "
                    "omit it with --front-of to only draw saved fronts")
     p.add_argument("--scenarios", nargs="+", default=["paper-nominal", "paper-disturbance"], metavar="SCENARIO")
     p.add_argument("--draws", default="20", metavar="N", help="training draws per scenario (default 20; 0: nominal)")

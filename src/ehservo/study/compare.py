@@ -7,7 +7,7 @@ A *law choice* names what runs in ``[controller]``; the syntax (:func:`parse_law
   matched first, so ``smc+fuzzy`` is the paper's SMC+FB;
 - otherwise a ``+``-joined list of law names, each a registered law
   (``ehservo laws``) or an import path ``package.module:Class``, summed in that order:
-  ``smc+fuzzy-pi`` (= ``smc+fuzzy``), ``super-twisting+fuzzy-pi``,
+  ``smc+fuzzy-pi`` (= ``smc+fuzzy``), ``stsmc+fuzzy-pi``,
   ``smc+mypkg.laws:MyLaw``. (``+`` cannot occur in a module path, so the split is unambiguous.)
 
 Each choice runs as ``scenario.with_overrides({"controller.laws": [...]})``: the
