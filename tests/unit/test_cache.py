@@ -150,6 +150,9 @@ def test_a_file_edited_after_import_never_stamps_the_older_code(user_modules: Pa
 
 
 NOT_COMPILED = ("analysis", "cli", "figures", "study", "dashboard", "scenario", "export", "config")
+#: compiled code inside those packages: the in-kernel judging (issue 18) is part of every kernel
+#: by design; metrics.py and diagnostics.py, which it plans its windows with, must stay out
+COMPILED_THERE = {os.path.join("analysis", "online.py")}
 
 
 def test_no_registered_plant_or_law_depends_on_metrics_cli_or_help_files() -> None:
@@ -172,7 +175,7 @@ def test_no_registered_plant_or_law_depends_on_metrics_cli_or_help_files() -> No
         files = cache.dependencies([part]).files
         assert files, part
         rel = {os.path.relpath(f, PKG) for f in files}
-        assert not [f for f in rel if f.split(os.sep)[0] in NOT_COMPILED], (part, rel)
+        assert not [f for f in rel - COMPILED_THERE if f.split(os.sep)[0] in NOT_COMPILED], (part, rel)
         assert all(not f.startswith("..") for f in rel), (part, rel)  # no file outside the package
 
 
