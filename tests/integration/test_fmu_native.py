@@ -79,11 +79,30 @@ def zoh(t: np.ndarray, **signals: np.ndarray) -> np.ndarray:
     return out
 
 
+def _site_without_ehservo(farm: Path) -> Path:
+    """FMPy's site-packages as symlinks, without ehservo (in a non-editable install they share one directory).
+
+    Every entry but ``ehservo*`` (the package, its dist-info, an editable finder) and the ``.pth``
+    files (which could put the source tree back on the path) is linked, so FMPy and its
+    dependencies import as installed and ehservo cannot.
+    """
+    real = Path(fmpy.__file__).resolve().parent.parent
+    farm.mkdir(parents=True, exist_ok=True)
+    for entry in real.iterdir():
+        name = entry.name.lower()
+        if name.startswith(("ehservo", "__editable__", "_ehservo")) or name.endswith(".pth"):
+            continue
+        link = farm / entry.name
+        if not link.exists():
+            link.symlink_to(entry)
+    return farm
+
+
 def simulate_isolated(fmu: Path, r: Result, Ts: float, inputs: dict[str, np.ndarray], outputs: list[str],
                       work: Path, start_values: dict[str, float] | None = None) -> dict[str, np.ndarray]:
     """FMPy in ``python -I -S`` with only FMPy's directory on sys.path, cwd ``work``; one row per sample."""
-    site = str(Path(fmpy.__file__).resolve().parent.parent)
     work.mkdir(parents=True, exist_ok=True)
+    site = str(_site_without_ehservo(work / "site"))
     t = np.arange(r["t"].size) * Ts
     np.save(work / "input.npy", zoh(t, **inputs))
     args = {"site": site, "fmu": str(fmu), "input": str(work / "input.npy"), "stop": float(t[-1]), "step": Ts,
@@ -92,7 +111,8 @@ def simulate_isolated(fmu: Path, r: Result, Ts: float, inputs: dict[str, np.ndar
                           capture_output=True, text=True, check=False, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "isolated ok" in proc.stdout
-    assert not any("ehservo" in p or "/work/" in p for p in proc.stdout.split("isolated ok", 1)[1].split("'")
+    # no entry of the isolated sys.path holds an ehservo package (the import above failed too)
+    assert not any((Path(p) / "ehservo").exists() for p in proc.stdout.split("isolated ok", 1)[1].split("'")
                    if p.startswith("/")), proc.stdout
     with np.load(work / "res.npz") as z:
         return {n: z[n] for n in outputs}
