@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import select
 import shutil
 import signal
 import subprocess
@@ -38,7 +39,12 @@ def test_ctrl_c_during_a_run_exits_130_and_writes_nothing(tmp_path: Path) -> Non
     _warm(tmp_path)
     out = tmp_path / "run-out"
     proc = _start(["run", "paper-nominal", "--out", str(out), *[a for s in LONG_RUN for a in ("--set", s)]], tmp_path)
-    time.sleep(3.0)  # imports, kernel load, well into the loop
+    # `run` prints the design rule just before the loop (the kernel is loaded, under a held Ctrl-C,
+    # before that): wait for it, then a little, so the signal lands in the loop on any machine load
+    assert proc.stdout is not None
+    ready, _, _ = select.select([proc.stdout], [], [], 120.0)
+    assert ready and "plant.*" in proc.stdout.readline(), "the run never reached its loop"
+    time.sleep(0.5)
     assert proc.poll() is None, proc.communicate()
     t0 = time.perf_counter()
     proc.send_signal(signal.SIGINT)
