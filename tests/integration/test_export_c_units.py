@@ -56,12 +56,15 @@ def test_every_builtin_unit_has_c() -> None:
     from ehservo.control.base import LAWS, law_class
     from ehservo.estimators.base import ESTIMATORS, estimator_class
 
-    for name in LAWS.names():
+    # the package's own units (other test modules of the same session register laws and estimators of their own)
+    laws = [n for n in LAWS.names() if law_class(n, "t").__module__.startswith("ehservo.")]
+    estimators = [n for n in ESTIMATORS.names() if estimator_class(n, "t").__module__.startswith("ehservo.")]
+    for name in laws:
         assert cexport.template_path(law_class(name, "t"), name).is_file(), name
-    for name in ESTIMATORS.names():
+    for name in estimators:
         assert cexport.template_path(estimator_class(name, "t"), name).is_file(), name
-    assert set(RIG_ESTIMATOR) == set(LAWS.names())
-    assert set(ESTIMATOR_PROFILES) == set(ESTIMATORS.names())
+    assert set(RIG_ESTIMATOR) == set(laws)
+    assert set(ESTIMATOR_PROFILES) == set(estimators)
 
 
 def test_adrc_on_its_eso_under_the_rig_profile(tmp_path: Path) -> None:

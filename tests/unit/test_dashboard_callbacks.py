@@ -241,8 +241,8 @@ def test_a_choice_not_offered_is_refused_in_one_line(model: Model, tmp_path: Pat
     profile_file.write_text("[sensing]\ndelay = 0\n")
     ids, values = _page(model)
     cases = [
-        (("rig", "no-such-estimator"),
-         "controller.estimator.type: must be auto or a registered estimator: differentiator, direct, "),
+        # the list: the package's estimators and any the server's process registered (a test's own, here)
+        (("rig", "no-such-estimator"), "controller.estimator.type: must be auto or a registered estimator: "),
         (("rig", f"{name}:X"), "controller.estimator.type: must be auto or a registered estimator"),
         (("rig", None), "controller.estimator.type: must be auto or a registered estimator"),
         (("no-such-profile", "auto"), "sensing.profile: must be a sensing profile this dashboard offers: ideal, "
@@ -265,6 +265,10 @@ def test_a_choice_not_offered_is_refused_in_one_line(model: Model, tmp_path: Pat
                                                                    ["controller.estimator.type", estimator]]}
         with pytest.raises(ConfigError):
             model.from_page(record)
+    listed = C._guarded(lambda: C.run_outputs(model, SCENARIO, "", ids, values, [], "rig", "no-such-estimator"),
+                        lambda m: m)()
+    assert all(f"{n}," in listed or listed.endswith(n)
+               for n in ("differentiator", "direct", "eso", "kalman", "levant", "pressure")), listed
     with pytest.raises(ConfigError, match="profile files are not accepted"):
         C.add_profile_file(model, str(profile_file), [])
     assert not hit.exists() and name not in sys.modules
