@@ -184,7 +184,15 @@ def warm_up(scenario: Scenario) -> None:
         # compiling or loading a kernel runs numba's C callbacks, where a KeyboardInterrupt is
         # swallowed ("Exception ignored", the run went on and exited 0): hold it until done
         with interrupts_deferred():
-            scenario.with_overrides({"sim.t_end": WARM_SAMPLES * scenario.controller.Ts}).run()
+            short = scenario.with_overrides({"sim.t_end": WARM_SAMPLES * scenario.controller.Ts})
+            short.run()
+            # a study runs its plant variants as lanes (a second compiled loop, and the in-kernel
+            # judging): two identical variants compile or load those too, under the same hold
+            from ehservo.study.runner import run_variants
+
+            key, value = next(((k, v) for k, v in short.plant.items() if isinstance(v, float)), (None, None))
+            if key is not None:
+                run_variants(short, [{f"plant.{key}": value}] * 2)
     except Exception as exc:
         error = compile_error(exc)
         if error is not None:  # a law that does not compile fails every row: say so once, up front
