@@ -19,6 +19,7 @@ every command and registry, worker start, kernel compilation, figure imports).
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import threading
 from collections.abc import Iterator
@@ -38,10 +39,22 @@ _CRITICAL_FUNCTIONS = frozenset({"_launch_processes", "_spawn_process", "_adjust
 DEFER_S = 0.02
 
 
+def _swallowing(code: Any) -> bool:
+    """Code where Python ignores an exception (prints "Exception ignored in" and goes on).
+
+    A weakref callback or a finaliser run by the garbage collector, a ``__del__``, and
+    llvmlite's ctypes callbacks during a compilation: a KeyboardInterrupt raised there is lost
+    and its traceback printed, so it waits until that code is over.
+    """
+    filename = code.co_filename
+    return (code.co_name == "__del__" or filename.endswith(("weakref.py", "_weakrefset.py"))
+            or f"llvmlite{os.sep}" in filename)
+
+
 def _in_critical_code(frame: Any) -> bool:
     while frame is not None:
         code = frame.f_code
-        if code.co_filename in _CRITICAL_FILES:
+        if code.co_filename in _CRITICAL_FILES or _swallowing(code):
             return True
         if code.co_name in _CRITICAL_FUNCTIONS and ("multiprocessing" in code.co_filename
                                                    or "concurrent" in code.co_filename):

@@ -1,0 +1,38 @@
+"""SIGTERM as KeyboardInterrupt waits until code that would swallow it is over (issue 20, signals in every phase)."""
+
+from __future__ import annotations
+
+import gc
+import os
+import signal
+import sys
+import time
+
+import pytest
+
+from ehservo._signals import sigterm_as_interrupt
+
+
+class _Finalised:
+    """An object whose finaliser receives the SIGTERM (as a weakref callback or a gc finaliser would)."""
+
+    def __del__(self) -> None:
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(3):
+            time.sleep(0.001)
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+def test_a_sigterm_inside_a_finaliser_is_raised_after_it(capsys: pytest.CaptureFixture[str]) -> None:
+    raised = False
+    with sigterm_as_interrupt():
+        try:
+            obj = _Finalised()
+            del obj
+            gc.collect()
+            for _ in range(500):  # the postponed check runs again after DEFER_S
+                time.sleep(0.001)
+        except KeyboardInterrupt:
+            raised = True
+    assert raised
+    assert "Exception ignored" not in capsys.readouterr().err
