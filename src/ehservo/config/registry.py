@@ -83,6 +83,23 @@ class Registry(Generic[T]):
         self._load_builtins()
         return list(self._items.items())
 
+    def get_unit(self, name: Any, key: str, base: type, what: str, described: str,
+                 required: tuple[str, ...] = ("Config", "step")) -> T:
+        """:meth:`get`, checked to be a named subclass of ``base`` defining ``required`` (laws, estimators).
+
+        ``what`` names the kind in messages ("law"), ``described`` says what it must be ("a control
+        law (a subclass of ehservo.control.Law)"); each failure is one ConfigError on ``key``.
+        """
+        unit = self.get(name, key)
+        if not (isinstance(unit, type) and issubclass(unit, base)):
+            raise ConfigError(key, f"{name!r} is not {described}")
+        if not getattr(unit, "name", ""):
+            raise ConfigError(key, f"{what} {name!r} has no name (set the class attribute 'name')")
+        for attr in required:
+            if not hasattr(unit, attr):
+                raise ConfigError(key, f"{what} {name!r} defines no {attr!r}")
+        return unit
+
     def get(self, name: Any, key: str) -> T:
         """The component called ``name`` (a registered name or ``"module:attr"``); ``key`` names the setting."""
         self._load_builtins()

@@ -33,7 +33,6 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from ehservo.config.registry import Registry
-from ehservo.errors import ConfigError
 from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignModel
 
@@ -171,12 +170,4 @@ class Law:
 
 def law_class(name: str, key: str) -> type[Law]:
     """The law registered as ``name``, or imported from ``"module:Class"``; ConfigError naming ``key``."""
-    law = LAWS.get(name, key)
-    if not (isinstance(law, type) and issubclass(law, Law)):
-        raise ConfigError(key, f"{name!r} is not a control law (a subclass of ehservo.control.Law)")
-    if not law.name:
-        raise ConfigError(key, f"law {name!r} has no name (set the class attribute 'name')")
-    for attr in ("Config", "step"):
-        if not hasattr(law, attr):
-            raise ConfigError(key, f"law {name!r} defines no {attr!r}")
-    return law
+    return LAWS.get_unit(name, key, Law, "law", "a control law (a subclass of ehservo.control.Law)")

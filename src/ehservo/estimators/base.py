@@ -37,7 +37,6 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from ehservo.config.registry import Registry
-from ehservo.errors import ConfigError
 from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignModel
 
@@ -163,15 +162,8 @@ class Estimator:
 
 def estimator_class(name: str, key: str) -> type[Estimator]:
     """The estimator registered as ``name``, or imported from ``"module:Class"``; ConfigError naming ``key``."""
-    est = ESTIMATORS.get(name, key)
-    if not (isinstance(est, type) and issubclass(est, Estimator)):
-        raise ConfigError(key, f"{name!r} is not an estimator (a subclass of ehservo.estimators.Estimator)")
-    if not est.name:
-        raise ConfigError(key, f"estimator {name!r} has no name (set the class attribute 'name')")
-    for attr in ("Config", "step"):
-        if not hasattr(est, attr):
-            raise ConfigError(key, f"estimator {name!r} defines no {attr!r}")
-    return est
+    return ESTIMATORS.get_unit(name, key, Estimator, "estimator",
+                               "an estimator (a subclass of ehservo.estimators.Estimator)")
 
 
 def missing_text(missing: frozenset[str] | set[str]) -> str:
