@@ -19,6 +19,7 @@ every command and registry, worker start, kernel compilation, figure imports).
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import signal
 import threading
@@ -39,22 +40,25 @@ _CRITICAL_FUNCTIONS = frozenset({"_launch_processes", "_spawn_process", "_adjust
 DEFER_S = 0.02
 
 
-def _swallowing(code: Any) -> bool:
+def _swallowing(code: Any, gc_callbacks: frozenset[Any]) -> bool:
     """Code where Python ignores an exception (prints "Exception ignored in" and goes on).
 
-    A weakref callback or a finaliser run by the garbage collector, a ``__del__``, and
-    llvmlite's ctypes callbacks during a compilation: a KeyboardInterrupt raised there is lost
-    and its traceback printed, so it waits until that code is over.
+    A weakref callback or a finaliser run by the garbage collector, a ``__del__``, a
+    callback in :data:`gc.callbacks` (hypothesis registers one), and llvmlite's ctypes
+    callbacks during a compilation: a KeyboardInterrupt raised there is lost and its
+    traceback printed, so it waits until that code is over.
     """
     filename = code.co_filename
-    return (code.co_name == "__del__" or filename.endswith(("weakref.py", "_weakrefset.py"))
+    return (code.co_name == "__del__" or code in gc_callbacks
+            or filename.endswith(("weakref.py", "_weakrefset.py"))
             or f"llvmlite{os.sep}" in filename)
 
 
 def _in_critical_code(frame: Any) -> bool:
+    gc_callbacks = frozenset(getattr(getattr(cb, "__func__", cb), "__code__", None) for cb in gc.callbacks)
     while frame is not None:
         code = frame.f_code
-        if code.co_filename in _CRITICAL_FILES or _swallowing(code):
+        if code.co_filename in _CRITICAL_FILES or _swallowing(code, gc_callbacks):
             return True
         if code.co_name in _CRITICAL_FUNCTIONS and ("multiprocessing" in code.co_filename
                                                    or "concurrent" in code.co_filename):

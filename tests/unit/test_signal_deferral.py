@@ -36,3 +36,30 @@ def test_a_sigterm_inside_a_finaliser_is_raised_after_it(capsys: pytest.CaptureF
             raised = True
     assert raised
     assert "Exception ignored" not in capsys.readouterr().err
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+def test_a_sigterm_inside_a_gc_callback_is_raised_after_it(capsys: pytest.CaptureFixture[str]) -> None:
+    """hypothesis registers a gc callback; the postponed interrupt once landed in it and was lost (CI)."""
+    def callback(phase: str, info: dict[str, int]) -> None:
+        if phase == "start":
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(3):
+                time.sleep(0.001)
+
+    raised = False
+    gc.callbacks.append(callback)
+    try:
+        with sigterm_as_interrupt():
+            try:
+                gc.collect()
+                gc.callbacks.remove(callback)
+                for _ in range(500):
+                    time.sleep(0.001)
+            except KeyboardInterrupt:
+                raised = True
+    finally:
+        if callback in gc.callbacks:
+            gc.callbacks.remove(callback)
+    assert raised
+    assert "Exception ignored" not in capsys.readouterr().err
