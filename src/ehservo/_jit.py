@@ -20,11 +20,11 @@ Setting ``EHSERVO_DISABLE_JIT=1`` runs everything interpreted, for debugging.
 
 So every function compiled here gets its own cache (:func:`_attach_cache`):
 
-- located under the ehservo cache root (:mod:`ehservo.sim.cache`), never in the package or
+- located under the ehservo cache root (:mod:`ehservo.cache`), never in the package or
   a user's source tree, in directories created 0700 and checked before anything is read
   (a directory another user could write would let them plant a pickle: code run as you);
 - stamped with the digest of exactly what the function is compiled from
-  (:func:`ehservo.sim.cache.function_location`): for a package function, its per-function
+  (:func:`ehservo.cache.keys.function_location`): for a package function, its per-function
   closure (its file, and the files of the compiled functions, classes and module
   attributes it names, recursively, plus the constants it freezes), so editing a metric or
   a help text recompiles nothing; for a user's function, the closure of its module; for a
@@ -62,6 +62,9 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar, cast
+
+from ehservo.cache.dirs import CacheDirError, secure_dir
+from ehservo.cache.keys import foreign_modules, function_location, record_import
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -125,8 +128,6 @@ def _private_cache_class() -> type | None:
             self._stamp = stamp
 
         def ensure_cache_path(self) -> None:
-            from ehservo.sim.cache import secure_dir
-
             secure_dir(self._path)  # numba's own makes it with the umask and checks nothing
 
         def get_cache_path(self) -> str:
@@ -146,8 +147,6 @@ def _private_cache_class() -> type | None:
         # CacheImpl.__init__ picks a locator from numba's process-wide list (or from
         # NUMBA_CACHE_LOCATOR_CLASSES); this one has exactly one, built from our location
         def __init__(self, py_func: Any) -> None:
-            from ehservo.sim.cache import function_location
-
             where = function_location(py_func)
             if where is None:
                 raise _NotCacheable(f"{py_func.__qualname__} has no source file")
@@ -181,8 +180,6 @@ def _private_cache_class() -> type | None:
                     self._state = False
                 except Exception as exc:  # a refused directory, an unreadable source: compiled, not cached
                     self._state = False
-                    from ehservo.sim.cache import CacheDirError
-
                     if not isinstance(exc, CacheDirError):  # a refused root is reported once, by kernel_for
                         _warn_once(exc)
                 self._enabled = enabled
@@ -210,8 +207,6 @@ def _private_cache_class() -> type | None:
                 return
             if self._package:
                 modules = _signature_modules((sig, getattr(getattr(data, "signature", None), "return_type", None)))
-                from ehservo.sim.cache import foreign_modules
-
                 if modules is None or foreign_modules(modules):
                     return  # a specialisation for a user's type: compiled here, never stored with the package
             try:
@@ -262,25 +257,11 @@ def _is_package(py_func: Any) -> bool:
 _CACHE_CLASS: type | None = None if _DISABLED else _private_cache_class()
 
 
-#: (mtime_ns, size) of each source file when its first compiled function was defined, i.e. when
-#: the module was being imported: the stamp is computed later, from the file, so a file edited in
-#: between (a long-running process) must not stamp the older code that is in memory
-_LOADED: dict[str, tuple[int, int]] = {}
-
-
-def loaded_stat(path: str) -> tuple[int, int] | None:
-    """(mtime_ns, size) of ``path`` when the code compiled from it was imported, if recorded."""
-    return _LOADED.get(os.path.realpath(path))
-
-
 def _attach_cache(dispatcher: Any) -> Any:
     """Give one dispatcher ehservo's disk cache (what ``cache=True`` does, with our location and key)."""
     if _CACHE_CLASS is not None:
         with contextlib.suppress(TypeError, OSError):
-            source = os.path.realpath(inspect.getfile(dispatcher.py_func))
-            if source not in _LOADED:
-                st = os.stat(source)
-                _LOADED[source] = (st.st_mtime_ns, st.st_size)
+            record_import(inspect.getfile(dispatcher.py_func))  # before its stamp is computed, lazily
         dispatcher._cache = _CACHE_CLASS(dispatcher.py_func)
     return dispatcher
 

@@ -30,8 +30,8 @@ from typing import Any
 import pytest
 
 import ehservo
+from ehservo.cache import keys
 from ehservo.plant import valve
-from ehservo.sim import cache as sim_cache
 
 SRC = Path(ehservo.__file__).resolve().parents[1]
 REPO = Path(__file__).resolve().parents[2]
@@ -261,7 +261,7 @@ def test_a_planted_cache_directory_stops_a_run_with_one_line(tmp_path: Path, pla
     # a pickle that runs code when loaded, where numba looks for the index of valve.load_flow,
     # which `run` calls (for the design model) before it generates the kernel
     func = valve.load_flow.py_func  # type: ignore[attr-defined]
-    index = (cache / "numba" / sim_cache._package_tag() / "plant"
+    index = (cache / "numba" / keys._package_tag() / "plant"
              / f"valve.load_flow-{func.__code__.co_firstlineno}.py{sys.version_info[0]}{sys.version_info[1]}.nbi")
     index.parent.mkdir(parents=True)
     index.write_bytes(pickle.dumps(_Payload(marker)))

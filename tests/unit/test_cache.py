@@ -1,4 +1,4 @@
-"""The compiled-code cache (``ehservo.sim.cache``, ``ehservo._jit``): what keys cover, who may write it.
+"""The compiled-code cache (``ehservo.cache``, ``ehservo._jit``): what keys cover, who may write it.
 
 Oracles:
 
@@ -32,20 +32,19 @@ from typing import Any
 
 import pytest
 
-from ehservo import _jit
-from ehservo.sim import cache
+from ehservo.cache import dirs, inventory, keys
 
-PKG = Path(cache.__file__).resolve().parents[1]
+PKG = Path(keys.__file__).resolve().parents[1]
 
 
 @pytest.fixture
 def root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
     """A private cache root for this test (and the memo of the root in use reset around it)."""
     r = tmp_path / "cache"
-    monkeypatch.setenv(cache.CACHE_ENV, str(r))
-    cache._root_for.cache_clear()
+    monkeypatch.setenv(dirs.CACHE_ENV, str(r))
+    dirs._root_for.cache_clear()
     yield r
-    cache._root_for.cache_clear()
+    dirs._root_for.cache_clear()
 
 
 def _nobody() -> int:
@@ -116,22 +115,22 @@ def test_a_user_laws_closure_holds_its_helpers_transitively(user_modules: Path) 
 def test_editing_a_helper_two_modules_away_changes_the_kernel_key(user_modules: Path) -> None:
     mods = _import_fresh(user_modules, ["mylaws"])
     law = mods["mylaws"].Const
-    before = cache.kernel_digest("A = 1", [law])
-    assert cache.kernel_digest("A = 1", [law]) == before  # deterministic
+    before = keys.kernel_digest("A = 1", [law])
+    assert keys.kernel_digest("A = 1", [law]) == before  # deterministic
     (user_modules / "mydeep.py").write_text("K = 3.0   # edited\n", encoding="utf-8")
-    assert cache.kernel_digest("A = 1", [law]) != before
-    assert cache.kernel_digest("A = 2", [law]) != cache.kernel_digest("A = 1", [law])
+    assert keys.kernel_digest("A = 1", [law]) != before
+    assert keys.kernel_digest("A = 2", [law]) != keys.kernel_digest("A = 1", [law])
 
 
 def test_a_digest_follows_content_not_modification_time(user_modules: Path) -> None:
     mods = _import_fresh(user_modules, ["mylaws"])
     law = mods["mylaws"].Const
-    before = cache.kernel_digest("A = 1", [law])
+    before = keys.kernel_digest("A = 1", [law])
     helper = user_modules / "myhelpers.py"
     st = helper.stat()
     os.utime(helper, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
-    _jit._LOADED.pop(os.path.realpath(helper))  # as a new process, importing the touched file, records it
-    assert cache.kernel_digest("A = 1", [law]) == before
+    keys._LOADED.pop(os.path.realpath(helper))  # as a new process, importing the touched file, records it
+    assert keys.kernel_digest("A = 1", [law]) == before
 
 
 def test_a_file_edited_after_import_never_stamps_the_older_code(user_modules: Path, root: Path) -> None:
@@ -140,13 +139,13 @@ def test_a_file_edited_after_import_never_stamps_the_older_code(user_modules: Pa
     mods = _import_fresh(user_modules, ["mylaws"])
     law = mods["mylaws"].Const
     gain = mods["mylaws"].myhelpers.gain
-    assert cache.function_location(gain.py_func) is not None
+    assert keys.function_location(gain.py_func) is not None
     helper = user_modules / "myhelpers.py"
     helper.write_text(helper.read_text(encoding="utf-8").replace("K * x", "K * x + 1.0"), encoding="utf-8")
-    in_old_process = cache.kernel_digest("A = 1", [law])
-    assert cache.function_location(gain.py_func) is None  # compiled, not cached
-    _jit._LOADED.pop(os.path.realpath(helper))  # a new process imports the edited file
-    assert cache.kernel_digest("A = 1", [law]) != in_old_process
+    in_old_process = keys.kernel_digest("A = 1", [law])
+    assert keys.function_location(gain.py_func) is None  # compiled, not cached
+    keys._LOADED.pop(os.path.realpath(helper))  # a new process imports the edited file
+    assert keys.kernel_digest("A = 1", [law]) != in_old_process
 
 
 NOT_COMPILED = ("analysis", "cli", "figures", "study", "dashboard", "scenario", "export", "config")
@@ -167,12 +166,12 @@ def test_no_registered_plant_or_law_depends_on_metrics_cli_or_help_files() -> No
     parts: list[Any] = [PLANTS.get(n, "plant.model") for n in PLANTS.names()]
     parts += [LAWS.get(n, "controller.laws") for n in LAWS.names()]
     # and whatever a generated kernel imports besides them (the sensor stage, estimators, ...)
-    parts += [o for o in cache._text_imports(generate_source(Symmetric, (SMC,), RK4))
+    parts += [o for o in keys._text_imports(generate_source(Symmetric, (SMC,), RK4))
               if isinstance(o, type) or hasattr(o, "py_func")]  # not the decorators, not numpy
     parts = [p for p in parts if p.__module__.startswith("ehservo.")]  # not the test modules' own registrations
     assert len(parts) > 10
     for part in parts:
-        files = cache.dependencies([part]).files
+        files = keys.dependencies([part]).files
         assert files, part
         rel = {os.path.relpath(f, PKG) for f in files}
         assert not [f for f in rel - COMPILED_THERE if f.split(os.sep)[0] in NOT_COMPILED], (part, rel)
@@ -183,10 +182,10 @@ def test_package_closure_is_per_function() -> None:
     from ehservo.control.fuzzy_pi import FuzzyPI
     from ehservo.plant.symmetric import Symmetric
 
-    rel = {os.path.relpath(f, PKG) for f in cache.dependency_files(Symmetric)}
+    rel = {os.path.relpath(f, PKG) for f in keys.dependency_files(Symmetric)}
     assert {"plant/symmetric.py", "plant/valve.py", "plant/cylinder.py", "plant/friction.py"} <= rel
     assert "plant/single_rod.py" not in rel  # a sibling model it does not call
-    deps = cache.dependencies([FuzzyPI])
+    deps = keys.dependencies([FuzzyPI])
     assert any(f.endswith(os.path.join("fuzzy", "inference.py")) for f in deps.files)
     # constants imported from another module are frozen into the code: their values are keyed
     assert any(v.startswith("ehservo.fuzzy.inference.") for v in deps.values)
@@ -196,9 +195,9 @@ def test_package_closure_is_per_function() -> None:
 # directories
 # --------------------------------------------------------------------------------------
 def test_directories_are_created_0700(root: Path) -> None:
-    for d in (cache.cache_root(), cache.kernel_dir(), cache.numba_dir()):
+    for d in (dirs.cache_root(), dirs.kernel_dir(), dirs.numba_dir()):
         assert stat.S_IMODE(d.stat().st_mode) == 0o700, d
-    assert cache.cache_root() == root
+    assert dirs.cache_root() == root
 
 
 def _shared_group() -> int:
@@ -218,8 +217,8 @@ def test_a_root_others_can_write_is_refused(root: Path, mode: int) -> None:
     if mode & 0o020:
         os.chown(root, -1, _shared_group())  # a group others belong to
     root.chmod(mode)
-    with pytest.raises(cache.CacheDirError) as err:
-        cache.kernel_dir()
+    with pytest.raises(dirs.CacheDirError) as err:
+        dirs.kernel_dir()
     msg = str(err.value)
     assert "\n" not in msg and f"{mode:04o}" in msg and str(root) in msg
 
@@ -235,22 +234,22 @@ def test_group_writable_is_accepted_when_the_group_is_the_owners_own(root: Path)
     root.mkdir(mode=0o700)
     os.chown(root, -1, me.pw_gid)
     root.chmod(0o775)
-    assert cache.cache_root() == root
+    assert dirs.cache_root() == root
 
 
 def test_a_root_owned_by_another_user_is_refused(root: Path) -> None:
     root.mkdir(mode=0o700)
     os.chown(root, _nobody(), -1)
-    with pytest.raises(cache.CacheDirError, match="owned by nobody"):
-        cache.cache_root()
+    with pytest.raises(dirs.CacheDirError, match="owned by nobody"):
+        dirs.cache_root()
 
 
 def test_a_subdirectory_planted_inside_is_refused(root: Path) -> None:
     (root / "numba").mkdir(parents=True, mode=0o700)
     root.chmod(0o700)
     (root / "numba").chmod(0o777)
-    with pytest.raises(cache.CacheDirError, match="numba"):
-        cache.numba_dir()
+    with pytest.raises(dirs.CacheDirError, match="numba"):
+        dirs.numba_dir()
 
 
 def test_another_users_symbolic_link_is_refused(root: Path, tmp_path: Path) -> None:
@@ -258,8 +257,8 @@ def test_another_users_symbolic_link_is_refused(root: Path, tmp_path: Path) -> N
     target.mkdir(mode=0o700)
     os.symlink(target, root)
     os.lchown(root, _nobody(), -1)
-    with pytest.raises(cache.CacheDirError, match="symbolic link"):
-        cache.cache_root()
+    with pytest.raises(dirs.CacheDirError, match="symbolic link"):
+        dirs.cache_root()
 
 
 def test_a_parent_others_can_write_without_sticky_bit_is_refused(tmp_path: Path,
@@ -267,58 +266,58 @@ def test_a_parent_others_can_write_without_sticky_bit_is_refused(tmp_path: Path,
     shared = tmp_path / "shared"
     shared.mkdir()
     shared.chmod(0o777)
-    monkeypatch.setenv(cache.CACHE_ENV, str(shared / "cache"))
-    cache._root_for.cache_clear()
-    with pytest.raises(cache.CacheDirError, match="sticky"):
-        cache.cache_root()
+    monkeypatch.setenv(dirs.CACHE_ENV, str(shared / "cache"))
+    dirs._root_for.cache_clear()
+    with pytest.raises(dirs.CacheDirError, match="sticky"):
+        dirs.cache_root()
     shared.chmod(0o1777)  # like /tmp: others cannot rename what is yours
-    cache._root_for.cache_clear()
-    assert cache.cache_root() == shared / "cache"
-    cache._root_for.cache_clear()
+    dirs._root_for.cache_clear()
+    assert dirs.cache_root() == shared / "cache"
+    dirs._root_for.cache_clear()
 
 
 @pytest.fixture
 def no_user_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
     """No EHSERVO_CACHE_DIR, a user cache that cannot be created, TMPDIR in tmp_path."""
-    monkeypatch.delenv(cache.CACHE_ENV, raising=False)
+    monkeypatch.delenv(dirs.CACHE_ENV, raising=False)
     blocker = tmp_path / "not-a-directory"
     blocker.write_text("", encoding="utf-8")
     monkeypatch.setenv("XDG_CACHE_HOME", str(blocker))
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(tmp))
-    cache._root_for.cache_clear()
+    dirs._root_for.cache_clear()
     yield tmp / f"ehservo-{os.geteuid()}"
-    cache._root_for.cache_clear()
+    dirs._root_for.cache_clear()
 
 
 def test_fallback_is_used_only_when_the_user_cache_cannot_be_made(no_user_cache: Path) -> None:
-    assert cache.cache_root() == no_user_cache
+    assert dirs.cache_root() == no_user_cache
     assert stat.S_IMODE(no_user_cache.stat().st_mode) == 0o700
 
 
 def test_a_planted_fallback_is_refused(no_user_cache: Path) -> None:
     no_user_cache.mkdir()
     no_user_cache.chmod(0o777)
-    with pytest.raises(cache.CacheDirError, match="fallback"):
-        cache.cache_root()
+    with pytest.raises(dirs.CacheDirError, match="fallback"):
+        dirs.cache_root()
     no_user_cache.chmod(0o700)
     os.chown(no_user_cache, _nobody(), -1)
-    cache._root_for.cache_clear()
-    with pytest.raises(cache.CacheDirError, match="owned by nobody"):
-        cache.cache_root()
+    dirs._root_for.cache_clear()
+    with pytest.raises(dirs.CacheDirError, match="owned by nobody"):
+        dirs.cache_root()
 
 
 def test_an_unsafe_user_cache_does_not_fall_back(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A planted ~/.cache/ehservo must not push us into /tmp: it is refused."""
-    monkeypatch.delenv(cache.CACHE_ENV, raising=False)
+    monkeypatch.delenv(dirs.CACHE_ENV, raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     (tmp_path / "ehservo").mkdir()
     (tmp_path / "ehservo").chmod(0o777)
-    cache._root_for.cache_clear()
-    with pytest.raises(cache.CacheDirError, match="writable by others"):
-        cache.cache_root()
-    cache._root_for.cache_clear()
+    dirs._root_for.cache_clear()
+    with pytest.raises(dirs.CacheDirError, match="writable by others"):
+        dirs.cache_root()
+    dirs._root_for.cache_clear()
 
 
 # --------------------------------------------------------------------------------------
@@ -345,7 +344,7 @@ def _fresh_load_flow() -> Any:
 def _index_path(root: Path, func: Any) -> Path:
     rel = Path(os.path.relpath(func.py_func.__code__.co_filename, PKG)).parent
     name = f"valve.load_flow-{func.py_func.__code__.co_firstlineno}.py{sys.version_info[0]}{sys.version_info[1]}.nbi"
-    return root / "numba" / cache._package_tag() / rel / name
+    return root / "numba" / keys._package_tag() / rel / name
 
 
 @pytest.mark.parametrize("safe", [True, False])
@@ -430,7 +429,7 @@ def test_cache_info_counts_and_clear_removes_only_ehservos_files(root: Path, cap
                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     from ehservo.cli import main
 
-    monkeypatch.setattr(cache, "legacy_files", lambda: ())  # leave the checkout's own files alone
+    monkeypatch.setattr(inventory, "legacy_files", lambda: ())  # leave the checkout's own files alone
     assert main(["cache", "info"]) == 0
     assert "no ehservo cache yet" in capsys.readouterr().out
     assert not root.exists()  # info creates nothing

@@ -130,7 +130,7 @@ def kernel_compiled(prep: PreparedRun) -> bool:
         return True
     source = Path(getattr(prep.module, "__file__", None) or "")
     pattern = f"{source.stem}.run-*.nbi"
-    # kernel indexes always live beside the kernels (ehservo.sim.cache), whatever NUMBA_CACHE_DIR says
+    # kernel indexes always live beside the kernels (ehservo.cache), whatever NUMBA_CACHE_DIR says
     return any((source.parent / "__pycache__").glob(pattern))
 
 

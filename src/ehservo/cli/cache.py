@@ -5,7 +5,7 @@ per-user fallback in the temporary directory) and, per part, its directory, size
 of entries: generated kernels and their compiled entries, numba's indexes (one per compiled
 function) and compiled entries, and numba files left in the package's own ``__pycache__`` by
 older releases. It creates nothing. A root that fails the ownership and permission check
-(see :mod:`ehservo.sim.cache`) is reported with the reason and exit status 2.
+(see :mod:`ehservo.cache`) is reported with the reason and exit status 2.
 
 ``clear`` removes only the files ehservo made there (kernel modules, numba's ``.nbi``/``.nbc``
 files, stray temporary files), then the directories left empty; it refuses a root that
@@ -39,7 +39,8 @@ def _size(n: int) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ehservo.sim.cache import clear, existing_root, inventory, refusal
+    from ehservo.cache.dirs import existing_root, refusal
+    from ehservo.cache.inventory import clear, inventory
 
     found = existing_root()
     if found is None:

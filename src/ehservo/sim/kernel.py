@@ -9,8 +9,8 @@ Butcher tableau, the divergence test over the model's states, the log row, one c
 law — and imports it. The module contains no physics: every equation is called from the
 plant model's and the laws' own modules (one code path).
 
-Caching (:mod:`ehservo.sim.cache`): the module's file name is a digest of its text and of
-exactly the sources its parts are compiled from (:func:`ehservo.sim.cache.kernel_digest`:
+Caching (:mod:`ehservo.cache`): the module's file name is a digest of its text and of
+exactly the sources its parts are compiled from (:func:`ehservo.cache.keys.kernel_digest`:
 the user's modules they reach, whole; the package functions they call, per function), so a
 second process loads the compiled loop instead of compiling it, an edit of any of those
 sources gives a new file and a fresh compilation, and an edit elsewhere (a metric, a help
@@ -40,13 +40,14 @@ from fractions import Fraction
 from types import ModuleType
 from typing import Any
 
+from ehservo.cache.dirs import KERNEL_PREFIX, write_once
+from ehservo.cache.keys import kernel_digest
 from ehservo.control.base import Law
 from ehservo.control.sensor import MEAS_SIGNALS
 from ehservo.estimators.base import Estimator
 from ehservo.estimators.direct import Direct
 from ehservo.plant.base import MEASURED, PlantModel
 from ehservo.sensing.chain import N_CHAIN_STATE
-from ehservo.sim.cache import KERNEL_PREFIX, kernel_digest, write_once
 from ehservo.sim.integrators import ButcherTableau
 from ehservo.sim.lanes import lanes_source
 

@@ -1,28 +1,5 @@
-"""Where compiled code is cached, who may have written it, and what its keys cover.
-
-Two kinds of compiled code are cached on disk, both under one ehservo cache root
-(``$EHSERVO_CACHE_DIR``, else ``$XDG_CACHE_HOME/ehservo`` = ``~/.cache/ehservo``, else, when that
-cannot be created or written, ``$TMPDIR/ehservo-<uid>``):
-
-- ``kernels/ehservo_kernel_<digest>.py``: the generated kernel modules
-  (:func:`ehservo.sim.kernel.kernel_for`), with numba's index of their compiled functions in
-  ``kernels/__pycache__``;
-- ``numba/``: numba's index and object code of every function compiled with
-  :func:`ehservo._jit.jit` (package functions under ``numba/ehservo-<version>-<checkout>/``,
-  a user's own under ``numba/user/``), see :mod:`ehservo._jit`.
-
-**Trust.** numba loads its index with :mod:`pickle` and a kernel is imported as Python, so a
-directory someone else can write into is code execution as you. Every directory of the
-chain, from the root down to the one a file is read from, is created 0700 and checked
-before anything in it is read (:func:`secure_dir`): it must be owned by you and writable by
-no one else, and the root's parents must not let anyone else rename it (owned by you or
-root, not group/world-writable unless sticky, like ``/tmp``). A directory failing the check
-is refused with a one-line :class:`CacheDirError`; there is no silent fallback from a refused
-directory (that would let a planted ``~/.cache/ehservo`` push you into ``/tmp``), only from one
-that cannot be created or written.
-
-**Keys.** A cache key covers exactly the sources compiled into the code
-(:func:`dependencies`):
+"""What a cache key covers: the sources compiled code depends on, their digest, and where numba
+caches one compiled function.
 
 - modules outside the package and outside the standard library and site-packages (a user's
   laws and plants, and whatever they import, recursively) count whole, at module
@@ -48,24 +25,17 @@ import functools
 import hashlib
 import inspect
 import os
-import pwd
 import site
-import stat
 import sys
 import sysconfig
-import tempfile
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import CodeType, FunctionType, ModuleType
 from typing import Any, Literal
 
-from ehservo.errors import EhservoError
+from ehservo.cache.dirs import KERNEL_PREFIX, kernel_dir, numba_dir, secure_dir
 
-#: environment variable naming the cache root (default: the user cache)
-CACHE_ENV = "EHSERVO_CACHE_DIR"
-#: file-name prefix of generated kernel modules
-KERNEL_PREFIX = "ehservo_kernel_"
 #: bump when what a key covers changes (it is part of every digest)
 KEY_FORMAT = 1
 
@@ -73,209 +43,25 @@ PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 
 Kind = Literal["package", "kernel", "library", "user"]
 
-
-class CacheDirError(EhservoError):
-    """A cache directory is not safe to load compiled code from (or cannot be created)."""
-
-
-# --------------------------------------------------------------------------------------
-# directories
-# --------------------------------------------------------------------------------------
-def _owner(uid: int) -> str:
-    try:
-        return f"{pwd.getpwuid(uid).pw_name} (uid {uid})"
-    except KeyError:
-        return f"uid {uid}"
+#: (mtime_ns, size) of each source file when its first compiled function was defined, i.e. when
+#: the module was being imported: the stamp is computed later, from the file, so a file edited in
+#: between (a long-running process) must not stamp the older code that is in memory
+_LOADED: dict[str, tuple[int, int]] = {}
 
 
-def _private_group(st: os.stat_result) -> bool:
-    """Whether a directory's group is its owner's private group (a user-private-group system).
-
-    With ``umask 002`` (Debian, Ubuntu) directories come out group-writable, but the group is
-    the owner's own: named like the owner, their primary group, no other members. Writable by
-    that group is writable by no one else.
-    """
-    import grp
-
-    try:
-        owner = pwd.getpwuid(st.st_uid)
-        group = grp.getgrgid(st.st_gid)
-    except KeyError:
-        return False
-    return owner.pw_gid == st.st_gid and group.gr_name == owner.pw_name and not set(group.gr_mem) - {owner.pw_name}
+def record_import(source: str) -> None:
+    """Record ``source``'s (mtime_ns, size) the first time code compiled from it is defined."""
+    source = os.path.realpath(source)
+    if source not in _LOADED:
+        st = os.stat(source)
+        _LOADED[source] = (st.st_mtime_ns, st.st_size)
 
 
-def _writable_by_others(st: os.stat_result) -> str | None:
-    if st.st_mode & 0o002:
-        return "others"
-    if st.st_mode & 0o020 and not _private_group(st):
-        return "its group"
-    return None
+def loaded_stat(path: str) -> tuple[int, int] | None:
+    """(mtime_ns, size) of ``path`` when the code compiled from it was imported, if recorded."""
+    return _LOADED.get(os.path.realpath(path))
 
 
-def unsafe_reason(path: Path) -> str | None:
-    """Why ``path`` (an existing directory) may not hold code we load, or None if it may."""
-    me = os.geteuid()
-    try:
-        lst = os.lstat(path)
-        if stat.S_ISLNK(lst.st_mode) and lst.st_uid != me:
-            return f"{path} is a symbolic link owned by {_owner(lst.st_uid)}"
-        st = os.stat(path)
-    except OSError as exc:
-        return f"{path}: {exc.strerror}"
-    if not stat.S_ISDIR(st.st_mode):
-        return f"{path} is not a directory"
-    if st.st_uid != me:
-        return f"{path} is owned by {_owner(st.st_uid)}, not by you"
-    who = _writable_by_others(st)
-    if who:
-        return f"{path} is writable by {who} (mode {stat.S_IMODE(st.st_mode):04o})"
-    return None
-
-
-def _ancestor_reason(path: Path) -> str | None:
-    """Why a parent of the root would let someone else replace the root, or None."""
-    me = os.geteuid()
-    for parent in path.resolve().parents:
-        try:
-            st = os.stat(parent)
-        except OSError:
-            continue
-        if st.st_uid not in (0, me):
-            return f"its parent {parent} is owned by {_owner(st.st_uid)}"
-        if _writable_by_others(st) and not st.st_mode & stat.S_ISVTX:
-            mode = stat.S_IMODE(st.st_mode)
-            return f"its parent {parent} is writable by group or others without the sticky bit (mode {mode:04o})"
-    return None
-
-
-def refusal(what: str, reason: str) -> CacheDirError:
-    """The one-line error refusing a directory (``what`` names it for the reader)."""
-    return CacheDirError(
-        f"refusing the {what}: {reason}; compiled code is loaded from it, so only you may write it "
-        f"(chmod 700 it, remove it, or set {CACHE_ENV} to a directory of your own)"
-    )
-
-
-def _make_chain(top: Path, path: Path, what: str) -> None:
-    """Create ``path`` and its missing parents below ``top`` 0700, checking each on the way down."""
-    rel = path.relative_to(top)
-    current = top
-    for part in ("", *rel.parts):
-        current = current / part if part else current
-        try:
-            os.mkdir(current, 0o700)
-        except FileExistsError:
-            pass
-        reason = unsafe_reason(current)
-        if reason:
-            raise refusal(what, reason)
-
-
-def secure_dir(path: Path, what: str = "ehservo cache directory") -> Path:
-    """``path`` inside the cache root, created 0700 if missing; CacheDirError if it is not yours alone."""
-    root = cache_root()
-    path = Path(path)
-    try:
-        path.relative_to(root)
-    except ValueError:
-        raise CacheDirError(f"{path} is outside the ehservo cache root {root}") from None
-    try:
-        _make_chain(root, path, what)
-    except OSError as exc:
-        raise CacheDirError(f"cannot create the {what} {path}: {exc.strerror}") from None
-    return path
-
-
-def _prepare_root(path: Path, what: str) -> None:
-    """Create the root 0700 (parents as needed) and check it and its parents; OSError if unwritable."""
-    missing = [p for p in (path, *path.parents) if not os.path.lexists(p)]
-    for p in reversed(missing):
-        os.mkdir(p, 0o700)
-    reason = unsafe_reason(path) or _ancestor_reason(path)
-    if reason:
-        raise refusal(what, reason)
-    if not os.access(path, os.W_OK | os.X_OK):
-        raise PermissionError(13, "not writable", str(path))
-
-
-def root_candidates() -> list[tuple[Path, str]]:
-    """The cache roots in order of preference, with what each is (for messages)."""
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return [(Path(env).expanduser().absolute(), f"cache directory {CACHE_ENV}={env}")]
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return [
-        (Path(base) / "ehservo", "ehservo cache directory"),
-        (Path(tempfile.gettempdir()) / f"ehservo-{os.geteuid()}", "fallback ehservo cache directory"),
-    ]
-
-
-@functools.lru_cache(maxsize=8)
-def _root_for(candidates: tuple[tuple[Path, str], ...]) -> Path:
-    errors = []
-    for path, what in candidates:
-        try:
-            _prepare_root(path, what)
-            return path
-        except CacheDirError:
-            raise  # unsafe: refused, not skipped
-        except OSError as exc:  # cannot be created or written (read-only home, ...): try the next
-            errors.append(f"{path}: {exc.strerror or exc}")
-    raise CacheDirError(f"no writable directory for compiled code ({'; '.join(errors)}); set {CACHE_ENV}")
-
-
-def cache_root() -> Path:
-    """The checked cache root (see the module docstring); CacheDirError if refused."""
-    return _root_for(tuple(root_candidates()))
-
-
-def kernel_dir() -> Path:
-    """The checked directory of generated kernel modules."""
-    return secure_dir(cache_root() / "kernels", "kernel cache directory")
-
-
-def numba_dir() -> Path:
-    """The checked directory of numba's caches of ehservo-compiled functions."""
-    return secure_dir(cache_root() / "numba", "numba cache directory")
-
-
-def write_once(name: str, text: str) -> Path:
-    """``kernels/name.py`` with ``text``, created atomically if absent (never rewritten).
-
-    Rewriting a kernel another process has loaded would invalidate numba's index for it, so
-    concurrent writers race with ``os.link`` and the first complete copy wins.
-    """
-    directory = kernel_dir()
-    # Python reads the kernel's .pyc from here when it imports it, before numba looks at anything
-    secure_dir(directory / "__pycache__", "kernel cache directory")
-    target = directory / f"{name}.py"
-    with contextlib.suppress(OSError):
-        if target.is_file() and target.read_text(encoding="utf-8") == text:
-            return target
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=directory)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text)
-            try:
-                os.link(tmp, target)  # fails if another process created it first: keep theirs
-            except FileExistsError:
-                if target.read_text(encoding="utf-8") != text:  # a damaged leftover: replace it
-                    os.replace(tmp, target)
-                    tmp = ""
-        finally:
-            if tmp:
-                with contextlib.suppress(FileNotFoundError):
-                    os.unlink(tmp)
-    except OSError as exc:
-        raise CacheDirError(f"cannot write the kernel {target}: {exc.strerror or exc}") from None
-    return target
-
-
-# --------------------------------------------------------------------------------------
-# what a key covers
-# --------------------------------------------------------------------------------------
 @functools.lru_cache(maxsize=1)
 def _library_roots() -> tuple[str, ...]:
     paths = {sysconfig.get_paths().get(k, "") for k in ("stdlib", "platstdlib", "purelib", "platlib")}
@@ -516,8 +302,6 @@ def file_hash(path: str) -> str:
 
 def changed_since_import(path: str) -> bool:
     """Whether a source file differs from the one its compiled functions were imported from."""
-    from ehservo._jit import loaded_stat
-
     loaded = loaded_stat(path)
     if loaded is None:
         return False
@@ -587,9 +371,7 @@ def kernel_digest(text: str, components: Iterable[Any]) -> str:
     return digest(deps, text, f"numba {numba.__version__}")[:20]
 
 
-# --------------------------------------------------------------------------------------
-# numba's cache of ehservo-compiled functions (used by ehservo._jit)
-# --------------------------------------------------------------------------------------
+
 def _package_tag() -> str:
     from ehservo import __version__
 
@@ -632,95 +414,3 @@ def function_location(py_func: FunctionType) -> tuple[Path, str] | None:
 def foreign_modules(modules: Iterable[str]) -> list[str]:
     """The modules of ``modules`` that a process without the user's code may not be able to import."""
     return sorted({m for m in modules if module_kind(m) in ("user", "kernel") or m == "__main__"})
-
-
-# --------------------------------------------------------------------------------------
-# inventory and clearing (``ehservo cache info|clear``)
-# --------------------------------------------------------------------------------------
-#: the files ehservo makes in its cache root: (directory, glob) relative to the root
-OWN_FILES = (
-    ("kernels", f"{KERNEL_PREFIX}*.py"),
-    ("kernels", f".{KERNEL_PREFIX}*.tmp"),
-    ("kernels/__pycache__", f"{KERNEL_PREFIX}*"),
-    ("numba", "**/*.nbi"),
-    ("numba", "**/*.nbc"),
-    ("numba", "**/*.tmp.*"),
-)
-
-
-@dataclass(frozen=True)
-class Area:
-    """One part of the cache: its directory and what ehservo made in it."""
-
-    name: str
-    path: Path
-    files: tuple[Path, ...]
-
-    @property
-    def size(self) -> int:
-        total = 0
-        for f in self.files:
-            with contextlib.suppress(OSError):
-                total += f.stat().st_size
-        return total
-
-    def count(self, suffix: str) -> int:
-        return sum(1 for f in self.files if f.name.endswith(suffix))
-
-
-def existing_root() -> tuple[Path, str, str | None] | None:
-    """(root, what it is, why it is refused or None) of the root in use, without creating anything.
-
-    None when no candidate exists yet (nothing has been compiled).
-    """
-    for path, what in root_candidates():
-        if os.path.lexists(path):
-            return path, what, unsafe_reason(path) or _ancestor_reason(path)
-    return None
-
-
-def _own_files(root: Path, directory: str) -> tuple[Path, ...]:
-    out: set[Path] = set()
-    for d, pattern in OWN_FILES:
-        if d == directory:
-            out.update(p for p in (root / d).glob(pattern) if p.is_file() and not p.is_symlink())
-    return tuple(sorted(out))
-
-
-def legacy_files() -> tuple[Path, ...]:
-    """numba files of older ehservo releases, in the package's own ``__pycache__`` directories."""
-    return tuple(sorted(p for pattern in ("*.nbi", "*.nbc") for p in PACKAGE_ROOT.glob(f"**/__pycache__/{pattern}")))
-
-
-def inventory(root: Path) -> list[Area]:
-    """The parts of a (checked) cache root and the files ehservo made in each."""
-    kernels = _own_files(root, "kernels") + _own_files(root, "kernels/__pycache__")
-    return [
-        Area("kernels", root / "kernels", kernels),
-        Area("numba", root / "numba", _own_files(root, "numba")),
-        Area("legacy", PACKAGE_ROOT, legacy_files()),
-    ]
-
-
-def clear(root: Path) -> tuple[int, int]:
-    """Remove what ehservo made under a checked root (and legacy package caches): (files, bytes).
-
-    Only files matching :data:`OWN_FILES` are removed, then directories left empty; anything
-    else a user keeps there stays. A process that has a kernel loaded keeps running: numba
-    only reads these files when it loads or stores a function.
-    """
-    n = size = 0
-    for area in inventory(root):
-        for f in area.files:
-            with contextlib.suppress(OSError):
-                st = f.stat()
-                f.unlink()
-                n += 1
-                size += st.st_size
-    for top in (root / "kernels", root / "numba"):
-        if not top.is_dir():
-            continue
-        for d in sorted((p for p in top.glob("**/") if p.is_dir()), key=lambda p: -len(p.parts)):
-            with contextlib.suppress(OSError):
-                d.rmdir()  # only if empty
-    return n, size
