@@ -17,6 +17,12 @@ so the bisector is not compared. Octave does not clip inputs to their range (ehs
 does), so the inputs are drawn inside the ranges. Where no rule fires Octave returns
 NaN (0/0) and ehservo the range midpoint; every point below fires a rule (asserted).
 
+NOT (a negative index in a rule) is ``1 − μ`` in both (``prod_weights_not.fis``, compared
+like the other Mamdani files). Sugeno systems (``sugeno_*.fis``: constant and linear
+outputs, NOT and OR rules, ``wtaver`` and ``wtsum``) involve no sampling, so the two agree
+to rounding: <= 1e-12 × output range (observed ~1e-15). The toolkit calls MATLAB's
+``probor`` ``algebraic_sum`` (the same fold a + b − ab), so the script renames it.
+
 Install (Debian/Ubuntu): ``apt-get install octave octave-fuzzy-logic-toolkit``.
 """
 
@@ -34,7 +40,10 @@ from ehservo.fuzzy import NamedSystem, paper_system, read_fis
 pytestmark = pytest.mark.octave
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "fis"
-FILES = ("paper.fis", "servo_3x3.fis", "smooth_inputs.fis", "one_input.fis")
+FILES = ("paper.fis", "servo_3x3.fis", "smooth_inputs.fis", "one_input.fis", "prod_weights_not.fis")
+SUGENO_FILES = ("sugeno_linear.fis", "sugeno_constant.fis")
+SUGENO_DEFUZZ = ("wtaver", "wtsum")
+TOL_SUGENO = 1e-12  # × output range: no sampling on either side
 N_COARSE = 1001
 N_FINE = 10001
 TOL_COARSE = 1e-5  # × output range, n = 1001
@@ -68,6 +77,7 @@ def _evalfis_script(cases: list[tuple[Path, str, Path, Path, int]]) -> str:
         lines += [
             f"fis = readfis('{fis}');",
             f"fis.defuzzMethod = '{defuzz}';",
+            "if strcmp(fis.orMethod, 'probor') fis.orMethod = 'algebraic_sum'; end",
             f"x = dlmread('{inp}', ',');",
             f"y = evalfis(x, fis, {n});",
             f"fid = fopen('{out}', 'w'); fprintf(fid, '%.17g\\n', y); fclose(fid);",
@@ -94,6 +104,15 @@ def octave_results(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, 
                 np.savetxt(inp, xs, delimiter=",", fmt="%.17g")
                 cases.append((DATA / name, defuzz, inp, out, n))
                 plan.append((name, defuzz, n, xs, out))
+    for k, name in enumerate(SUGENO_FILES):
+        named = read_fis(DATA / name, "fis")
+        x = _points(named, POINTS, seed=100 + k)
+        for defuzz in SUGENO_DEFUZZ:
+            inp = tmp / f"{name}.{defuzz}.in.csv"
+            out = tmp / f"{name}.{defuzz}.out"
+            np.savetxt(inp, x, delimiter=",", fmt="%.17g")
+            cases.append((DATA / name, defuzz, inp, out, N_COARSE))
+            plan.append((name, defuzz, N_COARSE, x, out))
     script = tmp / "run_evalfis.m"
     script.write_text(_evalfis_script(cases))
     res = subprocess.run([exe, "--no-gui", "--quiet", str(script)], capture_output=True, text=True,
@@ -130,3 +149,20 @@ def test_mean_of_maximum_agrees_with_octave(name: str, octave_results) -> None: 
 
 def test_the_paper_fixture_is_the_paper_system() -> None:
     assert read_fis(DATA / "paper.fis", "fis") == paper_system()
+
+
+@pytest.mark.parametrize("name", SUGENO_FILES)
+@pytest.mark.parametrize("defuzz", SUGENO_DEFUZZ)
+def test_sugeno_agrees_with_octave(name: str, defuzz: str, octave_results) -> None:  # type: ignore[no-untyped-def]
+    named = read_fis(DATA / name, "fis")
+    assert named.is_sugeno
+    x, octave = octave_results[(name, defuzz, N_COARSE)]
+    ours, width = _ours(name, defuzz, x)
+    assert np.all(np.isfinite(octave))
+    assert np.max(np.abs(octave - ours)) <= TOL_SUGENO * width, (name, defuzz, np.max(np.abs(octave - ours)))
+
+
+def test_the_not_file_uses_not() -> None:
+    """The NOT file exercises what it is for: negated terms in AND rules and an OR rule."""
+    rules = read_fis(DATA / "prod_weights_not.fis", "fis").system.rule_list
+    assert sum(bool(r.negated) for r in rules) == 4

@@ -213,15 +213,15 @@ def test_prod_methods_map_to_the_engines_names() -> None:
         (L_OR, "OrMethod='min'", r"OrMethod='min' is not supported"),
         (L_IMP, "ImpMethod='max'", r"ImpMethod='max' is not supported"),
         (2, "Name=t", r"Name must be a quoted string"),
-        (3, "Type='sugeno'", r"Type='sugeno' is not supported: the engine runs Mamdani"),
+        (3, "Type='tsk'", r"Type='tsk' is not supported: the engine runs Type='mamdani' and Type='sugeno'"),
         (4, "Version=3.0", r"Version=3.0 is not supported"),
         (6, "NumOutputs=2", r"NumOutputs=2 is not supported"),
         (5, "NumInputs=x", r"NumInputs must be a non-negative integer"),
         (5, "NumInputs=0", r"NumInputs must be at least 1"),
         (L_NUMRULES, "NumRules=3", r"NumRules=3 but \[Rules\] \(line 35\) has 2 rules"),
         (L_RULE1, "1 1, 1 (1) : 3", r"connective must be 1 \(AND\) or 2 \(OR\)"),
-        (L_RULE1, "-1 1, 1 (1) : 1", r"NOT \(a negative index\) is not supported"),
-        (L_RULE1, "1 1, -1 (1) : 1", r"NOT"),
+        (L_RULE1, "-3 1, 1 (1) : 1", r"input 1 \('a'\) has 2 membership functions, the rule uses 3"),
+        (L_RULE1, "1 1, -1 (1) : 1", r"negative consequent index \(NOT of the output\) is not supported"),
         (L_RULE1, "1.2 1, 1 (1) : 1", r"fractional \(a hedge"),
         (L_RULE1, "3 1, 1 (1) : 1", r"input 1 \('a'\) has 2 membership functions, the rule uses 3"),
         (L_RULE1, "1 1, 3 (1) : 1", r"the output \('y'\) has 2 membership functions"),
@@ -247,10 +247,15 @@ def test_errors_name_the_file_and_line(line: int, new: str, pattern: str) -> Non
     assert "\n" not in str(err)
 
 
-def test_or_rule_with_probor_is_an_error_naming_the_line() -> None:
+def test_or_rule_with_probor_is_evaluated_with_probor() -> None:
     text = _line(L_OR, "OrMethod='probor'", _line(L_RULE2, "2 2, 2 (0.5) : 2"))
-    with pytest.raises(ConfigError, match=rf"my.fis:{L_RULE2}: an OR rule needs OrMethod='max'"):
-        _parse(text)
+    ns = _parse(text)
+    rule = ns.system.rule_list[1]
+    assert rule.connective == "or" and ns.system.or_op == "probor"
+    assert "2 2, 2 (0.5) : 2" in write_fis(ns) and parse_fis(write_fis(ns)) == ns
+    # with max the OR rule is split into one rule per term (exact, the canonical text unchanged)
+    split = _parse(_line(L_RULE2, "2 2, 2 (0.5) : 2"))
+    assert len(split.system.rule_list) == len(ns.system.rule_list) + 1
     # probor is fine (recorded) when no rule uses OR
     ns = _parse(_line(L_OR, "OrMethod='probor'"))
     assert ns.or_op == "probor" and "OrMethod='probor'" in write_fis(ns)

@@ -60,11 +60,12 @@ def to_skfuzzy(system: MamdaniSystem, n_out: int = SKF_N, *, out_breakpoints: bo
     and_func = np.fmin if system.and_op == "min" else np.multiply
     rules = []
     for r in system.rule_list:
-        terms = [ants[v][t] for v, t in r.antecedent.items()]
+        # skfuzzy's ~term is 1 − μ and | is its or_func: NOT and OR map one to one
+        terms = [~ants[v][t] if v in r.negated else ants[v][t] for v, t in r.antecedent.items()]
         ante = terms[0]
         for extra in terms[1:]:
-            ante = ante & extra
-        rules.append(ctrl.Rule(ante, cons[r.consequent], and_func=and_func))
+            ante = (ante | extra) if r.connective == "or" else (ante & extra)
+        rules.append(ctrl.Rule(ante, cons[r.consequent], and_func=and_func, or_func=np.fmax))
     return ctrl.ControlSystem(rules)
 
 
@@ -94,7 +95,7 @@ def test_paper_system_agrees_with_skfuzzy_on_a_grid():
     print(f"paper system: max |exact - skfuzzy({SKF_N})| = {worst:.2e}")
 
 
-def _random_pl_system(seed: int, and_op: str) -> MamdaniSystem:
+def _random_pl_system(seed: int, and_op: str, not_or: bool = False) -> MamdaniSystem:
     """Random 2-input system of triangles/trapezoids/shoulders without vertical edges."""
     rng = np.random.default_rng(seed)
     from ehservo.fuzzy import LeftShoulder, RightShoulder, Trapezoid, Triangle
@@ -125,13 +126,19 @@ def _random_pl_system(seed: int, and_op: str) -> MamdaniSystem:
     rules = [Rule({"x0": a, "x1": b}, f"O{int(rng.integers(len(out.terms)))}")
              for a, b in itertools.product(inputs[0].term_names, inputs[1].term_names) if rng.random() < 0.8]
     rules = rules or [Rule({"x0": "T0"}, "O0")]
+    if not_or:  # negate a random subset of the terms, make every third rule an OR rule
+        rules = [Rule(r.antecedent, r.consequent, r.weight,
+                      frozenset(v for v in r.antecedent if rng.random() < 0.4), "or" if k % 3 == 0 else "and")
+                 for k, r in enumerate(rules)]
     return MamdaniSystem(inputs, out, rules, and_op=and_op)
 
 
 @pytest.mark.parametrize("seed", range(12))
-def test_random_systems_agree_with_skfuzzy(seed: int):
+@pytest.mark.parametrize("not_or", [False, True])
+def test_random_systems_agree_with_skfuzzy(seed: int, not_or: bool):
+    """Also with NOT terms (1 − μ) and OR rules (max), which skfuzzy evaluates independently."""
     and_op = "min" if seed % 2 == 0 else "product"
-    s = _random_pl_system(1000 + seed, and_op)
+    s = _random_pl_system(1000 + seed, and_op, not_or)
     cs = to_skfuzzy(s)
     rng = np.random.default_rng(seed)
     compared = 0

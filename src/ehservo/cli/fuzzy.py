@@ -151,26 +151,49 @@ def _mf_text(mf: Any) -> str:
     return f"{kind:<15}" + " ".join(f"{k}={_g(v)}" for k, v in mf_fields(mf).items())
 
 
+def _sugeno_term(coef: tuple[float, ...], inputs: Any) -> str:
+    if len(coef) == 1:
+        return f"{'constant':<15}{_g(coef[0])}"
+    terms = " ".join(f"{'+' if a >= 0 else '-'} {_g(abs(a))}·{v.name}" for a, v in zip(coef, inputs))
+    return f"{'linear':<15}{_g(coef[-1])} {terms}"
+
+
 def show_lines(named: Any) -> list[str]:
     """The text of ``fuzzy show``."""
     s = named.system
-    lines = [
-        f"system {named.name!r}: Mamdani, {s.n_inputs} inputs, {len(s.rule_list)} rules",
-        f"  sha256 {named.sha256}",
-        f"  AND {s.and_op}, implication {s.implication}, aggregation {s.aggregation}, defuzzification {s.defuzz}"
-        + (f", no rule fires -> {_g(s.default)}" if s.default is not None else
-           ", no rule fires -> the output universe midpoint"),
-    ]
-    variables = [(f"input {i}", v) for i, v in enumerate(s.input_list, 1)] + [("output", s.output)]
-    for role, var in variables:
-        lines.append(f"{role} {var.name} on [{_g(var.lo)}, {_g(var.hi)}]"
-                     + (" (inputs are clipped to it)" if role != "output" else " (sets truncated to it)"))
+    none_fires = (f", no rule fires -> {_g(s.default)}" if s.default is not None else
+                  ", no rule fires -> the output universe midpoint")
+    if named.is_sugeno:
+        lines = [
+            f"system {named.name!r}: Sugeno of order {s.order}, {s.n_inputs} inputs, {len(s.rule_list)} rules",
+            f"  sha256 {named.sha256}",
+            f"  AND {s.and_op}, OR {s.or_op}, output {s.defuzz}"
+            + (" (weighted average" + none_fires + ")" if s.defuzz == "wtaver" else " (weighted sum)"),
+        ]
+    else:
+        lines = [
+            f"system {named.name!r}: Mamdani, {s.n_inputs} inputs, {len(s.rule_list)} rules",
+            f"  sha256 {named.sha256}",
+            f"  AND {s.and_op}, OR {s.or_op}, implication {s.implication}, aggregation {s.aggregation}, "
+            f"defuzzification {s.defuzz}" + none_fires,
+        ]
+    for i, var in enumerate(s.input_list, 1):
+        lines.append(f"input {i} {var.name} on [{_g(var.lo)}, {_g(var.hi)}] (inputs are clipped to it)")
         width = max(len(t) for t in var.terms)
         lines += [f"  {t:<{width}}  {_mf_text(mf)}" for t, mf in var.terms.items()]
+    out = s.output
+    width = max(len(t) for t in out.terms)
+    if named.is_sugeno:
+        lines.append(f"output {out.name}, range [{_g(out.lo)}, {_g(out.hi)}] (rule output functions)")
+        lines += [f"  {t:<{width}}  {_sugeno_term(c, s.input_list)}" for t, c in out.terms.items()]
+    else:
+        lines.append(f"output {out.name} on [{_g(out.lo)}, {_g(out.hi)}] (sets truncated to it)")
+        lines += [f"  {t:<{width}}  {_mf_text(mf)}" for t, mf in out.terms.items()]
     lines.append("rules:")
     n = len(s.rule_list)
     for k, rule in enumerate(s.rule_list, 1):
-        ante = " AND ".join(f"{v} is {t}" for v, t in rule.antecedent.items())
+        ante = f" {rule.connective.upper()} ".join(
+            f"{v} is {'NOT ' if v in rule.negated else ''}{t}" for v, t in rule.antecedent.items())
         w = "" if rule.weight == 1.0 else f" (weight {_g(rule.weight)})"
         lines.append(f"  {k:>{len(str(n))}}. IF {ante} THEN {s.output.name} is {rule.consequent}{w}")
     lines += _rule_table(s)
@@ -184,7 +207,7 @@ def _rule_table(s: Any) -> list[str]:
     a, b = s.input_list
     cells: dict[tuple[str, str], str] = {}
     for rule in s.rule_list:
-        if len(rule.antecedent) != 2 or rule.weight != 1.0:
+        if len(rule.antecedent) != 2 or rule.weight != 1.0 or rule.negated or rule.connective != "and":
             return []
         key = (rule.antecedent[a.name], rule.antecedent[b.name])
         if key in cells:

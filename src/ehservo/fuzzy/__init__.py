@@ -1,4 +1,4 @@
-"""Mamdani fuzzy inference with exact, resolution-free defuzzification.
+"""Mamdani fuzzy inference with exact, resolution-free defuzzification, and Sugeno systems.
 
 Build a system from :class:`LinguisticVariable` objects holding membership functions
 (:class:`Triangle`, :class:`Trapezoid`, :class:`LeftShoulder`, :class:`RightShoulder`;
@@ -12,7 +12,10 @@ objects (or a :class:`RuleTable`), then call it::
     fz = sys_.compile()            # arrays for compiled code:
     infer2(fz, 0.2, -0.1)          # callable from other @jit functions
 
-See :mod:`ehservo.fuzzy.inference` for the algorithm and its conventions. Files:
+Rules may negate terms (``NOT T``: ``1 − μ``) and be OR-connected. :class:`SugenoSystem`
+(order 0 and 1, weighted average or sum; :mod:`ehservo.fuzzy.sugeno`) compiles to the same
+arrays and runs through the same kernels. See :mod:`ehservo.fuzzy.inference` for the
+algorithm and its conventions. Files:
 :func:`read_fis` / :func:`write_fis` (MATLAB ``.fis``), :func:`read_toml` / :func:`dumps`
 (ehservo's TOML form), :func:`load_system` (``"paper"`` or either file); lookup tables:
 :func:`lookup_table`, :func:`interp2` (:mod:`ehservo.fuzzy.lookup`). docs/fuzzy.md.
@@ -38,11 +41,13 @@ from ehservo.fuzzy.membership import (
     Triangle,
     ZShape,
 )
+from ehservo.fuzzy.named import NamedSystem, dumps
 from ehservo.fuzzy.paper import N_DU, N_E1, N_E2, fuzzy_table, paper_fuzzy_pi, write_fuzzy_table
 from ehservo.fuzzy.plotting import plot_membership, plot_surface
 from ehservo.fuzzy.rules import Rule, RuleTable, from_table
+from ehservo.fuzzy.sugeno import SugenoOutput, SugenoSystem
 from ehservo.fuzzy.system import MamdaniSystem
-from ehservo.fuzzy.toml_form import NamedSystem, dumps, load_system, paper_system, read_toml
+from ehservo.fuzzy.toml_form import load_system, paper_system, read_toml
 from ehservo.fuzzy.variables import LinguisticVariable
 
 __all__ = [
@@ -67,6 +72,8 @@ __all__ = [
     "Scalings",
     "Sigmoid",
     "Singleton",
+    "SugenoOutput",
+    "SugenoSystem",
     "Trapezoid",
     "Triangle",
     "ZShape",

@@ -1,4 +1,4 @@
-"""MATLAB's ``.fis`` text format: read (strictly) and write Mamdani systems.
+"""MATLAB's ``.fis`` text format: read (strictly) and write Mamdani and Sugeno systems.
 
 The format (Fuzzy Logic Toolbox ``readfis``/``writefis``, also read by GNU Octave's
 fuzzy-logic-toolkit)::
@@ -36,7 +36,7 @@ matter), then one per output, the weight in parentheses and the connective (1 = 
 What the engine runs, and therefore what is read (anything else is a
 :class:`~ehservo.errors.ConfigError` naming the file, the line and what is supported):
 
-* ``Type='mamdani'``, one output;
+* ``Type='mamdani'`` or ``Type='sugeno'``, one output;
 * ``AndMethod`` ``min``/``prod``; ``ImpMethod`` ``min``/``prod``; ``AggMethod`` ``max``
   (MATLAB's ``sum`` is the plain sum of the implied sets, which the exact engine does
   not compute, and ``probor`` neither); ``DefuzzMethod`` ``centroid``, ``bisector``,
@@ -45,10 +45,16 @@ What the engine runs, and therefore what is read (anything else is a
   ``gaussmf``, ``gauss2mf``, ``gbellmf``, ``sigmf``, ``zmf``, ``smf``, ``pimf`` (closed
   form); output sets only the piecewise-linear ones (``trimf``, ``trapmf``, ``linzmf``,
   ``linsmf``), which is what makes the centroid exact;
-* rules with weights in [0, 1] and AND connectives. An OR rule is read as one rule per
-  antecedent term, which is exact with ``OrMethod='max'`` and max aggregation
-  (max_i(w·μ_i) = w·max_i μ_i); with ``OrMethod='probor'`` it is an error. NOT
-  (negative indices) and hedges (fractional indices) are errors.
+* rules with weights in [0, 1], AND or OR connectives, NOT (a negative index: ``-k`` is
+  NOT term ``k``, membership ``1 − μ_k``). A Mamdani OR rule with ``OrMethod='max'`` is
+  read as one rule per antecedent term, which is exact with max aggregation
+  (max_i(w·μ_i) = w·max_i μ_i) and keeps the canonical text of such files as it was;
+  otherwise OR rules are evaluated as such with the ``OrMethod``. Hedges (fractional
+  indices) are errors;
+* Sugeno: ``AndMethod`` ``min``/``prod``, ``OrMethod`` ``max``/``probor``, ``ImpMethod='prod'``,
+  ``AggMethod='sum'`` (what MATLAB writes; the only meaning a Sugeno system has),
+  ``DefuzzMethod`` ``wtaver``/``wtsum``; output functions ``constant`` ``[c]`` and
+  ``linear`` ``[a_1 … a_n c]`` (:mod:`ehservo.fuzzy.sugeno`).
 
 Shoulders: a ``trapmf [a b c d]`` whose plateau reaches the end of the universe
 (``b <= lo``, or ``c >= hi``), a ``trimf [a a c]`` with ``a <= lo`` (or ``trimf [a c c]``
@@ -79,6 +85,7 @@ from dataclasses import dataclass, field
 from ehservo.config.fields import closest
 from ehservo.config.files import read_text, show_path
 from ehservo.errors import ConfigError
+from ehservo.fuzzy.fis_writer import _fnum, _vec, write_fis  # noqa: F401 - write_fis re-exported
 from ehservo.fuzzy.membership import (
     Bell,
     Gaussian,
@@ -93,9 +100,10 @@ from ehservo.fuzzy.membership import (
     Triangle,
     ZShape,
 )
+from ehservo.fuzzy.named import NamedSystem
 from ehservo.fuzzy.rules import Rule
+from ehservo.fuzzy.sugeno import SugenoOutput, SugenoSystem
 from ehservo.fuzzy.system import MamdaniSystem, _area_on
-from ehservo.fuzzy.toml_form import NamedSystem
 from ehservo.fuzzy.variables import LinguisticVariable
 
 #: Largest .fis file read. MATLAB's are a few KiB; a file within the counts below is under
@@ -121,6 +129,8 @@ IMP_METHODS = {"min": "min", "prod": "product"}
 AGG_METHODS = {"max": "max"}
 DEFUZZ_METHODS = ("centroid", "bisector", "mom")
 OR_METHODS = ("max", "probor")
+SUGENO_DEFUZZ = ("wtaver", "wtsum")
+SUGENO_OUTPUT_TYPES = ("constant", "linear")
 
 _SYSTEM_REQUIRED = ("Name", "Type", "NumInputs", "NumOutputs", "NumRules", "AndMethod", "OrMethod",
                     "ImpMethod", "AggMethod", "DefuzzMethod")
@@ -291,8 +301,40 @@ class _Parser:
             raise self.error(sec.line, str(exc)) from None
         return var, lines
 
+    def sugeno_output(self, sec: _Section, n_in: int) -> SugenoOutput:
+        self.check_keys(sec, _VAR_KEYS, _VAR_KEYS)
+        name = self.string(sec, "Name")
+        rtext, rline = sec.entries["Range"]
+        rng = self.vector(rtext[1:-1], rline, "Range") if rtext.startswith("[") and rtext.endswith("]") else []
+        if len(rng) != 2 or not rng[0] < rng[1]:
+            raise self.error(rline, f"Range must be [lo hi] with lo < hi, got {rtext!r}")
+        num = self.integer(sec, "NumMFs")
+        if num != len(sec.mfs) or num == 0 or num > MAX_MFS:
+            raise self.error(sec.entries["NumMFs"][1], f"NumMFs={num}: [{sec.name}] lists {len(sec.mfs)} output "
+                             f"functions (1 to {MAX_MFS} allowed)")
+        terms: dict[str, tuple[float, ...]] = {}
+        for j, (idx, tname, mtype, ptext, n) in enumerate(sec.mfs, 1):
+            if idx != j:
+                raise self.error(n, f"expected MF{j} next in [{sec.name}], got MF{idx}")
+            if not tname or tname in terms:
+                raise self.error(n, f"MF{j} needs a name of its own, got '{tname}'")
+            p = self.vector(ptext, n, f"MF{j} parameters")
+            want = {"constant": 1, "linear": n_in + 1}.get(mtype)
+            if want is None:
+                raise self.error(n, f"MF{j} '{tname}' of a Sugeno output is {mtype}; Sugeno output functions are "
+                                 "'constant' [c] or 'linear' [a_1 ... a_n c]")
+            if len(p) != want:
+                raise self.error(n, f"MF{j} '{tname}': {mtype} takes {want} parameters here (NumInputs={n_in}), "
+                                 f"got {len(p)}")
+            terms[tname] = tuple(p)
+        return SugenoOutput(name, (rng[0], rng[1]), terms)
+
     def mf(self, mtype: str, p: list[float], lo: float, hi: float, role: str, what: str, n: int
            ) -> MembershipFunction:
+        if role == "output" and mtype in SUGENO_OUTPUT_TYPES:
+            raise self.error(n, f"{what} of the output is {mtype}, a Sugeno output function, but the system has "
+                             "Type='mamdani'; set Type='sugeno' or use fuzzy sets "
+                             + ", ".join(OUTPUT_MF_TYPES))
         if role == "output" and mtype not in OUTPUT_MF_TYPES:
             known = mtype in INPUT_MF_TYPES
             raise self.error(n, f"{what} of the output is {mtype}: "
@@ -316,8 +358,8 @@ class _Parser:
             raise self.error(n, f"{what} has zero area on the output range [{_fnum(lo)} {_fnum(hi)}]")
         return mf
 
-    def rules(self, sec: _Section, inputs: list[LinguisticVariable], output: LinguisticVariable,
-              or_method: str, agg: str) -> tuple[list[Rule], list[int]]:
+    def rules(self, sec: _Section, inputs: list[LinguisticVariable], output: LinguisticVariable | SugenoOutput,
+              or_method: str, agg: str, split_or: bool) -> tuple[list[Rule], list[int]]:
         out: list[Rule] = []
         lines: list[int] = []
         n_in = len(inputs)
@@ -338,31 +380,30 @@ class _Parser:
             conn = m.group("conn")
             if conn not in ("1", "2"):
                 raise self.error(n, f"the connective must be 1 (AND) or 2 (OR), got {conn!r}")
-            if any(i < 0 for i in ante) or cons[0] < 0:
-                raise self.error(n, "NOT (a negative index) is not supported by the engine; define the complement "
-                                 "as a membership function of its own")
+            if cons[0] < 0:
+                raise self.error(n, "a negative consequent index (NOT of the output) is not supported: MATLAB "
+                                 "evaluates it as the complement of an output set, which has no Sugeno meaning and "
+                                 "an unbounded support in Mamdani; define the complement as an output set")
             if all(i == 0 for i in ante):
                 raise self.error(n, "the rule has no antecedent (every input index is 0)")
             for i, (idx, var) in enumerate(zip(ante, inputs), 1):
-                if idx > len(var.terms):
+                if abs(idx) > len(var.terms):
                     raise self.error(n, f"input {i} ('{var.name}') has {len(var.terms)} membership functions, "
-                                     f"the rule uses {idx}")
+                                     f"the rule uses {abs(idx)}")
             if cons[0] == 0:
                 raise self.error(n, "the rule has no consequent (output index 0): it has no effect; remove it")
             if cons[0] > len(output.terms):
                 raise self.error(n, f"the output ('{output.name}') has {len(output.terms)} membership functions, "
                                  f"the rule uses {cons[0]}")
             then = output.term_names[cons[0] - 1]
-            used = [(var.name, var.term_names[idx - 1]) for idx, var in zip(ante, inputs) if idx != 0]
-            if conn == "2" and len(used) > 1:
-                if or_method != "max" or agg != "max":
-                    raise self.error(n, f"an OR rule needs OrMethod='max' and AggMethod='max' (then it is exactly "
-                                     f"one rule per antecedent term); this file has OrMethod='{or_method}'")
+            used = [(var.name, var.term_names[abs(idx) - 1]) for idx, var in zip(ante, inputs) if idx != 0]
+            neg = frozenset(var.name for idx, var in zip(ante, inputs) if idx < 0)
+            if conn == "2" and len(used) > 1 and split_or:
                 for var_name, term in used:
-                    out.append(Rule({var_name: term}, then, weight))
+                    out.append(Rule({var_name: term}, then, weight, neg & {var_name}))
                     lines.append(n)
             else:
-                out.append(Rule(dict(used), then, weight))
+                out.append(Rule(dict(used), then, weight, neg, "or" if conn == "2" and len(used) > 1 else "and"))
                 lines.append(n)
         return out, lines
 
@@ -383,9 +424,10 @@ class _Parser:
         self.check_keys(system, _SYSTEM_KEYS, _SYSTEM_REQUIRED)
         name = self.string(system, "Name")
         ftype = self.string(system, "Type")
-        if ftype.lower() != "mamdani":
-            raise self.error(system.entries["Type"][1], f"Type='{ftype}' is not supported: the engine runs Mamdani "
-                             "systems (Type='mamdani')")
+        if ftype.lower() not in ("mamdani", "sugeno"):
+            raise self.error(system.entries["Type"][1], f"Type='{ftype}' is not supported: the engine runs "
+                             "Type='mamdani' and Type='sugeno' systems")
+        sugeno = ftype.lower() == "sugeno"
         if "Version" in system.entries:
             vtext, vline = system.entries["Version"]
             if self.number(vtext, vline, "Version") != 2.0:
@@ -405,11 +447,17 @@ class _Parser:
                              "systems have one output (split the file into one system per output)")
         and_m = self.method(system, "AndMethod", tuple(AND_METHODS))
         or_m = self.method(system, "OrMethod", OR_METHODS)
-        imp_m = self.method(system, "ImpMethod", tuple(IMP_METHODS))
-        agg_m = self.method(system, "AggMethod", tuple(AGG_METHODS),
-                            "MATLAB's 'sum' is the plain sum of the implied sets, 'probor' the probabilistic OR; "
-                            "the exact engine aggregates with max")
-        dfz = self.method(system, "DefuzzMethod", DEFUZZ_METHODS, "all exact; 'som'/'lom' are not implemented")
+        if sugeno:
+            self.method(system, "ImpMethod", ("prod",), "a Sugeno rule's output is its strength times its function")
+            self.method(system, "AggMethod", ("sum",), "a Sugeno system sums the weighted rule outputs")
+            dfz = self.method(system, "DefuzzMethod", SUGENO_DEFUZZ, "weighted average or weighted sum")
+            imp_m = agg_m = ""
+        else:
+            imp_m = self.method(system, "ImpMethod", tuple(IMP_METHODS))
+            agg_m = self.method(system, "AggMethod", tuple(AGG_METHODS),
+                                "MATLAB's 'sum' is the plain sum of the implied sets, 'probor' the probabilistic OR; "
+                                "the exact engine aggregates with max")
+            dfz = self.method(system, "DefuzzMethod", DEFUZZ_METHODS, "all exact; 'som'/'lom' are not implemented")
         expected = {f"Input{i}" for i in range(1, n_in + 1)} | {"Output1", "System", "Rules"}
         for sname, sec in secs.items():
             if sname not in expected:
@@ -417,7 +465,11 @@ class _Parser:
         for sname in sorted(expected - set(secs)):
             raise self.error(None, f"missing section [{sname}]")
         inputs = [self.variable(secs[f"Input{i}"], "input")[0] for i in range(1, n_in + 1)]
-        output, _ = self.variable(secs["Output1"], "output")
+        output: LinguisticVariable | SugenoOutput
+        if sugeno:
+            output = self.sugeno_output(secs["Output1"], n_in)
+        else:
+            output, _ = self.variable(secs["Output1"], "output")
         names = [v.name for v in (*inputs, output)]
         for i, v in enumerate(names):
             if v in names[:i]:
@@ -429,10 +481,13 @@ class _Parser:
                              f"has {len(rsec.rules)} rules")
         if n_rules == 0:
             raise self.error(system.entries["NumRules"][1], "the system has no rules")
-        rules, _ = self.rules(rsec, inputs, output, or_m, agg_m)
+        rules, _ = self.rules(rsec, inputs, output, or_m, agg_m, split_or=not sugeno and or_m == "max")
         try:
+            if isinstance(output, SugenoOutput):
+                ss = SugenoSystem(inputs, output, rules, and_op=AND_METHODS[and_m], or_op=or_m, defuzz=dfz)
+                return NamedSystem(name, ss, or_m)
             ms = MamdaniSystem(inputs, output, rules, and_op=AND_METHODS[and_m], implication=IMP_METHODS[imp_m],
-                               aggregation=AGG_METHODS[agg_m], defuzz=dfz)
+                               aggregation=AGG_METHODS[agg_m], defuzz=dfz, or_op=or_m)
             return NamedSystem(name, ms, or_m)
         except ConfigError as exc:  # pragma: no cover - every check above comes first
             raise self.error(None, str(exc)) from None
@@ -497,93 +552,3 @@ def read_fis(path: str | os.PathLike[str], key: str) -> NamedSystem:
     """
     text = read_text(path, key, what="FIS file", max_bytes=MAX_FIS_BYTES)
     return parse_fis(text, show_path(path), key)
-
-
-# ----------------------------------------------------------------------------- writing
-
-
-def _fnum(x: float) -> str:
-    """Shortest round-trip text of ``x``, without a trailing ``.0`` (``-1``, ``0.5``, ``1e-05``)."""
-    r = repr(float(x))
-    return r[:-2] if r.endswith(".0") else r
-
-
-def _vec(p: list[float] | tuple[float, ...]) -> str:
-    return "[" + " ".join(_fnum(v) for v in p) + "]"
-
-
-def _mf_entry(mf: MembershipFunction, lo: float, hi: float, where: str) -> tuple[str, list[float]]:
-    """The .fis type and parameters of ``mf`` on the universe ``[lo, hi]``."""
-    if isinstance(mf, Triangle):
-        return "trimf", [mf.a, mf.b, mf.c]
-    if isinstance(mf, Trapezoid):
-        return "trapmf", [mf.a, mf.b, mf.c, mf.d]
-    w = hi - lo
-    if isinstance(mf, LeftShoulder):  # the plateau extended one universe width beyond lo
-        m = min(lo, mf.a) - w
-        return "trapmf", [m - w, m, mf.a, mf.b]
-    if isinstance(mf, RightShoulder):
-        m = max(hi, mf.b) + w
-        return "trapmf", [mf.a, mf.b, m, m + w]
-    if isinstance(mf, Gaussian):
-        return "gaussmf", [mf.sigma, mf.mean]
-    if isinstance(mf, Gaussian2):
-        return "gauss2mf", [mf.sigma1, mf.mean1, mf.sigma2, mf.mean2]
-    if isinstance(mf, Bell):
-        return "gbellmf", [mf.width, mf.slope, mf.centre]
-    if isinstance(mf, Sigmoid):
-        return "sigmf", [mf.slope, mf.centre]
-    if isinstance(mf, ZShape):
-        return "zmf", [mf.a, mf.b]
-    if isinstance(mf, SShape):
-        return "smf", [mf.a, mf.b]
-    if isinstance(mf, PiShape):
-        return "pimf", [mf.a, mf.b, mf.c, mf.d]
-    raise ConfigError("fis", f"{where}: {type(mf).__name__} has no .fis equivalent")
-
-
-def _name(s: str, where: str) -> str:
-    if "'" in s or not s.isprintable():
-        raise ConfigError("fis", f"{where} {s!r} cannot be written to a .fis file (no quotes or control characters)")
-    return s
-
-
-def write_fis(named: NamedSystem) -> str:
-    """The ``.fis`` text of ``named`` (MATLAB's layout; numbers in shortest round-trip form)."""
-    s = named.system
-    if s.aggregation != "max":
-        raise ConfigError("fis", f"aggregation {s.aggregation!r} (the bounded sum) has no .fis equivalent: MATLAB's "
-                          "'sum' is the plain sum")
-    if s.default is not None:
-        raise ConfigError("fis", f"default={s.default!r} has no .fis equivalent (MATLAB returns the midpoint of the "
-                          "output range when no rule fires); set default=None")
-    inv_and = {v: k for k, v in AND_METHODS.items()}
-    inv_imp = {v: k for k, v in IMP_METHODS.items()}
-    lines = [
-        "[System]",
-        f"Name='{_name(named.name, 'the system name')}'",
-        "Type='mamdani'",
-        "Version=2.0",
-        f"NumInputs={s.n_inputs}",
-        "NumOutputs=1",
-        f"NumRules={len(s.rule_list)}",
-        f"AndMethod='{inv_and[s.and_op]}'",
-        f"OrMethod='{named.or_op}'",
-        f"ImpMethod='{inv_imp[s.implication]}'",
-        "AggMethod='max'",
-        f"DefuzzMethod='{s.defuzz}'",
-    ]
-    sections = [(f"Input{i}", v) for i, v in enumerate(s.input_list, 1)] + [("Output1", s.output)]
-    for sec, var in sections:
-        lines += ["", f"[{sec}]", f"Name='{_name(var.name, 'variable name')}'", f"Range={_vec(var.universe)}",
-                  f"NumMFs={len(var.terms)}"]
-        for j, (tname, mf) in enumerate(var.terms.items(), 1):
-            mtype, params = _mf_entry(mf, var.lo, var.hi, f"{var.name}.{tname}")
-            lines.append(f"MF{j}='{_name(tname, 'term name')}':'{mtype}',{_vec(params)}")
-    lines += ["", "[Rules]"]
-    for rule in s.rule_list:
-        ante = " ".join(str(var.term_names.index(rule.antecedent[var.name]) + 1) if var.name in rule.antecedent
-                        else "0" for var in s.input_list)
-        cons = s.output.term_names.index(rule.consequent) + 1
-        lines.append(f"{ante}, {cons} ({_fnum(rule.weight)}) : 1")
-    return "\n".join(lines) + "\n"

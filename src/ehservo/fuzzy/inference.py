@@ -1,4 +1,7 @@
-"""Compiled Mamdani inference with exact defuzzification.
+"""Compiled fuzzy inference: Mamdani with exact defuzzification, and Sugeno.
+
+The array form the kernels run on, and the operator codes, are in
+:mod:`ehservo.fuzzy.compiled`.
 
 Why the defuzzifier is hand-written
 -----------------------------------
@@ -70,202 +73,50 @@ of which fuzzification and rules ~50 ns, building the pieces ~190 ns, integratin
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
-import numpy.typing as npt
 
 from ehservo._jit import jit
+
+# The codes and sizes are re-exported: the C port's @NAME@ tokens are read from this module.
+from ehservo.fuzzy.compiled import (  # noqa: F401
+    _SIXTH,
+    AGG_MAX,
+    AGG_SUM,
+    AGGREGATION_CODES,
+    AND_CODES,
+    AND_MIN,
+    AND_PRODUCT,
+    ANTE_ANY,
+    BISECT_RTOL,
+    CONN_AND,
+    CONN_OR,
+    DEFUZZ_BISECTOR,
+    DEFUZZ_CENTROID,
+    DEFUZZ_CODES,
+    DEFUZZ_MOM,
+    DEFUZZ_WTAVER,
+    DEFUZZ_WTSUM,
+    IMPL_MIN,
+    IMPL_PRODUCT,
+    IMPLICATION_CODES,
+    MOM_RTOL,
+    N_MF_PAR,
+    N_PIECE,
+    NOT_BASE,
+    OR_CODES,
+    OR_MAX,
+    OR_PROBOR,
+    SUGENO_DEFUZZ_CODES,
+    CompiledMamdani,
+    FloatArray,
+    IntArray,
+    fresh_workspace,
+    max_pieces,
+    pack,
+    tables,
+)
 from ehservo.fuzzy.membership import mf_value
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-
-# Operator codes (stored in the compiled tuple; names are in the *_CODES mappings).
-AND_MIN = 0
-AND_PRODUCT = 1
-IMPL_MIN = 0
-IMPL_PRODUCT = 1
-AGG_MAX = 0
-AGG_SUM = 1
-DEFUZZ_CENTROID = 0
-DEFUZZ_BISECTOR = 1
-DEFUZZ_MOM = 2
-
-AND_CODES = {"min": AND_MIN, "product": AND_PRODUCT}
-IMPLICATION_CODES = {"min": IMPL_MIN, "product": IMPL_PRODUCT}
-AGGREGATION_CODES = {"max": AGG_MAX, "sum": AGG_SUM}
-DEFUZZ_CODES = {"centroid": DEFUZZ_CENTROID, "bisector": DEFUZZ_BISECTOR, "mom": DEFUZZ_MOM}
-
-#: Values within this fraction of the maximum height count as maximal for "mom".
-MOM_RTOL = 1e-10
-#: Half the area counts as reached at a piece end within this fraction of the area.
-BISECT_RTOL = 1e-12
-
-_SIXTH = 1.0 / 6.0
-#: Parameters stored per membership function (``a, b, c, d`` or ``mean, sigma, -, -``).
-N_MF_PAR = 4
-#: Columns of a piece of the aggregate: ``y0, y1, m0, m1``.
-N_PIECE = 4
-
-
-class CompiledMamdani(NamedTuple):
-    """A Mamdani system as three flat arrays, their layout, and int codes.
-
-    Built by :meth:`ehservo.fuzzy.system.MamdaniSystem.compile`; pass it to
-    :func:`infer` / :func:`infer2` (from Python or from other compiled code);
-    :func:`tables` gives the same data as named, shaped arrays for reading.
-
-    Why flat arrays: numba reference-counts each array it takes out of a tuple to pass
-    to a call it does not inline (~3 ns per array per call here). With one array per
-    table the bookkeeping cost more than the inference itself (0.9 µs vs 0.3 µs); three
-    arrays make it negligible.
-
-    Float tables ``ftab`` (offsets ``f_*``):
-
-    ``f_universe``  (n_inputs, 2) input universes ``lo, hi`` (inputs are clipped to them);
-    ``f_par``       (n_inputs, max_terms, 4) membership parameters;
-    ``f_weight``    (n_rules,) rule weights;
-    ``f_bp``        (n_bp,) sorted distinct breakpoints of the output sets on the output
-    universe, both ends included;
-    ``f_lin``       (n_bp - 1, n_out_terms, 2) value of each output set just right of
-    ``bp[j]`` and just left of ``bp[j + 1]`` (each set is linear in between, so vertical
-    edges are exact).
-
-    Int tables ``itab`` (offsets ``i_*``):
-
-    ``i_kind``      (n_inputs, max_terms) membership kind (``membership.KIND_*``), -1 pads
-    inputs with fewer terms;
-    ``i_ante``      (n_rules, n_inputs) antecedent term index per input, -1 = don't care;
-    ``i_slot``      (n_rules,) output slot each rule feeds;
-    ``i_slot_term`` (n_slots,) output term of each slot. With ``max`` aggregation (and with
-    ``sum`` plus ``product`` implication) rules sharing a consequent are combined
-    exactly into one slot per term; with ``sum`` plus ``min`` each rule has its own slot.
-
-    Scratch ``fwork`` (offsets ``w_*``, overwritten by every call): ``w_x`` inputs,
-    ``w_mu`` memberships, ``w_strength`` slot strengths, ``w_fp``/``w_fq`` implied values
-    at the ends of a sub-interval, ``w_sub`` sub-interval boundaries, ``w_lw``/``w_l0``/
-    ``w_l1`` strength and end values of each active set on the current interval,
-    ``w_pieces`` the aggregate as ``max_pieces`` rows ``y0, y1, m0, m1``.
-    """
-
-    n_inputs: int
-    max_terms: int
-    n_rules: int
-    n_slots: int
-    n_out_terms: int
-    n_bp: int
-    max_pieces: int
-    and_op: int
-    implication: int
-    aggregation: int
-    defuzz: int
-    default: float
-    f_universe: int
-    f_par: int
-    f_weight: int
-    f_bp: int
-    f_lin: int
-    i_kind: int
-    i_ante: int
-    i_slot: int
-    i_slot_term: int
-    w_x: int
-    w_mu: int
-    w_strength: int
-    w_fp: int
-    w_fq: int
-    w_sub: int
-    w_lw: int
-    w_l0: int
-    w_l1: int
-    w_pieces: int
-    ftab: FloatArray
-    itab: IntArray
-    fwork: FloatArray
-
-
-def max_pieces(n_intervals: int, n_slots: int) -> int:
-    """Upper bound on the number of linear pieces of the aggregate.
-
-    Each output interval splits into at most ``n_slots + 1`` sub-intervals at clip
-    crossings; on each, the upper envelope of ``n`` lines has at most ``n`` pieces (its
-    slope increases at every switch) and the bounded sum at most 2.
-    """
-    return n_intervals * (n_slots + 1) * max(n_slots, 2)
-
-
-def _concat(parts: list[npt.NDArray[np.generic]], dtype: type) -> tuple[npt.NDArray[np.generic], list[int]]:
-    offsets = []
-    pos = 0
-    for p in parts:
-        offsets.append(pos)
-        pos += p.size
-    flat = np.concatenate([np.ravel(p).astype(dtype) for p in parts]) if parts else np.zeros(0, dtype)
-    return np.ascontiguousarray(flat), offsets
-
-
-def pack(*, in_universe: FloatArray, in_kind: IntArray, in_par: FloatArray, rule_ante: IntArray,
-         rule_weight: FloatArray, rule_slot: IntArray, slot_term: IntArray, bp: FloatArray,
-         out_lin: FloatArray, and_op: int, implication: int, aggregation: int, defuzz: int,
-         default: float) -> CompiledMamdani:
-    """Lay the named tables out as a :class:`CompiledMamdani` (inverse of :func:`tables`)."""
-    n_inputs, max_terms = in_kind.shape
-    n_rules = rule_ante.shape[0]
-    n_slots = slot_term.shape[0]
-    n_bp = bp.shape[0]
-    n_out_terms = out_lin.shape[1]
-    npieces = max_pieces(n_bp - 1, n_slots)
-    ftab, fo = _concat([in_universe, in_par, rule_weight, bp, out_lin], np.float64)
-    itab, io = _concat([in_kind, rule_ante, rule_slot, slot_term], np.int64)
-    sizes = [n_inputs, n_inputs * max_terms, n_slots, n_slots, n_slots, n_slots + 2, n_slots, n_slots,
-             n_slots, npieces * N_PIECE]
-    wo = [int(v) for v in np.concatenate([[0], np.cumsum(sizes)[:-1]])]
-    return CompiledMamdani(
-        n_inputs=n_inputs, max_terms=max_terms, n_rules=n_rules, n_slots=n_slots,
-        n_out_terms=n_out_terms, n_bp=n_bp, max_pieces=npieces,
-        and_op=and_op, implication=implication, aggregation=aggregation, defuzz=defuzz,
-        default=float(default),
-        f_universe=fo[0], f_par=fo[1], f_weight=fo[2], f_bp=fo[3], f_lin=fo[4],
-        i_kind=io[0], i_ante=io[1], i_slot=io[2], i_slot_term=io[3],
-        w_x=wo[0], w_mu=wo[1], w_strength=wo[2], w_fp=wo[3], w_fq=wo[4], w_sub=wo[5], w_lw=wo[6],
-        w_l0=wo[7], w_l1=wo[8], w_pieces=wo[9],
-        ftab=ftab.astype(np.float64), itab=itab.astype(np.int64),
-        fwork=np.zeros(int(sum(sizes))),
-    )
-
-
-def tables(c: CompiledMamdani) -> dict[str, npt.NDArray[np.generic]]:
-    """The tables of ``c`` as named, shaped (read-only) views, for inspection and tests."""
-    n_int = c.n_bp - 1
-
-    def f(off: int, shape: tuple[int, ...]) -> FloatArray:
-        v = c.ftab[off:off + int(np.prod(shape))].reshape(shape)
-        v.flags.writeable = False
-        return v
-
-    def i(off: int, shape: tuple[int, ...]) -> IntArray:
-        v = c.itab[off:off + int(np.prod(shape))].reshape(shape)
-        v.flags.writeable = False
-        return v
-
-    return {
-        "in_universe": f(c.f_universe, (c.n_inputs, 2)),
-        "in_par": f(c.f_par, (c.n_inputs, c.max_terms, N_MF_PAR)),
-        "rule_weight": f(c.f_weight, (c.n_rules,)),
-        "bp": f(c.f_bp, (c.n_bp,)),
-        "out_lin": f(c.f_lin, (n_int, c.n_out_terms, 2)),
-        "in_kind": i(c.i_kind, (c.n_inputs, c.max_terms)),
-        "rule_ante": i(c.i_ante, (c.n_rules, c.n_inputs)),
-        "rule_slot": i(c.i_slot, (c.n_rules,)),
-        "slot_term": i(c.i_slot_term, (c.n_slots,)),
-    }
-
-
-def fresh_workspace(compiled: CompiledMamdani) -> CompiledMamdani:
-    """A copy of ``compiled`` sharing its (read-only) tables but with its own scratch."""
-    return compiled._replace(fwork=np.zeros_like(compiled.fwork))
-
 
 # --------------------------------------------------------------------------- stages
 
@@ -273,7 +124,7 @@ def fresh_workspace(compiled: CompiledMamdani) -> CompiledMamdani:
 @jit
 def fire(c: CompiledMamdani) -> None:
     """Fuzzify the clipped inputs (every kind of :func:`~ehservo.fuzzy.membership.mf_value`) and combine the
-    rule strengths into the slots."""
+    rule strengths into the slots (AND/OR per rule, NOT as ``1 − μ``, times the weight)."""
     ftab = c.ftab
     itab = c.itab
     fw = c.fwork
@@ -289,15 +140,25 @@ def fire(c: CompiledMamdani) -> None:
     for s in range(c.n_slots):
         fw[c.w_strength + s] = 0.0
     for r in range(c.n_rules):
-        st = 1.0
+        conj = itab[c.i_conn + r] == CONN_AND
+        st = 1.0 if conj else 0.0
         for i in range(n_in):
             t = itab[c.i_ante + r * n_in + i]
+            if t == ANTE_ANY:
+                continue
             if t >= 0:
                 m = fw[c.w_mu + i * nt + t]
+            else:
+                m = 1.0 - fw[c.w_mu + i * nt + (NOT_BASE - t)]  # NOT: Zadeh's complement
+            if conj:
                 if c.and_op == AND_MIN:
                     st = min(st, m)
                 else:
                     st *= m
+            elif c.or_op == OR_MAX:
+                st = max(st, m)
+            else:
+                st = st + m - st * m  # probor
         st *= ftab[c.f_weight + r]
         s = c.w_strength + itab[c.i_slot + r]
         if c.aggregation == AGG_MAX:
@@ -554,6 +415,39 @@ def mean_of_maximum(pieces: FloatArray, start: int, n: int, height: float) -> fl
 
 
 @jit
+def sugeno_output(c: CompiledMamdani) -> float:
+    """Σ_k S_k z_k(x) / Σ_k S_k (``wtaver``) or Σ_k S_k z_k(x) (``wtsum``) after :func:`fire`.
+
+    ``S_k`` is the summed strength of the rules with consequent ``k`` (their weights
+    included), ``z_k(x) = coef_k · x + c_k`` at the clipped inputs (MATLAB's Sugeno
+    evaluation, Fuzzy Logic Toolbox, "Sugeno fuzzy inference"). With no rule firing,
+    ``wtaver`` gives ``c.default`` (0/0 otherwise) and ``wtsum`` 0.
+    """
+    ftab = c.ftab
+    fw = c.fwork
+    n_in = c.n_inputs
+    num = 0.0
+    den = 0.0
+    for s in range(c.n_slots):
+        w = fw[c.w_strength + s]
+        if w == 0.0:
+            continue
+        k = c.itab[c.i_slot_term + s]
+        row = c.f_coef + k * (n_in + 1)
+        z = ftab[row + n_in]
+        for i in range(n_in):
+            xi = min(max(fw[c.w_x + i], ftab[c.f_universe + 2 * i]), ftab[c.f_universe + 2 * i + 1])
+            z += ftab[row + i] * xi
+        num += w * z
+        den += w
+    if c.defuzz == DEFUZZ_WTSUM:
+        return num
+    if not den > 0.0:
+        return c.default
+    return np.divide(num, den)
+
+
+@jit
 def _infer_core(c: CompiledMamdani) -> float:
     """Inference on the inputs already stored at ``c.fwork[c.w_x:]``."""
     fw = c.fwork
@@ -561,6 +455,8 @@ def _infer_core(c: CompiledMamdani) -> float:
         if math.isnan(fw[c.w_x + i]):
             return math.nan
     fire(c)
+    if c.defuzz >= DEFUZZ_WTAVER:
+        return sugeno_output(c)
     n = aggregate_pieces(c)
     lo = c.ftab[c.f_bp]
     hi = c.ftab[c.f_bp + c.n_bp - 1]

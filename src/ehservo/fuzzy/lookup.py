@@ -39,6 +39,7 @@ import numpy.typing as npt
 
 from ehservo._jit import jit
 from ehservo.errors import ConfigError
+from ehservo.fuzzy.sugeno import SugenoSystem
 from ehservo.fuzzy.system import MamdaniSystem
 from ehservo.fuzzy.toml_form import NamedSystem
 
@@ -241,12 +242,12 @@ def _check_n(n: Any, key: str) -> int:
     return int(n)
 
 
-def _two_inputs(system: MamdaniSystem, key: str) -> None:
+def _two_inputs(system: MamdaniSystem | SugenoSystem, key: str) -> None:
     if system.n_inputs != 2:
         raise ConfigError(key, f"a 2-D lookup table needs a system with 2 inputs, this one has {system.n_inputs}")
 
 
-def grid(system: MamdaniSystem, n: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+def grid(system: MamdaniSystem | SugenoSystem, n: int) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Breakpoints over each input universe and the exact map on them (normalised units)."""
     _two_inputs(system, "fuzzy.inputs")
     n = _check_n(n, "n")
@@ -257,7 +258,8 @@ def grid(system: MamdaniSystem, n: int) -> tuple[FloatArray, FloatArray, FloatAr
     return g0, g1, system.evaluate(a, b)
 
 
-def lookup_table(named: NamedSystem | MamdaniSystem, n: int, scalings: Scalings | None = None) -> LookupTable:
+def lookup_table(named: NamedSystem | MamdaniSystem | SugenoSystem, n: int,
+                 scalings: Scalings | None = None) -> LookupTable:
     """The ``n × n`` table of a two-input system.
 
     Parameters
@@ -287,7 +289,7 @@ def lookup_table(named: NamedSystem | MamdaniSystem, n: int, scalings: Scalings 
     )
 
 
-def interpolation_error(system: MamdaniSystem, n: int, dense: int = ERROR_GRID_N) -> tuple[float, float]:
+def interpolation_error(system: MamdaniSystem | SugenoSystem, n: int, dense: int = ERROR_GRID_N) -> tuple[float, float]:
     """Max and RMS of |table − exact map| over a ``dense × dense`` grid of the input universes.
 
     In the output's own (normalised) unit; multiply by ``N_du`` for volts. With

@@ -13,6 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ehservo.errors import ConfigError
+from ehservo.fuzzy.sugeno import SugenoSystem
 from ehservo.fuzzy.system import MamdaniSystem
 from ehservo.fuzzy.variables import LinguisticVariable
 
@@ -66,24 +67,28 @@ def _plot_variable(ax: Axes, var: LinguisticVariable, title: str) -> None:
     ax.set_xticks(np.linspace(var.lo, var.hi, _N_TICKS))
 
 
-def plot_membership(system: MamdaniSystem) -> Figure:
+def plot_membership(system: MamdaniSystem | SugenoSystem) -> Figure:
     """The membership functions of every input and of the output (paper Fig. 3).
 
-    One panel per input, then one for the output; each set is labelled.
+    One panel per input, then one for the output (not for a Sugeno system, whose output
+    terms are functions, not sets); each set is labelled.
     """
     from matplotlib.figure import Figure
 
-    variables = [*system.input_list, system.output]
+    sugeno = isinstance(system, SugenoSystem)
+    variables: list[LinguisticVariable] = [*system.input_list]
+    if not isinstance(system, SugenoSystem):
+        variables.append(system.output)
     fig = Figure(figsize=(_PANEL_SIZE[0] * len(variables), _PANEL_SIZE[1]), layout="constrained")
     axes = fig.subplots(1, len(variables), squeeze=False)[0]
     for k, (ax, var) in enumerate(zip(axes, variables)):
-        role = "output" if k == len(variables) - 1 else f"input {k + 1}"
+        role = "output" if k == len(variables) - 1 and not sugeno else f"input {k + 1}"
         _plot_variable(ax, var, f"({chr(ord('a') + k)}) {role} {var.name}")
-    fig.suptitle("Fuzzy sets of the inputs and the output")
+    fig.suptitle("Fuzzy sets of the inputs" if sugeno else "Fuzzy sets of the inputs and the output")
     return fig
 
 
-def plot_surface(system: MamdaniSystem, n: int = 41, *, kind: str = "surface") -> Figure:
+def plot_surface(system: MamdaniSystem | SugenoSystem, n: int = 41, *, kind: str = "surface") -> Figure:
     """The input-output map of a two-input system (paper Fig. 4).
 
     Parameters

@@ -1,4 +1,8 @@
-"""Fuzzy rules: ``IF v1 is T1 AND v2 is T2 ... THEN out is C`` with an optional weight.
+"""Fuzzy rules: ``IF v1 is [NOT] T1 AND|OR v2 is [NOT] T2 ... THEN out is C`` with an optional weight.
+
+``NOT T`` has the membership ``1 − μ_T`` (Zadeh's complement; MATLAB's ``.fis`` writes it
+as a negative index). ``OR`` rules combine their terms with the system's OR method
+(``max`` or ``probor``, ``a + b − ab``); one rule has one connective, as in MATLAB.
 
 Rules only name variables and terms; they are checked against the variables when a
 :class:`~ehservo.fuzzy.system.MamdaniSystem` is built, so the error can say which rule
@@ -15,6 +19,9 @@ from typing import Any
 
 from ehservo.errors import ConfigError
 
+#: Connectives between the terms of one rule.
+CONNECTIVES = ("and", "or")
+
 
 @dataclasses.dataclass(frozen=True)
 class Rule:
@@ -28,11 +35,17 @@ class Rule:
         Term name of the output variable.
     weight:
         Multiplies the firing strength, in ``[0, 1]``.
+    negated:
+        Input-variable names of the antecedent whose term is negated (``NOT T``: ``1 − μ_T``).
+    connective:
+        ``"and"`` (the system's AND t-norm) or ``"or"`` (its OR s-norm) between the terms.
     """
 
     antecedent: Mapping[str, str]
     consequent: str
     weight: float = 1.0
+    negated: frozenset[str] = frozenset()
+    connective: str = "and"
 
     def __post_init__(self) -> None:
         if not isinstance(self.antecedent, Mapping) or len(self.antecedent) == 0:
@@ -50,18 +63,33 @@ class Rule:
             raise ConfigError("rule.weight", f"must be a finite number in [0, 1], got {w!r}")
         object.__setattr__(self, "weight", float(w))
         object.__setattr__(self, "antecedent", types.MappingProxyType(dict(self.antecedent)))
+        if isinstance(self.negated, str) or not all(isinstance(v, str) for v in self.negated):
+            raise ConfigError("rule.negated", f"must be a set of input-variable names, got {self.negated!r}")
+        neg = frozenset(self.negated)
+        extra = sorted(neg - set(self.antecedent))
+        if extra:
+            raise ConfigError("rule.negated", f"names {', '.join(map(repr, extra))}, which the antecedent does "
+                              f"not use; must be among {', '.join(map(repr, self.antecedent))}")
+        object.__setattr__(self, "negated", neg)
+        if self.connective not in CONNECTIVES:
+            raise ConfigError("rule.connective", f"must be one of {', '.join(map(repr, CONNECTIVES))}, got "
+                              f"{self.connective!r}")
+
+    def _key(self) -> tuple[Any, ...]:
+        return (tuple(sorted(self.antecedent.items())), self.consequent, self.weight, tuple(sorted(self.negated)),
+                self.connective)
 
     def __hash__(self) -> int:
-        return hash((tuple(self.antecedent.items()), self.consequent, self.weight))
+        return hash(self._key())
 
     def __eq__(self, other: Any) -> bool:
         if not isinstance(other, Rule):
             return NotImplemented
-        return (dict(self.antecedent), self.consequent, self.weight) == (
-            dict(other.antecedent), other.consequent, other.weight)
+        return self._key() == other._key()
 
     def __str__(self) -> str:
-        ante = " AND ".join(f"{v} is {t}" for v, t in self.antecedent.items())
+        ante = f" {self.connective.upper()} ".join(
+            f"{v} is {'NOT ' if v in self.negated else ''}{t}" for v, t in self.antecedent.items())
         w = "" if self.weight == 1.0 else f" (weight {self.weight:g})"
         return f"IF {ante} THEN {self.consequent}{w}"
 

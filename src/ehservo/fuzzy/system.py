@@ -24,20 +24,22 @@ import numpy.typing as npt
 
 from ehservo.config import param, validate
 from ehservo.errors import ConfigError
-from ehservo.fuzzy.inference import (
+from ehservo.fuzzy.compiled import (
     AGG_MAX,
     AGGREGATION_CODES,
     AND_CODES,
+    CONN_AND,
+    CONN_OR,
     DEFUZZ_CODES,
     IMPL_MIN,
     IMPLICATION_CODES,
+    NOT_BASE,
+    OR_CODES,
     CompiledMamdani,
     fresh_workspace,
-    infer,
-    infer2,
-    infer_many,
     pack,
 )
+from ehservo.fuzzy.inference import infer, infer2, infer_many
 from ehservo.fuzzy.membership import Singleton
 from ehservo.fuzzy.rules import Rule, RuleTable
 from ehservo.fuzzy.variables import LinguisticVariable
@@ -47,9 +49,82 @@ FloatArray = npt.NDArray[np.float64]
 _SRC = "Mamdani convention; paper section 5 uses min/min/max/centroid"
 
 
+class Evaluable:
+    """Scalar and vectorised evaluation through the compiled kernel (Mamdani and Sugeno systems).
+
+    A subclass has ``inputs`` (a tuple of variables), ``rules`` (a tuple), a ``_compiled``
+    cache field and :meth:`compile`.
+    """
+
+    inputs: Any
+    rules: Any
+    _compiled: CompiledMamdani | None
+
+    def compile(self) -> CompiledMamdani:  # pragma: no cover - every subclass defines it
+        raise NotImplementedError
+
+    @property
+    def rule_list(self) -> tuple[Rule, ...]:
+        """The rules as a tuple (a :class:`RuleTable` is expanded at construction)."""
+        assert isinstance(self.rules, tuple)
+        return self.rules
+
+    @property
+    def input_list(self) -> tuple[LinguisticVariable, ...]:
+        """The input variables as a tuple."""
+        assert isinstance(self.inputs, tuple)
+        return self.inputs
+
+    @property
+    def n_inputs(self) -> int:
+        """Number of input variables."""
+        return len(self.inputs)
+
+    def replace(self, **changes: Any) -> Any:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+
+    @property
+    def compiled(self) -> CompiledMamdani:
+        """A cached :meth:`compile` result (shared scratch: not for concurrent threads)."""
+        if self._compiled is None:
+            object.__setattr__(self, "_compiled", self.compile())
+        assert self._compiled is not None
+        return self._compiled
+
+    # ------------------------------------------------------------------ evaluation
+
+    def __call__(self, *x: float) -> float:
+        """Crisp output for scalar inputs, in the order of :attr:`inputs`."""
+        if len(x) != self.n_inputs:
+            raise ConfigError("fuzzy.inputs", f"expected {self.n_inputs} input values "
+                              f"({', '.join(v.name for v in self.inputs)}), got {len(x)}")
+        c = fresh_workspace(self.compiled)
+        if self.n_inputs == 2:
+            return float(infer2(c, float(x[0]), float(x[1])))
+        return float(infer(c, np.array(x, dtype=np.float64)))
+
+    def evaluate(self, *arrays: npt.ArrayLike) -> FloatArray:
+        """Crisp outputs for arrays of inputs (broadcast together), one per input variable.
+
+        Returns a float64 array of the broadcast shape.
+        """
+        if len(arrays) != self.n_inputs:
+            raise ConfigError("fuzzy.inputs", f"expected {self.n_inputs} input arrays "
+                              f"({', '.join(v.name for v in self.inputs)}), got {len(arrays)}")
+        b = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in arrays))
+        shape = b[0].shape
+        pts = np.ascontiguousarray(np.stack([a.reshape(-1) for a in b], axis=1))
+        out = np.empty(pts.shape[0])
+        infer_many(fresh_workspace(self.compiled), pts, out)
+        return out.reshape(shape)
+
+
+
+
 @dataclasses.dataclass(frozen=True)
-class MamdaniSystem:
-    """A Mamdani fuzzy system with AND-connected rules.
+class MamdaniSystem(Evaluable):
+    """A Mamdani fuzzy system (rules AND- or OR-connected, terms possibly negated).
 
     Parameters
     ----------
@@ -68,6 +143,8 @@ class MamdaniSystem:
         ``"max"`` or ``"sum"`` (bounded sum, ``min(1, Σ)``).
     defuzz:
         ``"centroid"``, ``"bisector"`` or ``"mom"`` (mean of maximum), all exact.
+    or_op:
+        ``"max"`` or ``"probor"`` (``a + b − ab``) s-norm of OR-connected rules.
     default:
         Output when no rule fires (aggregate area 0); ``None`` means the midpoint of the
         output universe.
@@ -81,6 +158,7 @@ class MamdaniSystem:
     aggregation: str = param("max", choices=tuple(AGGREGATION_CODES), source=_SRC, doc="aggregation")
     defuzz: str = param("centroid", choices=tuple(DEFUZZ_CODES), source=_SRC, doc="defuzzification")
     default: float | None = None
+    or_op: str = param("max", choices=tuple(OR_CODES), source="Fuzzy Logic Toolbox OrMethod", doc="OR s-norm")
     _compiled: CompiledMamdani | None = dataclasses.field(
         default=None, init=False, repr=False, compare=False, hash=False)
 
@@ -115,18 +193,6 @@ class MamdaniSystem:
                 raise ConfigError("fuzzy.default", f"must be None or a finite number in [{lo:g}, {hi:g}] "
                                   f"(the output universe), got {d!r}")
             object.__setattr__(self, "default", float(d))
-
-    @property
-    def rule_list(self) -> tuple[Rule, ...]:
-        """The rules as a tuple (a :class:`RuleTable` is expanded at construction)."""
-        assert isinstance(self.rules, tuple)
-        return self.rules
-
-    @property
-    def input_list(self) -> tuple[LinguisticVariable, ...]:
-        """The input variables as a tuple."""
-        assert isinstance(self.inputs, tuple)
-        return self.inputs
 
     # ------------------------------------------------------------------ validation
 
@@ -167,11 +233,6 @@ class MamdaniSystem:
 
     # ------------------------------------------------------------------ compilation
 
-    @property
-    def n_inputs(self) -> int:
-        """Number of input variables."""
-        return len(self.inputs)
-
     def compile(self) -> CompiledMamdani:
         """The array form of the system for :func:`infer` / :func:`infer2`.
 
@@ -203,13 +264,9 @@ class MamdaniSystem:
                 out_lin[j, k, 1] = mf.limit(float(bp[j + 1]), -1)
 
         n_rules = len(self.rule_list)
-        in_index = {v.name: i for i, v in enumerate(self.inputs)}
-        rule_ante = np.full((n_rules, n_in), -1, dtype=np.int64)
+        rule_ante, rule_conn = antecedent_tables(self.input_list, self.rule_list)
         rule_weight = np.array([rule.weight for rule in self.rule_list])
         cons = np.array([out.term_names.index(rule.consequent) for rule in self.rule_list], dtype=np.int64)
-        for r, rule in enumerate(self.rule_list):
-            for var, term in rule.antecedent.items():
-                rule_ante[r, in_index[var]] = self.input_list[in_index[var]].term_names.index(term)
         impl = IMPLICATION_CODES[self.implication]
         agg = AGGREGATION_CODES[self.aggregation]
         if agg == AGG_MAX or impl != IMPL_MIN:
@@ -237,46 +294,21 @@ class MamdaniSystem:
             aggregation=agg,
             defuzz=DEFUZZ_CODES[self.defuzz],
             default=default,
+            or_op=OR_CODES[self.or_op],
+            rule_conn=rule_conn,
         )
 
-    @property
-    def compiled(self) -> CompiledMamdani:
-        """A cached :meth:`compile` result (shared scratch: not for concurrent threads)."""
-        if self._compiled is None:
-            object.__setattr__(self, "_compiled", self.compile())
-        assert self._compiled is not None
-        return self._compiled
-
-    def replace(self, **changes: Any) -> MamdaniSystem:
-        """A copy with some fields changed (validated again)."""
-        return dataclasses.replace(self, **changes)
-
-    # ------------------------------------------------------------------ evaluation
-
-    def __call__(self, *x: float) -> float:
-        """Crisp output for scalar inputs, in the order of :attr:`inputs`."""
-        if len(x) != self.n_inputs:
-            raise ConfigError("fuzzy.inputs", f"expected {self.n_inputs} input values "
-                              f"({', '.join(v.name for v in self.inputs)}), got {len(x)}")
-        c = fresh_workspace(self.compiled)
-        if self.n_inputs == 2:
-            return float(infer2(c, float(x[0]), float(x[1])))
-        return float(infer(c, np.array(x, dtype=np.float64)))
-
-    def evaluate(self, *arrays: npt.ArrayLike) -> FloatArray:
-        """Crisp outputs for arrays of inputs (broadcast together), one per input variable.
-
-        Returns a float64 array of the broadcast shape.
-        """
-        if len(arrays) != self.n_inputs:
-            raise ConfigError("fuzzy.inputs", f"expected {self.n_inputs} input arrays "
-                              f"({', '.join(v.name for v in self.inputs)}), got {len(arrays)}")
-        b = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in arrays))
-        shape = b[0].shape
-        pts = np.ascontiguousarray(np.stack([a.reshape(-1) for a in b], axis=1))
-        out = np.empty(pts.shape[0])
-        infer_many(fresh_workspace(self.compiled), pts, out)
-        return out.reshape(shape)
+def antecedent_tables(inputs: Sequence[LinguisticVariable], rules: Sequence[Rule]
+                      ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """``i_ante`` (term index, -1 don't care, ``NOT_BASE - t`` for NOT) and ``i_conn`` of the rules."""
+    in_index = {v.name: i for i, v in enumerate(inputs)}
+    ante = np.full((len(rules), len(inputs)), -1, dtype=np.int64)
+    for r, rule in enumerate(rules):
+        for var, term in rule.antecedent.items():
+            t = inputs[in_index[var]].term_names.index(term)
+            ante[r, in_index[var]] = NOT_BASE - t if var in rule.negated else t
+    conn = np.array([CONN_OR if rule.connective == "or" else CONN_AND for rule in rules], dtype=np.int64)
+    return ante, conn
 
 
 def _area_on(trap: tuple[float, float, float, float], lo: float, hi: float) -> float:

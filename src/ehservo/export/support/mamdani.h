@@ -2,7 +2,8 @@
    calls one of its ehs_ functions; PFX_ becomes the export prefix, a token @ NAME @ (no spaces) a number of the Python package. */
 /* ---- exact Mamdani inference: a line-by-line port of ehservo.fuzzy.inference -------------
    (max-min or product inference, max or bounded-sum aggregation, exact centroid, bisector or
-   mean of maximum of the piecewise-linear aggregate; see that module for the algorithm).
+   mean of maximum of the piecewise-linear aggregate; AND/OR rules, NOT terms; Sugeno systems'
+   weighted average/sum; see that module for the algorithm).
    c: layout, ftab/itab: the tables, fw: the scratch (written by every call). */
 static inline double ehs_fz_trapezoid(double a, double b, double c, double d, double x)
 {
@@ -139,17 +140,30 @@ static inline void ehs_fz_fire(const PFX_fz_layout *c, const double *ftab, const
         fw[c->w_strength + s] = 0.0;
     }
     for (int r = 0; r < c->n_rules; ++r) {
-        double st = 1.0;
+        const int conj = itab[c->i_conn + r] == @CONN_AND@;
+        double st = conj ? 1.0 : 0.0;
         int slot;
         for (int i = 0; i < n_in; ++i) {
             const int t = itab[c->i_ante + r * n_in + i];
+            double mu;
+            if (t == @ANTE_ANY@) {
+                continue;
+            }
             if (t >= 0) {
-                const double mu = fw[c->w_mu + i * nt + t];
+                mu = fw[c->w_mu + i * nt + t];
+            } else {
+                mu = 1.0 - fw[c->w_mu + i * nt + (@NOT_BASE@ - t)]; /* NOT: Zadeh's complement */
+            }
+            if (conj) {
                 if (c->and_op == @AND_MIN@) {
                     st = ehs_min2(st, mu);
                 } else {
                     st *= mu;
                 }
+            } else if (c->or_op == @OR_MAX@) {
+                st = ehs_max2(st, mu);
+            } else {
+                st = st + mu - st * mu; /* probor */
             }
         }
         st *= ftab[c->f_weight + r];
@@ -428,6 +442,39 @@ static inline double ehs_fz_mean_of_maximum(const double *pieces, int start, int
     return pt_sum / (double)n_pts;
 }
 
+/* Sugeno output after ehs_fz_fire (ehservo.fuzzy.inference.sugeno_output): weighted average or sum of
+   the output terms' linear functions at the clipped inputs */
+static inline double ehs_fz_sugeno(const PFX_fz_layout *c, const double *ftab, const int *itab, const double *fw)
+{
+    const int n_in = c->n_inputs;
+    double num = 0.0;
+    double den = 0.0;
+    for (int s = 0; s < c->n_slots; ++s) {
+        const double w = fw[c->w_strength + s];
+        int row;
+        double z;
+        if (w == 0.0) {
+            continue;
+        }
+        row = c->f_coef + itab[c->i_slot_term + s] * (n_in + 1);
+        z = ftab[row + n_in];
+        for (int i = 0; i < n_in; ++i) {
+            const double xi = ehs_min2(ehs_max2(fw[c->w_x + i], ftab[c->f_universe + 2 * i]),
+                                       ftab[c->f_universe + 2 * i + 1]);
+            z += ftab[row + i] * xi;
+        }
+        num += w * z;
+        den += w;
+    }
+    if (c->defuzz == @DEFUZZ_WTSUM@) {
+        return num;
+    }
+    if (!(den > 0.0)) {
+        return c->default_value;
+    }
+    return num / den;
+}
+
 /* inference on the inputs already stored at fw[c->w_x ...] */
 static inline double ehs_fz_infer_core(const PFX_fz_layout *c, const double *ftab, const int *itab, double *fw)
 {
@@ -445,6 +492,9 @@ static inline double ehs_fz_infer_core(const PFX_fz_layout *c, const double *fta
         }
     }
     ehs_fz_fire(c, ftab, itab, fw);
+    if (c->defuzz >= @DEFUZZ_WTAVER@) {
+        return ehs_fz_sugeno(c, ftab, itab, fw);
+    }
     n = ehs_fz_aggregate(c, ftab, itab, fw);
     lo = ftab[c->f_bp];
     hi = ftab[c->f_bp + c->n_bp - 1];
