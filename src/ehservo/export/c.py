@@ -31,9 +31,10 @@ order: with the same libm the C reproduces the simulation's command bit for bit
 (tests/integration/test_export_c.py compares every sample of full paper runs).
 
 This module is the assembler's front: :func:`generate`, :func:`write`, building
-(:func:`compile_shared`) and loading (:class:`CController`); the data model is in
-:mod:`ehservo.export.c_model`, the unit discovery in :mod:`ehservo.export.c_units`, the text
-in :mod:`ehservo.export.c_text` and :mod:`ehservo.export.c_readme`.
+(:func:`compile_shared`) and loading (:class:`CController`); what it returns is
+:class:`~ehservo.export.c_export.CExport`; the data model is in :mod:`ehservo.export.c_model`,
+the unit discovery in :mod:`ehservo.export.c_units`, the text in :mod:`ehservo.export.c_text`
+and :mod:`ehservo.export.c_readme`.
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ import numpy as np
 from ehservo.control.sensor import MEAS_SIGNALS
 from ehservo.errors import ConfigError
 from ehservo.estimators.base import CHANNELS
+from ehservo.export.c_export import CExport
 from ehservo.export.c_model import CField, CMember, CompileError, CStruct, check_ident, comment, fuzzy_fields
 from ehservo.export.c_precision import PRECISIONS, to_single
 from ehservo.export.c_text import Text, build_structs
@@ -110,43 +112,6 @@ TOP_OUTPUTS = (("u", "V", "command to write to the valve's DAC (u_cmd saturated 
                ("u_applied", "V", "the voltage acting from this sample on (after the DAC step and delay), as the "
                 "estimator sees it next sample"))
 SENSOR_OUTPUTS = tuple((s.name, s.unit, s.doc) for s in MEAS_SIGNALS)
-
-
-@dataclasses.dataclass(frozen=True)
-class CExport:
-    """A generated controller: its files, units and the layout of its structs (for :func:`ctypes_types`).
-
-    ``units``: the estimator, then the laws in summation order; ``out_names``: unit member
-    -> the output member of each of its signals (a signal name another unit already uses is
-    qualified as ``<unit>_<name>``); ``output_path``: (DAC step [V], DAC range [V], delay
-    [samples]) of the scenario's rig.
-    """
-
-    prefix: str
-    files: dict[str, str]
-    structs: tuple[CStruct, ...]
-    units: tuple[Unit, ...]
-    outputs: tuple[tuple[str, str, str], ...]
-    out_names: dict[str, tuple[str, ...]]
-    needed: dict[str, str]
-    Ts: float
-    u_max: float
-    output_path: tuple[float, float, float]
-    scenario_name: str
-    precision: str = "double"
-
-    @property
-    def laws(self) -> tuple[Unit, ...]:
-        return self.units[1:]
-
-    @property
-    def estimator(self) -> Unit:
-        return self.units[0]
-
-    @property
-    def library_sources(self) -> tuple[str, str]:
-        """The two files that make the library (``<prefix>.c``, ``<prefix>_params.c``)."""
-        return f"{self.prefix}.c", f"{self.prefix}_params.c"
 
 
 def _needed_inputs(sc: Scenario, units: Sequence[Unit]) -> dict[str, str]:

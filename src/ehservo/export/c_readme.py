@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 from ehservo.export.c_model import C_TYPES, CStruct, as_mapping, c_double
 
 if TYPE_CHECKING:
-    from ehservo.export.c import CExport
+    from ehservo.export.c_export import CExport
     from ehservo.export.c_text import Text
     from ehservo.scenario import Scenario
 

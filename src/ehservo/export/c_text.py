@@ -31,7 +31,7 @@ from ehservo.export.c_model import (
 from ehservo.export.c_units import Unit, supports_for
 
 if TYPE_CHECKING:
-    from ehservo.export.c import CExport
+    from ehservo.export.c_export import CExport
 
 #: fields of the structs the units' C reads: channels (ehservo.estimators.base.Channels), estimate, Meas
 CHANNEL_FIELDS = ("k", "t", "x", "v", "a", "p_L")

@@ -30,7 +30,7 @@ from ehservo.sensing.chain import N_CHAIN_STATE
 from ehservo.sim.stepper import MAX_STEPS_PER_CALL
 
 if TYPE_CHECKING:
-    from ehservo.export.c import CExport
+    from ehservo.export.c_export import CExport
     from ehservo.scenario import Scenario
 
 CTRL_PREFIX = "ehsctl"
