@@ -31,6 +31,7 @@ import pytest
 
 from ehservo.cli import codes, main
 from ehservo.export import fmu as fmu_export
+from ehservo.export.fmu_interface import write
 from ehservo.scenario import load_scenario
 from ehservo.sim.result import Result, to_jsonable
 from ehservo.sim.stepper import ClosedLoopStepper, PlantStepper
@@ -232,7 +233,7 @@ def test_command_line_errors_write_nothing(tmp_path: Path, capsys: pytest.Captur
 def test_full_chirp_matches(tmp_path: Path) -> None:
     sc = load_scenario("chirp-open-loop")
     r = sc.run()
-    fmu_export.write(fmu_export.generate(sc), tmp_path)
+    write(fmu_export.generate(sc), tmp_path)
     res = simulate(tmp_path / "plant.fmu", r, sc.controller.Ts, {"u": r["u"], "F_ext": r["F_ext"]}, ["x"])
     dx = float(np.max(np.abs(res["x"] - r["x"])))
     print(f"full chirp: max |x_fmu - x_run| = {dx:.3g} m over {res.size} samples")
@@ -243,7 +244,7 @@ def test_full_chirp_matches(tmp_path: Path) -> None:
 def test_closed_loop_fmu_reproduces_ehservo_run(tmp_path: Path) -> None:
     sc = load_scenario("paper-disturbance")  # the 1 kN step from 0.7 s reaches the FMU as its input F_ext
     r = sc.run()
-    fmu_export.write(fmu_export.generate(sc, closed_loop=True), tmp_path)
+    write(fmu_export.generate(sc, closed_loop=True), tmp_path)
     path = tmp_path / "closed_loop.fmu"
     assert validate_fmu(str(path)) == []
     names = ["x", "v", "p_L", "u", "u_cmd", "x_ref", "e1", "u_fb"]

@@ -32,7 +32,7 @@ import pytest
 
 from ehservo.cli import codes, main
 from ehservo.export import fmu_native_xml
-from ehservo.export.fmu import write
+from ehservo.export.fmu_interface import write
 from ehservo.scenario import load_scenario
 from ehservo.sim.result import Result
 

@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def run_fmu(args: argparse.Namespace) -> int:
-    from ehservo.export import fmu, fmu_native_xml
+    from ehservo.export import fmu, fmu_interface, fmu_native_xml
     from ehservo.scenario import load_scenario
     from ehservo.study.execution import output_directory
 
@@ -110,7 +110,7 @@ def run_fmu(args: argparse.Namespace) -> int:
     build = fmu.generate if python else fmu_native_xml.generate
     export = build(sc, closed_loop=args.closed_loop)  # validates everything before anything is created
     with output_directory(args.out, key="--out") as out:  # a full disk leaves no empty --out behind
-        paths = fmu.write(export, out, key="--out")
+        paths = fmu_interface.write(export, out, key="--out")
     fmus = [p.name for p in paths if p.suffix == ".fmu"]
     print(f"{sc.name}: wrote {' and '.join(fmus)} (FMI 2.0 co-simulation, sim.h = {sc.sim.h:g} s, "
           f"Ts = {sc.controller.Ts:g} s) to {args.out}: " + ", ".join(p.name for p in paths))

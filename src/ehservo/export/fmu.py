@@ -1,8 +1,9 @@
-"""FMI 2.0 co-simulation FMUs that run ehservo in Python (``ehservo export fmu --python``), and the interface.
+"""FMI 2.0 co-simulation FMUs that run ehservo in Python (``ehservo export fmu --python``).
 
 The default of ``ehservo export fmu`` is the native FMU of C (:mod:`ehservo.export.fmu_native`,
-:mod:`ehservo.export.fmu_native_xml`), which shares this module's interface (:func:`plant_interface`,
-:class:`FMUVariable`, :func:`fmi_unit`, :func:`write`). This route is kept for a plant model without C
+:mod:`ehservo.export.fmu_native_xml`); both routes share the interface of
+:mod:`ehservo.export.fmu_interface` (its conventions, :class:`FMUVariable`, :func:`write`) and
+the README of :mod:`ehservo.export.fmu_readme`. This route is kept for a plant model without C
 and a closed loop with tunable parameters (docs/fmu.md, "The pythonfmu route").
 
 :func:`generate` packages, with `pythonfmu <https://github.com/NTNU-IHB/PythonFMU>`_, one
@@ -25,86 +26,43 @@ equations (tests/integration/test_fmu.py: FMPy on the FMU against ``ehservo run`
 input, |Δx| required <= 1e-9 m, measured 0). So the process that loads the FMU must have a Python with
 ehservo installed; the FMU records the scenario (``resources/ehservo_fmu.json``: the resolved
 scenario, the ehservo version) and rebuilds the plant or the loop from it at instantiation.
-
-Interface conventions:
-
-- time: integer ticks of the integration step ``sim.h``; a communication step must be a
-  whole number of integration steps (otherwise the step fails, status fatal, with the rule);
-  scenario time 0 is the FMU's start time;
-- inputs are held over each communication step (``canInterpolateInputs = false``);
-- plant outputs are functions of the state and the current inputs (``a`` and the other
-  non-state outputs depend on ``F_ext`` directly, ``u_applied`` on ``u``); states have no
-  direct feedthrough; the ModelStructure declares exactly this;
-- closed loop: the controller samples at the start of the step that begins at t_k = k·Ts
-  (with that step's F_ext); the controller outputs at a communication point are those of
-  the last sample taken before it (zero before the first step);
-- units in the Modelica syntax FMI tools use (``m/s2``, ``N.s/m``, ``1`` for dimensionless),
-  all declared in ``UnitDefinitions``;
-- parameters are ``fixed``: set them before initialisation ends; the FMU validates them
-  like ``--set`` (a bad value fails the end of initialisation with the key and its range).
 """
 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import json
-import math
-import re
 import sys
 import tempfile
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 from xml.etree.ElementTree import Element, SubElement
 
-from ehservo.config.fields import FieldInfo, fields_of
 from ehservo.config.time import GRID_RTOL, TIME_TOL
 from ehservo.errors import ConfigError
-from ehservo.plant.base import ParameterSet, PlantModel, plant_model
-from ehservo.sim.engine import SimConfig
+from ehservo.export.fmu_interface import (
+    CLOSED_LOOP,
+    KINDS,
+    PLANT,
+    FMUExport,
+    closed_loop_interface,
+    fmi_unit,
+    plant_interface,
+)
+from ehservo.export.fmu_readme import finish
+from ehservo.plant.base import plant_model
 from ehservo.sim.stepper import ClosedLoopStepper, PlantStepper, steps_in
 
 if TYPE_CHECKING:
     from ehservo.scenario import Scenario
 
-__all__ = [
-    "CLOSED_LOOP",
-    "FMU_FILES",
-    "FORMAT",
-    "PLANT",
-    "RESOURCE",
-    "FMUExport",
-    "FMUVariable",
-    "SlaveCore",
-    "closed_loop_interface",
-    "fmi_unit",
-    "generate",
-    "plant_interface",
-    "write",
-]
+__all__ = ["FORMAT", "RESOURCE", "SlaveCore", "generate"]
 
 #: version of the resource file's layout (bump when it changes shape)
 FORMAT = 1
 #: the FMU's resource file: kind, ehservo version, resolved scenario
 RESOURCE = "ehservo_fmu.json"
-PLANT, CLOSED_LOOP = "plant", "closed-loop"
-
-
-@dataclasses.dataclass(frozen=True)
-class _Kind:
-    model_identifier: str
-    module: str  # the embedded script's module name (unique per kind: one Python process may load both)
-    file: str
-    what: str
-
-
-KINDS: dict[str, _Kind] = {
-    PLANT: _Kind("EhservoPlant", "ehservo_plant_fmu", "plant.fmu", "plant"),
-    CLOSED_LOOP: _Kind("EhservoClosedLoop", "ehservo_closed_loop_fmu", "closed_loop.fmu", "closed loop"),
-}
-#: the FMU files an export may write (an earlier export's other file is removed)
-FMU_FILES = tuple(k.file for k in KINDS.values())
 
 # the embedded script: pythonfmu finds the slave class in the script itself, so each kind has
 # its own small subclass; everything it does is SlaveCore's, in the installed ehservo
@@ -138,129 +96,6 @@ class {cls}(Fmi2Slave):
         return self._core.do_step(current_time, step_size)
 '''
 
-
-# --------------------------------------------------------------------------- interface
-@dataclasses.dataclass(frozen=True)
-class FMUVariable:
-    """One variable of an FMU's interface.
-
-    ``causality`` is ``"input"``, ``"output"`` or ``"parameter"``; ``kind`` ``"Real"`` or
-    ``"String"`` (a choice parameter); ``unit`` is ehservo's unit text (the model
-    description gets :func:`fmi_unit` of it); ``start`` the start value of inputs and
-    parameters; ``lo``/``hi`` the allowed range (``min``/``max``); ``depends_on`` the
-    inputs an output depends on directly (its ModelStructure dependencies).
-    """
-
-    name: str
-    causality: str
-    unit: str
-    description: str
-    kind: str = "Real"
-    start: float | str | None = None
-    lo: float | None = None
-    hi: float | None = None
-    depends_on: tuple[str, ...] = ()
-
-
-_UNIT_TOKEN = re.compile(r"([A-Za-z]+)\^(-?\d+)")
-
-
-def fmi_unit(unit: str) -> str:
-    """ehservo's unit text in the Modelica syntax FMI tools read.
-
-    ``m/s^2`` → ``m/s2``, ``N*s/m`` → ``N.s/m``, ``-`` (dimensionless) → ``1``.
-    """
-    if unit in ("", "-"):
-        return "1"
-    return _UNIT_TOKEN.sub(r"\1\2", unit).replace("*", ".").replace("·", ".")
-
-
-def _sim_fields() -> dict[str, FieldInfo]:
-    return {f.key: f for f in fields_of(SimConfig)}
-
-
-def _range(info: FieldInfo) -> tuple[float | None, float | None]:
-    lo = info.lo if info.lo is not None and math.isfinite(info.lo) else None
-    hi = info.hi if info.hi is not None and math.isfinite(info.hi) else None
-    return lo, hi
-
-
-def _parameters(params: ParameterSet, h: float, x0: float) -> list[FMUVariable]:
-    sim = _sim_fields()
-    out = []
-    for key, value in (("h", h), ("x0", x0)):
-        info = sim[key]
-        lo, hi = _range(info)
-        out.append(FMUVariable(f"sim.{key}", "parameter", info.unit, f"{info.doc}; the scenario key sim.{key}",
-                               start=float(value), lo=lo, hi=hi))
-    for sym in params.symbols():
-        info = params.field_info(sym)
-        value = params[sym]
-        doc = f"{info.doc} [{info.source}]" if info.source else info.doc
-        if info.kind is float:
-            lo, hi = _range(info)
-            out.append(FMUVariable(f"plant.{sym}", "parameter", info.unit, doc, start=float(value), lo=lo, hi=hi))
-        elif info.kind is str:
-            out.append(FMUVariable(f"plant.{sym}", "parameter", "", f"{doc}; {info.range_text()}", kind="String",
-                                   start=str(value)))
-        # other kinds (none in the built-in models) stay as the scenario sets them
-    return out
-
-
-def _plant_outputs(model: type[PlantModel]) -> list[FMUVariable]:
-    states = model.state_names()
-    out = [FMUVariable(s.name, "output", s.unit, s.doc or s.name,
-                       depends_on=() if s.name in states else ("F_ext",)) for s in model.outputs]
-    names = {s.name for s in model.outputs}
-    out += [FMUVariable(s.name, "output", s.unit, f"state: {s.doc or s.name}") for s in model.states
-            if s.name not in names]
-    return out
-
-
-def plant_interface(model: type[PlantModel], params: ParameterSet, *, h: float, x0: float) -> tuple[FMUVariable, ...]:
-    """The variables of the plant FMU of ``model`` with ``params`` (inputs, outputs, parameters)."""
-    u_max = model.operating_limits(params).u_max
-    variables = [
-        FMUVariable("u", "input", "V", f"valve voltage; saturated to ±u_max = ±{u_max:g} V before it reaches the valve",
-                    start=0.0),
-        FMUVariable("F_ext", "input", "N", "external force on the piston, held over each communication step",
-                    start=0.0),
-        *_plant_outputs(model),
-        FMUVariable("u_applied", "output", "V", "the voltage the valve receives: u saturated to ±u_max",
-                    depends_on=("u",)),
-        *_parameters(params, h, x0),
-    ]
-    return _checked_names(variables)
-
-
-def closed_loop_interface(sc: Scenario) -> tuple[FMUVariable, ...]:
-    """The variables of the closed-loop FMU of ``sc``."""
-    ref_doc = "reference {} at the last controller sample (the scenario's, plus x_ref_offset)"
-    variables = [
-        FMUVariable("F_ext", "input", "N", "external force on the piston, held over each communication step",
-                    start=0.0),
-        FMUVariable("x_ref_offset", "input", "m",
-                    "added to the scenario's reference position at every controller sample", start=0.0),
-        FMUVariable("x_ref", "output", "m", ref_doc.format("position")),
-        FMUVariable("v_ref", "output", "m/s", ref_doc.format("velocity")),
-        FMUVariable("a_ref", "output", "m/s^2", ref_doc.format("acceleration")),
-        *_plant_outputs(sc.plant_model),
-        FMUVariable("u", "output", "V", "valve voltage applied since the last controller sample (u_cmd saturated)"),
-        *(FMUVariable(s.name, "output", s.unit, f"controller signal: {s.doc or s.name}")
-          for s in sc.controller.signals()),
-        *_parameters(sc.plant, sc.sim.h, sc.sim.x0),
-    ]
-    return _checked_names(variables)
-
-
-def _checked_names(variables: list[FMUVariable]) -> tuple[FMUVariable, ...]:
-    seen: set[str] = set()
-    for v in variables:
-        if v.name in seen:
-            raise ConfigError("controller.laws", f"two FMU variables would be named {v.name!r} (a plant output, a "
-                              "state or a controller signal); rename the law's signal")
-        seen.add(v.name)
-    return tuple(variables)
 
 
 # --------------------------------------------------------------------------- inside the FMU
@@ -494,16 +329,8 @@ class SlaveCore:
         return root
 
 
-# --------------------------------------------------------------------------- export
-@dataclasses.dataclass(frozen=True)
-class FMUExport:
-    """What :func:`generate` made: file name → content, and the interface of each FMU."""
 
-    scenario_name: str
-    files: dict[str, bytes]
-    interfaces: dict[str, tuple[FMUVariable, ...]]
-
-
+# --------------------------------------------------------------------------- building
 def _require_pythonfmu() -> Any:
     try:
         import pythonfmu
@@ -600,59 +427,21 @@ def generate(sc: Scenario, *, closed_loop: bool = False) -> FMUExport:
                               "its input u, or choose a controller (--set controller.type=smc+fuzzy)")
         ClosedLoopStepper(sc)  # compiles the controller as `ehservo run` does (its errors are the run's)
         interfaces[CLOSED_LOOP] = closed_loop_interface(sc)
-    files: dict[str, bytes] = {}
+    fmus: dict[str, bytes] = {}
     with tempfile.TemporaryDirectory(prefix="ehservo-fmu-") as tmp:
         for kind in interfaces:
-            files[KINDS[kind].file] = _build_one(sc, kind, Path(tmp))
-    from ehservo.sim.result import to_jsonable
-
-    files["scenario.json"] = (json.dumps(to_jsonable(sc.resolved_config()), indent=2, sort_keys=True) + "\n").encode()
-    export = FMUExport(sc.name, files, interfaces)
-    files["README.md"] = _readme(sc, export).encode()
-    return export
+            fmus[KINDS[kind].file] = _build_one(sc, kind, Path(tmp))
+    return finish(sc, fmus, interfaces, built="built with pythonfmu",
+                  scenario_json="the resolved scenario (also inside each FMU, with the ehservo version)",
+                  host=_host(sc))
 
 
-def write(export: FMUExport, out_dir: str | Path, key: str = "--out") -> list[Path]:
-    """Write the export's files into ``out_dir`` (all or none); an earlier export's other FMU is removed."""
-    from ehservo.outputs import check_output_dir, write_files_atomically
 
-    out = check_output_dir(out_dir, key=key)
-    write_files_atomically(out, export.files, key=key, stale_patterns=FMU_FILES)
-    return [out / name for name in export.files]
-
-
-# --------------------------------------------------------------------------- README
-def _table(variables: Sequence[FMUVariable], causality: str) -> list[str]:
-    rows = ["| name | unit | start | description |", "|---|---|---|---|"]
-    for v in variables:
-        if v.causality != causality:
-            continue
-        start = "" if v.start is None else (f"`{v.start}`" if isinstance(v.start, str) else f"{v.start:.6g}")
-        unit = fmi_unit(v.unit) if v.kind == "Real" else ""
-        rows.append(f"| `{v.name}` | {unit} | {start} | {v.description} |")
-    return rows
-
-
-def _readme(sc: Scenario, export: FMUExport) -> str:
+def _host(sc: Scenario) -> list[str]:
+    """What a host of these FMUs needs: the Python with ehservo (README.md)."""
     from ehservo import __version__
 
-    lines = [
-        f"# FMUs of scenario '{sc.name}'",
-        "",
-        f"Generated by ehservo {__version__} (`ehservo export fmu`): FMI 2.0 co-simulation, built with pythonfmu.",
-        f"Integration step sim.h = {sc.sim.h:g} s ({sc.sim.method}), controller sample Ts = {sc.controller.Ts:g} s.",
-        "",
-        "| file | model identifier | what |",
-        "|---|---|---|",
-    ]
-    for kind in export.interfaces:
-        k = KINDS[kind]
-        lines.append(f"| `{k.file}` | `{k.model_identifier}` | the {k.what} |")
-    lines += [
-        "| `scenario.json` | | the resolved scenario (also inside each FMU, with the ehservo version) |",
-        "",
-        "## What the host needs",
-        "",
+    return [
         "The FMU's library calls **Python**: every step runs ehservo's compiled plant step (and controller) in",
         "the Python interpreter of the process that loads the FMU. That Python needs ehservo (and its",
         f"dependencies numpy, scipy, numba) installed, best the same version ({__version__}).",
@@ -680,14 +469,4 @@ def _readme(sc: Scenario, export: FMUExport) -> str:
         f"output_interval={sc.controller.Ts:g},",
         "                         input=signals)   # structured array with fields 'time', 'u', 'F_ext'",
         "```",
-        "",
-        "Rules: a communication step must be a whole number of integration steps sim.h; inputs are held over a",
-        "step; parameters are fixed (set them before initialisation ends; they are checked like `--set`).",
     ]
-    for kind, variables in export.interfaces.items():
-        k = KINDS[kind]
-        lines += ["", f"## `{k.file}`", ""]
-        for causality, title in (("input", "Inputs"), ("output", "Outputs"), ("parameter", "Parameters")):
-            lines += [f"### {title}", "", *_table(variables, causality), ""]
-    lines += ["More: docs/fmu.md in the ehservo repository.", ""]
-    return "\n".join(lines)

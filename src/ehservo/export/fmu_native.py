@@ -45,7 +45,7 @@ import numpy as np
 
 from ehservo.errors import ConfigError
 from ehservo.export import fmu_native_model as nm
-from ehservo.export.fmu import KINDS, PLANT, FMUVariable, plant_interface
+from ehservo.export.fmu_interface import KINDS, PLANT, FMUVariable, plant_interface, sim_fields
 from ehservo.export.fmu_native_model import CTRL_PREFIX
 from ehservo.plant.base import PlantModel
 from ehservo.sim.integrators import ButcherTableau
@@ -272,7 +272,7 @@ def _params_initialiser(vec: Any) -> str:
 
 
 def generate_sources(sc: Scenario, kind: str) -> NativeFMU:
-    """The C sources of the ``kind`` FMU of ``sc`` (:data:`~ehservo.export.fmu.PLANT` or ``CLOSED_LOOP``)."""
+    """The C sources of the ``kind`` FMU of ``sc`` (:data:`~ehservo.export.fmu_interface.PLANT` or ``CLOSED_LOOP``)."""
     model = sc.plant_model
     tab = sc.sim.tableau
     typedef, plant_c, n, n_out = _plant_block(sc)
@@ -305,10 +305,8 @@ def generate_sources(sc: Scenario, kind: str) -> NativeFMU:
 
 def _checks(sc: Scenario, variables: tuple[FMUVariable, ...]) -> list[str]:
     """Range checks of every settable parameter, as ``--set`` checks them."""
-    from ehservo.export.fmu import _sim_fields
-
     out: list[str] = []
-    sim = _sim_fields()
+    sim = sim_fields()
     for v in variables:
         if v.causality != "parameter":
             continue
