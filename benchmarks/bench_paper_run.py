@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from ehservo.analysis.metrics import summary
+from ehservo.analysis.report import summary
 from ehservo.scenario import Scenario, load_scenario
 from ehservo.sim import engine
 

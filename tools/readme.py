@@ -71,19 +71,13 @@ def section_claims() -> str:
     return "\n".join(line for line in text.splitlines() if not line.startswith("# ")).strip() + "\n"
 
 
-def _last_rest_mean(r: object) -> float:
-    from ehservo.analysis import metrics as M
-
-    ss = M.steady_state_errors(r)  # type: ignore[arg-type]
-    return float(ss[-1]["mean_abs_e1"]) if ss else math.nan
-
-
 def section_compare() -> str:
     from ehservo.analysis import metrics as M
     from ehservo.analysis.diagnostics import diagnose
     from ehservo.scenario import load_scenario
 
-    rows = ["| scenario | controller | RMS e1 | max \\|e1\\| | steady state (last rest) | 1 kN recovery | warnings |",
+    rows = ["| scenario | controller | RMS e1 | max \\|e1\\| | steady state (`ss_mean_abs_e1`) | 1 kN recovery | "
+            "warnings |",
             "|---|---|---|---|---|---|---|"]
     for name, label in SCENARIOS:
         for setting, clabel in COMPARED:
@@ -97,7 +91,7 @@ def section_compare() -> str:
                         else "never" if math.isinf(t_rec) else f"{t_rec:.3g} s")
             warns = ", ".join(d.code for d in diagnose(r, ctx) if d.severity == "warning") or "none"
             rows.append(f"| {label} | {clabel} | {eng(m['rms_e1'])} | {eng(m['max_abs_e1'])} | "
-                        f"{eng(_last_rest_mean(r))} | {rec_text} | {warns} |")
+                        f"{eng(m['ss_mean_abs_e1'])} | {rec_text} | {warns} |")
     return "\n".join(rows) + "\n"
 
 
@@ -145,7 +139,7 @@ def section_sensing() -> str:
     from ehservo.analysis.diagnostics import diagnose
     from ehservo.scenario import load_scenario
 
-    rows = ["| design | sensing | estimator | RMS e1 | steady state (last rest) | chattering | 1 kN: recovery | "
+    rows = ["| design | sensing | estimator | RMS e1 | steady state (`ss_mean_abs_e1`) | chattering | 1 kN: recovery | "
             "1 kN: max \\|e1\\| | warnings |", "|---|---|---|---|---|---|---|---|---|"]
     for label, laws, rig_est in SENSED:
         for profile in PROFILES:
@@ -163,7 +157,7 @@ def section_sensing() -> str:
                 m = M.scalar_metrics(r, ctx)
                 warns += [d.code for d in diagnose(r, ctx) if d.severity == "warning" and d.code not in warns]
                 if name == "paper-nominal":
-                    cells += [eng(m["rms_e1"]), eng(_last_rest_mean(r)), f"{m['chattering']:.3g} V/s"]
+                    cells += [eng(m["rms_e1"]), eng(m["ss_mean_abs_e1"]), f"{m['chattering']:.3g} V/s"]
                 else:
                     rec = M.recovery_time(r)
                     t_rec = None if rec is None else rec["recovery_time"]

@@ -322,7 +322,7 @@ def test_a_monte_carlo_from_the_page_matches_the_cli(server: str, browser: Any, 
     lines = [line for line in (out / "table.csv").read_text().splitlines() if not line.startswith("#")]
     rows = list(csv.DictReader(lines))
     table = {name.split(" [")[0]: np.array([float(r[name]) for r in rows]) for name in rows[0]
-             if name.split(" [")[0] in ("pass", "rms_e1", "max_abs_e1", "ss_abs_e1", "max_abs_S")}
+             if name.split(" [")[0] in ("pass", "rms_e1", "max_abs_e1", "ss_max_abs_e1", "max_abs_S")}
     status = [r[next(n for n in rows[0] if n.startswith("status"))] for r in rows]
     n_pass = int(np.sum(table["pass"] == 1.0))
     assert f"({n_pass} of 6 runs pass" in browser.find_element(By.ID, "mc-interval").text

@@ -247,16 +247,16 @@ def test_metrics_match_the_paper_claims_on_the_nominal_run(base: Scenario) -> No
     assert row["status"] == "completed"
     assert row["pass_in_layer"] == 1.0 and row["max_abs_S_pre"] <= 3.5  # claim 3 before the load step
     assert 0.1 < row["recovery_time"] < RECOVERY_MAX and row["pass_recovery"] == 1.0  # claim 4
-    assert row["ss_abs_e1"] < 1e-5 and row["pass"] == 1.0  # claim 1: far below SMC alone's 0.13 mm
+    assert row["ss_max_abs_e1"] < 1e-5 and row["pass"] == 1.0  # claim 1: far below SMC alone's 0.13 mm
     smc = run_variant(base, {"controller.type": "smc"})
-    assert smc["ss_abs_e1"] > 4 * row["ss_abs_e1"] and smc["pass_steady_state"] == 0.0
+    assert smc["ss_max_abs_e1"] > 4 * row["ss_max_abs_e1"] and smc["pass_steady_state"] == 0.0
     assert smc["peak_abs_e1_dist"] > 1e-2  # SMC alone cannot hold against 1 kN (tens of mm)
     # a run already far off before the step does not "recover": half the valve gain the
     # controller assumes (the design keeps the nominal k_v) leaves mm errors at rest; its
     # recovery time is "not settled" (NaN), never a passing 0 s
     weak = run_variant(base, {"plant.k_v": 2.5e-5})
-    assert weak["status"] == "completed" and math.isnan(weak["recovery_time"]) and weak["ss_abs_e1"] > 1e-3
-    assert weak["ss_abs_e1"] > SS_LIMIT and weak["pass_recovery"] == 0.0 and weak["pass"] == 0.0
+    assert weak["status"] == "completed" and math.isnan(weak["recovery_time"]) and weak["ss_max_abs_e1"] > 1e-3
+    assert weak["ss_max_abs_e1"] > SS_LIMIT and weak["pass_recovery"] == 0.0 and weak["pass"] == 0.0
 
 
 def test_variants_equal_rebuilding_the_scenario(base: Scenario) -> None:
@@ -348,7 +348,7 @@ def test_relative_data_files_run_the_same_in_run_and_in_a_batch(
     out = tmp_path / "run_out"
     assert main(["run", rel, "--out", str(out)]) == 0
     saved = json.loads((out / "run.json").read_text())["metrics"]
-    assert saved["rms_e1"] == expected["rms_e1"] and saved["metrics"]["u_rms"] == expected["u_rms"]
+    assert saved["rms_e1"] == expected["rms_e1"] and saved["u_rms"] == expected["u_rms"]
 
 
 # ----------------------------------------------------------------------------- Ctrl-C

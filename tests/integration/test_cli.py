@@ -40,8 +40,8 @@ def test_run_writes_signals_and_run_json(tmp_path: Path, capsys) -> None:  # typ
     assert run["config"]["controller"]["type"] == "smc+fuzzy"
     assert run["config"]["sim"]["t_end"] == 0.2
     assert run["config"]["plant"]["P_s"] == 1.034e7
-    assert math.isfinite(run["metrics"]["rms_e1"])
-    assert run["metrics"]["diagnostics"] == []  # a clean run: recorded, and empty
+    assert math.isfinite(run["metrics"]["rms_e1"]) and run["metric_units"]["rms_e1"] == "m"
+    assert run["diagnostics"] == []  # a clean run: recorded, and empty
     # what was printed: the design rule, the status, the one-line metric summary
     lines = stdout.splitlines()
     assert lines[0].startswith("plant.* = simulated plant, design.* = ")
@@ -81,7 +81,7 @@ def test_warnings_are_printed_and_fail_only_under_strict(tmp_path: Path, capsys)
     warnings = [line for line in out.splitlines() if line.startswith("warning: ")]
     assert any("reference does not start at the initial state" in w for w in warnings), out
     run = json.loads((tmp_path / "a" / "run.json").read_text())
-    recorded = {d["code"]: d for d in run["metrics"]["diagnostics"]}
+    recorded = {d["code"]: d for d in run["diagnostics"]}
     assert recorded["reference_start"]["severity"] == "warning"
     assert len(warnings) == sum(d["severity"] == "warning" for d in recorded.values())
     code, _, _ = _run(capsys, "run", str(f), "--out", str(tmp_path / "b"), "--strict")

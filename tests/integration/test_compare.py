@@ -58,7 +58,7 @@ def test_chirp_bursts_switch_off_exactly() -> None:
     assert np.max(np.abs(f)) == pytest.approx(300.0, rel=1e-3)
 
 
-METRICS = ("rms_e1", "max_abs_e1", "ss_abs_e1", "overshoot", "recovery_time", "u_rms", "chattering",
+METRICS = ("rms_e1", "max_abs_e1", "ss_max_abs_e1", "overshoot", "recovery_time", "u_rms", "chattering",
            "end_stop_time", "saturation_fraction", "outside_layer_time", "limit_cycle_freq", "pass")
 
 

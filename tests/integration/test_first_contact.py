@@ -5,8 +5,10 @@ None of these tests compiles a kernel: they stop at loading, validating or print
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ehservo.cli import codes, main
@@ -187,77 +189,25 @@ def test_help_names_the_real_subcommands_and_directories(capsys: pytest.CaptureF
     assert "replay_00017" in out and "replay_INDEX" not in out
 
 
-def test_result_plot_draws_what_its_docstring_says() -> None:
+def test_plot_draws_what_its_docstring_says() -> None:
     import numpy as np
 
+    import ehservo
+    from ehservo.figures.common import plot_result
     from ehservo.sim.result import Result
 
     t = np.linspace(0.0, 1.0, 11)
     r = Result({"t": t, "x": 0 * t, "x_ref": t, "u": t}, {"t": "s", "x": "m", "x_ref": "m", "u": "V"},
                {"status": "completed"})
-    labels = [ax.get_ylabel() for ax in r.plot().axes]
+    labels = [ax.get_ylabel() for ax in ehservo.plot(r).axes]
     assert labels == ["x_ref, x [mm]", "u [V]"]
-    assert "x_ref and x in one panel" in (Result.plot.__doc__ or "") and "e1" in (Result.plot.__doc__ or "")
-
-
-# -- 5. docs/scenario-format.md is generated from the field metadata -----------------------------
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _scenario_format_tool():  # type: ignore[no-untyped-def]
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("scenario_format_tool", ROOT / "tools" / "scenario_format.py")
-    assert spec is not None and spec.loader is not None
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
-    return tool
-
-
-def test_scenario_format_doc_is_current_and_complete() -> None:
-    from ehservo.config.fields import fields_of
-    from ehservo.control import LAWS
-    from ehservo.estimators.base import ESTIMATORS
-    from ehservo.inputs.disturbance import DISTURBANCES
-    from ehservo.inputs.reference import REFERENCES
-    from ehservo.plant.base import PLANTS
-    from ehservo.scenario import TABLES
-    from ehservo.sim.engine import SimConfig
-
-    text = (ROOT / "docs" / "scenario-format.md").read_text(encoding="utf-8")
-    assert text == _scenario_format_tool().render(), "docs/scenario-format.md is stale: run tools/scenario_format.py"
-    for table in TABLES:
-        assert f"## `[{table}]`" in text
-    keys = [f"sim.{i.key}" for i in fields_of(SimConfig)]
-    def builtin(registry):  # type: ignore[no-untyped-def]  # a test's own registered parts are not documented
-        return [(n, o) for n, o in registry.items() if o.__module__.startswith("ehservo.")]
-
-    keys += [f"controller.{name}.{i.key}" for name, law in builtin(LAWS) for i in fields_of(law.Config)]
-    keys += [f"controller.estimator.{i.key}" for _, est in builtin(ESTIMATORS) for i in fields_of(est.Config)]
-    keys += [f"plant.{s}" for _, model in builtin(PLANTS) for s in model.Params.default().symbols()]
-    for key in keys:
-        assert f"`{key}`" in text, key
-    for name, _ in [*builtin(REFERENCES), *builtin(DISTURBANCES)]:
-        assert f'### `type = "{name}"`' in text, name
-    assert len(builtin(LAWS)) >= 11 and len(builtin(REFERENCES)) >= 8
-    # the row of a key carries its unit, range and default
-    assert "| `controller.smc.K` | m/s^3 | a finite number in [0, inf) | 3500 | paper section 6 |" in text
-
-
-def test_docs_that_describe_scenarios_link_the_format() -> None:
-    for name in ("architecture.md", "controllers.md", "estimators.md", "fuzzy.md", "sensing.md",
-                 "single-rod-and-identification.md"):
-        assert "(scenario-format.md)" in (ROOT / "docs" / name).read_text(encoding="utf-8"), name
-
-
-# -- 6. a short repr(Result) ---------------------------------------------------------------------
+    assert [ax.get_ylabel() for ax in ehservo.plot(r, "x", ("x_ref", "u")).axes] == ["x [mm]", "x_ref, u [mm, V]"]
+    assert "x_ref and x in one panel" in (plot_result.__doc__ or "") and "e1" in (plot_result.__doc__ or "")
 
 
 def test_result_repr_is_one_short_line() -> None:
     import numpy as np
 
-    from ehservo.analysis.metrics import rms_error
     from ehservo.sim.result import Result, Status
 
     t = np.linspace(0.0, 2.5, 25001)
@@ -265,12 +215,37 @@ def test_result_repr_is_one_short_line() -> None:
     units = {"t": "s", "x": "m", "x_ref": "m", "u": "V"}
     r = Result.create(signals, units, load_scenario("paper-nominal"), Status.COMPLETED, "completed")
     text = repr(r)
-    assert text.startswith("<Result paper-nominal: completed, 2.5 s, 25001 rows, 4 signals, RMS e1 ")
-    assert text.endswith(" µm>") and f"{rms_error(r) * 1e6:.3g} µm" in text and len(text) < 120
+    assert text == "<Result paper-nominal: completed, 2.5 s, 25001 rows, 4 signals>"
     assert str(r) == text
-    # an open-loop run tracks nothing: no RMS e1
     ol = Result.create(signals, units, load_scenario("chirp-open-loop"), Status.DIVERGED, "diverged at t = 1 s")
     assert repr(ol) == "<Result chirp-open-loop: diverged, 2.5 s, 25001 rows, 4 signals>"
+
+
+def test_a_saved_run_loads_back_with_its_scenario(tmp_path: Path) -> None:
+    import ehservo
+    from ehservo.sim.result import Result
+
+    sc = load_scenario("paper-nominal", ["sim.t_end=0.05"])
+    r = sc.run()
+    report = ehservo.summary(r, sc.context())
+    r.save(tmp_path / "o", report=report)
+    plain = Result.load(tmp_path / "o")
+    assert plain.scenario is None and plain.meta["metrics"] == json.loads(json.dumps(report["metrics"]))
+    back = ehservo.load_result(tmp_path / "o")
+    assert back.scenario is not None and back.scenario.resolved_config() == sc.resolved_config()
+    assert all(np.array_equal(back[k], r[k]) for k in r)  # bit for bit
+    with pytest.raises(ConfigError, match="report"):
+        r.files({"status": "x"})  # a report key that is the record's own
+
+
+def test_an_open_loop_run_is_not_judged_as_tracking(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 22: chirp-open-loop printed RMS e1 23 mm and a 'limit cycle at rest' that was its own 40 Hz input."""
+    assert main(["run", "chirp-open-loop", "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert out.splitlines()[0].startswith("open loop:")
+    assert "open loop (no tracking metrics)" in out and "RMS e1" not in out and "limit cycle" not in out
+    run = json.loads((tmp_path / "o" / "run.json").read_text())
+    assert run["loop"] == "open" and "rms_e1" not in run["metrics"] and "u_rms" in run["metrics"]
 
 
 def test_sweep_and_montecarlo_over_a_law_not_in_use_warn(

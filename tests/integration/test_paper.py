@@ -273,7 +273,8 @@ def test_cli_paper_writes_every_file(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert [c["id"] for c in record["claims"]] == list(CLAIM_IDS)
     assert all(c["pass"] is True for c in record["claims"])
     metrics = json.loads((out / "runs" / NOM_SMC / "metrics.json").read_text(encoding="utf-8"))
-    assert metrics["steady_state"][0]["mean_abs_e1"] == pytest.approx(1.5302e-4, rel=REL_SMC)
+    assert metrics["steady_state_per_rest"][0]["mean_abs_e1"] == pytest.approx(1.5302e-4, rel=REL_SMC)
+    assert metrics["metric_units"]["ss_mean_abs_e1"] == "m" and "rms_e1" not in set(metrics) - {"metrics"}
     assert "| 4b |" in (out / "claims.md").read_text(encoding="utf-8")
     assert "[16/16]" in captured.err  # one progress line per step
     assert not list(out.rglob("*.tmp"))  # atomic writes leave no temporaries

@@ -417,7 +417,7 @@ def test_the_monte_carlo_of_the_page_is_run_montecarlo(model: Model) -> None:
     for trace in fig["data"]:
         name, scale = trace["meta"]["metric"], trace["meta"]["scale"]
         values = ref[name][(ref["status"] == "completed") & np.isfinite(ref[name])]
-        if name in ("rms_e1", "max_abs_e1", "ss_abs_e1"):  # lengths: µm, or mm once a run reaches 1 mm
+        if name in ("rms_e1", "max_abs_e1", "ss_max_abs_e1"):  # lengths: µm, or mm once a run reaches 1 mm
             assert scale == (1e3 if np.max(np.abs(values)) >= 1e-3 else 1e6)
         np.testing.assert_array_equal(_decode(trace["x"]), values * scale, err_msg=name)
     job = MonteCarloJob(config, config.base())

@@ -285,7 +285,8 @@ def test_a_diverged_run_with_non_finite_signals_does_not_raise() -> None:
         bad[k][-3:] = [np.inf, -np.inf, np.nan]
     r = Result(signals={"t": sig["t"], **bad}, units={}, meta={"status": "diverged"})
     assert "end_stop" in codes(diagnose(r, CTX))  # x = ±inf is beyond the stops
-    from ehservo.analysis.metrics import scalar_metrics, summary
+    from ehservo.analysis.metrics import scalar_metrics
+    from ehservo.analysis.report import summary
 
     scalar_metrics(r, CTX)
     json.dumps(to_jsonable(summary(r, CTX)))

@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 from ehservo.analysis import metrics as M
 from ehservo.analysis.context import OperatingLimits, RunContext
 from ehservo.analysis.diagnostics import DIAGNOSTIC_COLUMNS
+from ehservo.analysis.report import summary
 from ehservo.sim.result import Result, to_jsonable
 
 CTX = RunContext(OperatingLimits(-0.1, 0.1, 10.0, 5e-4, 0.0417), 3.5, 0.0, 1e-3)
@@ -87,7 +88,7 @@ def with_error(t: np.ndarray, e1: np.ndarray, **extra: np.ndarray) -> Result:
 # registry
 # --------------------------------------------------------------------------------------
 EXPECTED = (
-    "rms_e1", "max_abs_e1", "ss_abs_e1", "overshoot", "max_abs_S", "max_abs_S_pre", "time_outside_layer",
+    "rms_e1", "max_abs_e1", "ss_mean_abs_e1", "ss_max_abs_e1", "overshoot", "max_abs_S", "max_abs_S_pre", "time_outside_layer",
     "recovery_time", "peak_abs_e1_dist", "u_total_variation", "chattering", "u_rms", "iae", "itae", "sat_fraction",
 )
 
@@ -130,7 +131,7 @@ def test_metrics_that_do_not_apply_are_nan() -> None:
     for name in ("max_abs_S", "max_abs_S_pre", "time_outside_layer", "recovery_time", "peak_abs_e1_dist",
                  "u_total_variation", "chattering", "u_rms", "sat_fraction"):
         assert math.isnan(m[name]), name
-    for name in ("rms_e1", "max_abs_e1", "ss_abs_e1", "overshoot", "iae", "itae"):
+    for name in ("rms_e1", "max_abs_e1", "ss_max_abs_e1", "overshoot", "iae", "itae"):
         assert m[name] == 0.0, name
     # time_outside_layer needs a boundary layer
     r_s = make_result(t, S=np.zeros_like(t))
@@ -146,7 +147,7 @@ def test_overshoot_is_nan_without_a_move() -> None:
     zero = np.zeros_like(t)
     r = make_result(t, x_ref=zero + 0.01, v_ref=zero, a_ref=zero, x=zero + 0.01)
     assert math.isnan(M.scalar_metrics(r, CTX)["overshoot"])
-    assert M.scalar_metrics(r, CTX)["ss_abs_e1"] == 0.0
+    assert M.scalar_metrics(r, CTX)["ss_max_abs_e1"] == 0.0
 
 
 # --------------------------------------------------------------------------------------
@@ -181,7 +182,7 @@ def test_steady_state_is_the_worst_last_half_of_a_rest_window() -> None:
     assert [(w["t0"], w["t1"]) for w in ss] == [(0.5, 1.5), (2.0, 2.5)]
     # x = x_ref + e1 rounds to the float spacing near 50 mm (~7e-18 m): compare to 1e-15 m
     assert [w["max_abs_e1"] for w in ss] == pytest.approx([2e-6, 5e-6], rel=0, abs=FLOAT_X)
-    assert M.scalar_metrics(r, CTX)["ss_abs_e1"] == pytest.approx(5e-6, rel=0, abs=FLOAT_X)
+    assert M.scalar_metrics(r, CTX)["ss_max_abs_e1"] == pytest.approx(5e-6, rel=0, abs=FLOAT_X)
 
 
 @pytest.mark.parametrize("direction", [1.0, -1.0])
@@ -359,7 +360,7 @@ def test_fix_flags_are_booleans() -> None:
     e1 = np.full_like(t, 1e-6)
     r = with_error(t, e1, S=np.zeros_like(t), u=np.zeros_like(t),
                    F_ext=np.where(np.arange(t.size) >= i_d, 1.0, 0.0))
-    s = M.summary(r, CTX)
+    s = summary(r, CTX)
     assert type(s["sliding"]["in_layer"]) is bool and s["sliding"]["in_layer"] is True
     for key in ("settled", "recovered"):
         assert type(s["disturbance"][key]) is bool
@@ -413,30 +414,71 @@ def paper_run(disturbed: bool) -> Result:
                        F_ext=F)
 
 
-def test_summary_keeps_the_old_keys_and_is_json_ready() -> None:
-    s = M.summary(paper_run(disturbed=True), CTX)
-    old_keys = {"status", "rms_e1", "max_abs_e1", "iae", "itae", "steady_state", "overshoot", "u_min", "u_max",
-                "u_total_variation", "sliding", "disturbance"}
-    assert old_keys <= set(s)
-    assert {"max_abs_S", "time_outside_layer"} <= set(s["sliding"])
+def test_the_report_names_each_number_once_with_its_unit() -> None:
+    """Issue 22: run.json had metrics.rms_e1 and metrics.metrics.rms_e1, no units, times with float noise."""
+    s = summary(paper_run(disturbed=True), CTX)
+    assert s["loop"] == "closed"
+    scalars = {k for k, v in M.scalar_metrics(paper_run(True), CTX).items() if not math.isnan(v)}
+    assert set(s["metrics"]) == scalars and set(s["metric_units"]) == scalars
+    assert s["metric_units"]["rms_e1"] == "m" and s["metric_units"]["recovery_time"] == "s"
+    assert not scalars & (set(s) - {"metrics", "metric_units"})  # no scalar repeated at the top level
     assert {"onset", "pre_step_level", "peak_abs_e1", "recovery_time"} <= set(s["disturbance"])
     assert s["rest_windows"] == [[0.5, 1.5], [2.0, 2.5]]
-    assert set(s["metrics"]) == {k for k, v in M.scalar_metrics(paper_run(True), CTX).items() if not math.isnan(v)}
+    assert s["disturbance"]["onset"] == 0.7  # the instant k·h = 700·1e-3, not 0.7000000000000001
+    assert s["u_range"][0] <= s["u_range"][1]
+    assert {"phi", "in_layer"} <= set(s["sliding"])
     assert isinstance(s["diagnostics"], list)
     json.dumps(to_jsonable(s), allow_nan=False)
 
 
+def test_steady_state_mean_and_worst_are_two_names() -> None:
+    """Issue 22: 'steady state' meant a mean in the README and a max in compare and run."""
+    r = paper_run(disturbed=False)
+    m = M.scalar_metrics(r, CTX)
+    windows = M.steady_state_errors(r)
+    assert m["ss_mean_abs_e1"] == windows[-1]["mean_abs_e1"]  # the last rest window's settled half
+    assert m["ss_max_abs_e1"] == max(w["max_abs_e1"] for w in windows)
+    e = np.abs(r["x"] - r["x_ref"])
+    i0, i1 = M.settled_span(M.rest_windows(r)[-1])
+    assert m["ss_mean_abs_e1"] == pytest.approx(float(np.mean(e[i0:i1])), rel=1e-13)
+    assert m["ss_mean_abs_e1"] <= m["ss_max_abs_e1"]
+
+
+def test_the_overshoot_window_ends_at_the_load_step() -> None:
+    """Issue 22: the overshoot of a disturbed run was the load excursion (its window ran through the whole rest)."""
+    nominal, disturbed = paper_run(disturbed=False), paper_run(disturbed=True)
+    assert M.scalar_metrics(disturbed, CTX)["overshoot"] == M.scalar_metrics(nominal, CTX)["overshoot"]
+    assert M.scalar_metrics(disturbed, CTX)["peak_abs_e1_dist"] > 1e-4  # the excursion is the recovery's metric
+    onset = M.disturbance_onset_index(disturbed)
+    assert all(end <= onset for mv, *_, end in M.overshoot_segments(disturbed) if mv.i0 < onset)
+
+
+def test_an_open_loop_run_has_no_tracking_metrics() -> None:
+    """Issue 22: chirp-open-loop printed RMS e1 23 mm and a 'limit cycle at rest' that was its own input."""
+    r = paper_run(disturbed=True)
+    ctx = dataclasses.replace(CTX, closed_loop=False)
+    m = M.scalar_metrics(r, ctx)
+    tracking = [name for name, metric in M.METRICS.items() if metric.tracking]
+    assert {"rms_e1", "max_abs_e1", "ss_mean_abs_e1", "ss_max_abs_e1", "overshoot", "recovery_time", "iae",
+            "itae"} <= set(tracking)
+    assert all(math.isnan(m[name]) for name in tracking)
+    assert not math.isnan(m["u_rms"]) and not math.isnan(m["sat_fraction"])
+    s = summary(r, ctx)
+    assert s["loop"] == "open" and not {"steady_state_per_rest", "overshoot_per_move", "disturbance", "rest_windows"} & set(s)
+    assert not {"reference_start", "reference_stroke", "limit_cycle"} & {d["code"] for d in s["diagnostics"]}
+
+
 def test_summary_of_a_paper_like_run() -> None:
-    s = M.summary(paper_run(disturbed=True), CTX)
+    s = summary(paper_run(disturbed=True), CTX)
     assert 0.0 < s["disturbance"]["recovery_time"] < 0.5
     assert s["disturbance"]["settled"] is True
-    assert s["metrics"]["ss_abs_e1"] < M.SS_LIMIT
+    assert s["metrics"]["ss_max_abs_e1"] < M.SS_LIMIT
 
 
 # --------------------------------------------------------------------------------------
 # properties
 # --------------------------------------------------------------------------------------
-INVARIANT = ("rms_e1", "max_abs_e1", "ss_abs_e1", "overshoot", "iae", "itae", "peak_abs_e1_dist")
+INVARIANT = ("rms_e1", "max_abs_e1", "ss_max_abs_e1", "overshoot", "iae", "itae", "peak_abs_e1_dist")
 
 errors = st.lists(st.floats(-1e-3, 1e-3, allow_nan=False), min_size=6, max_size=6)
 
@@ -471,7 +513,7 @@ def test_scaling_the_error_scales_rms_max_and_iae(coef: list[float], k: float) -
     e1 = error_signal(t, coef)
     m1 = M.scalar_metrics(with_error(t, e1), CTX)
     mk = M.scalar_metrics(with_error(t, k * e1), CTX)
-    for name in ("rms_e1", "max_abs_e1", "iae", "itae", "ss_abs_e1"):
+    for name in ("rms_e1", "max_abs_e1", "iae", "itae", "ss_max_abs_e1"):
         assert mk[name] == pytest.approx(abs(k) * m1[name], rel=1e-6, abs=(1 + abs(k)) * 10 * FLOAT_X), name
 
 
@@ -493,7 +535,7 @@ def test_rms_never_exceeds_max(coef: list[float]) -> None:
     t = grid()
     m = M.scalar_metrics(with_error(t, error_signal(t, coef)), CTX)
     assert m["rms_e1"] <= m["max_abs_e1"] * (1 + 1e-12)
-    assert m["ss_abs_e1"] <= m["max_abs_e1"]
+    assert m["ss_max_abs_e1"] <= m["max_abs_e1"]
 
 
 # --------------------------------------------------------------------------------------
@@ -508,7 +550,7 @@ def _load_scenario():  # type: ignore[no-untyped-def]
 def test_real_paper_disturbance_run_does_not_crash() -> None:
     # REAL RUN: the only test that simulates; it checks that nothing crashes on real signals
     r = _load_scenario()("paper-disturbance").run()
-    s = M.summary(r, CTX)
+    s = summary(r, CTX)
     json.dumps(to_jsonable(s), allow_nan=False)
     assert s["disturbance"]["settled"] is True and 0.1 < s["disturbance"]["recovery_time"] < 0.5
     assert all(isinstance(v, float) for v in M.scalar_metrics(r, CTX).values())

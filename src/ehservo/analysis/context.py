@@ -49,9 +49,15 @@ class RunContext:
         Initial piston position [m] (the plant starts at rest there).
     Ts:
         Controller sample time [s].
+    closed_loop:
+        Whether a law of the controller reads the plant's measurements. An open-loop run
+        (a chirp, an identification input) tracks nothing: the metrics and diagnostics of
+        tracking (e1, steady state, overshoot, recovery, limit cycle at rest, the reference
+        checks) do not apply to it.
     """
 
     limits: OperatingLimits
     boundary_layer: float | None
     x0: float
     Ts: float
+    closed_loop: bool = True

@@ -24,13 +24,14 @@ import numpy as np
 import numpy.typing as npt
 
 from ehservo.analysis.context import RunContext
-from ehservo.analysis.metrics import (
+from ehservo.analysis.windows import (
     REST_TOL,
     disturbance_onset_index,
     rest_windows,
     sample_step,
     settled_span,
 )
+from ehservo.display import duration, length
 
 if TYPE_CHECKING:  # annotations only: analysis reads signals by name and never builds a Result
     from ehservo.sim.result import Result
@@ -215,21 +216,6 @@ def diagnostic_columns(diags: Iterable[Diagnostic]) -> dict[str, float]:
 # --------------------------------------------------------------------------------------
 # display units
 # --------------------------------------------------------------------------------------
-def _length(x: float) -> str:
-    """A length [m] in mm, µm or nm."""
-    a = abs(x)
-    if a >= 1e-4 or a == 0.0:
-        return f"{x * 1e3:.3g} mm"
-    if a >= 1e-7:
-        return f"{x * 1e6:.3g} µm"
-    return f"{x * 1e9:.3g} nm"
-
-
-def _duration(s: float) -> str:
-    """A duration [s] in s or ms."""
-    return f"{s:.3g} s" if abs(s) >= 1.0 else f"{s * 1e3:.3g} ms"
-
-
 def _instant(t: float) -> str:
     return f"t = {t:.4g} s"
 
@@ -247,22 +233,24 @@ def _first(mask: BoolArray, t: FloatArray) -> float:
 # the checks
 # --------------------------------------------------------------------------------------
 def _reference_start(r: Result, ctx: RunContext) -> list[Diagnostic]:
+    if not ctx.closed_loop:  # an open-loop run's x_ref is no target
+        return []
     parts = []
     dx = float(r["x_ref"][0] - ctx.x0) if "x_ref" in r else 0.0
     if abs(dx) > REF_X_TOL:
-        parts.append(f"x_ref(0) − x0 = {_length(dx)}")
+        parts.append(f"x_ref(0) − x0 = {length(dx)}")
     for name, unit in (("v_ref", "m/s"), ("a_ref", "m/s²")):
         if name in r and abs(float(r[name][0])) > REST_TOL:
             parts.append(f"{name}(0) = {float(r[name][0]):.3g} {unit}")
     if not parts:
         return []
     msg = (f"reference does not start at the initial state ({', '.join(parts)}): the plant starts at rest at "
-           f"x0 = {_length(ctx.x0)}, so the run opens with an error the controller did not cause")
+           f"x0 = {length(ctx.x0)}, so the run opens with an error the controller did not cause")
     return [Diagnostic("reference_start", WARNING, msg, float(r.t[0]), dx, "m")]
 
 
 def _reference_stroke(r: Result, ctx: RunContext) -> list[Diagnostic]:
-    if "x_ref" not in r:
+    if "x_ref" not in r or not ctx.closed_loop:
         return []
     xr = r["x_ref"]
     lim = ctx.limits
@@ -271,9 +259,9 @@ def _reference_stroke(r: Result, ctx: RunContext) -> list[Diagnostic]:
         return []
     parts = []
     if hi > 0:
-        parts.append(f"max x_ref = {_length(float(np.nanmax(xr)))} > end stop {_length(lim.x_max)}")
+        parts.append(f"max x_ref = {length(float(np.nanmax(xr)))} > end stop {length(lim.x_max)}")
     if lo > 0:
-        parts.append(f"min x_ref = {_length(float(np.nanmin(xr)))} < end stop {_length(lim.x_min)}")
+        parts.append(f"min x_ref = {length(float(np.nanmin(xr)))} < end stop {length(lim.x_min)}")
     outside = (xr > lim.x_max) | (xr < lim.x_min)
     t0 = _first(outside, r.t)
     msg = f"reference outside the stroke from {_instant(t0)}: {'; '.join(parts)}"
@@ -293,8 +281,8 @@ def _end_stop(r: Result, ctx: RunContext) -> list[Diagnostic]:
     ):
         if mask.any():
             parts.append(
-                f"beyond the {side} end stop ({_length(stop)}) from {_instant(_first(mask, t))}, "
-                f"{_duration(np.count_nonzero(mask) * dt)} in total, up to {_length(depth)} into it"
+                f"beyond the {side} end stop ({length(stop)}) from {_instant(_first(mask, t))}, "
+                f"{duration(np.count_nonzero(mask) * dt)} in total, up to {length(depth)} into it"
             )
     if not parts:
         return []
@@ -314,7 +302,7 @@ def _saturation(r: Result, ctx: RunContext) -> list[Diagnostic]:
         return []
     t0 = _first(sat, r.t)
     msg = (f"input saturated (|{name}| >= {u_max:g} V) in {_pct(frac)} of the samples "
-           f"({_duration(np.count_nonzero(sat) * sample_step(r.t))}), first at {_instant(t0)}")
+           f"({duration(np.count_nonzero(sat) * sample_step(r.t))}), first at {_instant(t0)}")
     return [Diagnostic("saturation", WARNING, msg, t0, frac, "-")]
 
 
@@ -330,12 +318,12 @@ def _valve(r: Result, signal: str, limit: float, code: str, what: str, severity:
     at = np.abs(r[signal]) >= limit * (1.0 - VALVE_RTOL)
     if not at.any():
         return []
-    show = _length if what == "travel" else _speed
+    show = length if what == "travel" else _speed
     t0 = _first(at, r.t)
     total = float(np.count_nonzero(at) * sample_step(r.t))
     peak = float(np.nanmax(np.abs(r[signal])))
     msg = (f"spool at its {what} limit (|{signal}| >= {100 * (1 - VALVE_RTOL):g} % of {show(limit)}) "
-           f"for {_duration(total)}, first at {_instant(t0)}; peak |{signal}| = {show(peak)}")
+           f"for {duration(total)}, first at {_instant(t0)}; peak |{signal}| = {show(peak)}")
     return [Diagnostic(code, severity, msg, t0, total, "s", (("peak", peak),))]
 
 
@@ -369,7 +357,7 @@ def _outside_layer(r: Result, ctx: RunContext) -> list[Diagnostic]:
         severity = WARNING  # the boundary-layer design no longer holds: the error dynamics are not the designed ones
         when = ""
     msg = (f"state outside the boundary layer |S| <= φ = {phi:g} m/s² from {_instant(t0)}{when}, "
-           f"{_duration(total)} in total, max |S| = {ratio:.3g} φ")
+           f"{duration(total)} in total, max |S| = {ratio:.3g} φ")
     return [Diagnostic("outside_layer", severity, msg, t0, total, "s", (("max_abs_S_over_phi", ratio),))]
 
 
@@ -473,7 +461,8 @@ class _Hit:
 
 
 def _limit_cycle(r: Result, ctx: RunContext) -> list[Diagnostic]:
-    if not all(n in r for n in ("x", "x_ref", "v_ref", "a_ref")):
+    # open loop: an oscillation is the input's own (a chirp), not a limit cycle of a loop
+    if not ctx.closed_loop or not all(n in r for n in ("x", "x_ref", "v_ref", "a_ref")):
         return []
     dt = sample_step(r.t)
     signals = {"e1": np.asarray(r["x"] - r["x_ref"], dtype=float)}
@@ -504,7 +493,7 @@ def _limit_cycle(r: Result, ctx: RunContext) -> list[Diagnostic]:
     freq, amp = found[0], found[1]
 
     def size(name: str, a: float) -> str:
-        return _length(a) if name == "e1" else f"{a:.3g} V"
+        return length(a) if name == "e1" else f"{a:.3g} V"
 
     details: list[tuple[str, float]] = [("freq", freq), (f"{primary}_amplitude", amp)]
     also = ""

@@ -2,10 +2,11 @@
 
 All errors are e1 = x − x_ref [m] (the paper's sign). Rest windows are the spans where
 the reference is at rest (ẋ_d = ẍ_d = 0), moves the spans between them; the metrics of
-docs/design-notes.md §5 are defined on those windows.
+docs/design-notes.md §5 are defined on those windows (:mod:`ehservo.analysis.windows`,
+whose names this module re-exports).
 
 Scalar metrics live in one registry, :data:`METRICS`. Adding one is one decorated
-function in this file::
+function, here or in a user module::
 
     @metric("u_peak", "V", "max |u|", applies=_has("u"))
     def _u_peak(r: Result, ctx: RunContext) -> float:
@@ -13,12 +14,6 @@ function in this file::
 
 :func:`scalar_metrics` evaluates every registered metric (NaN where it does not apply),
 so batch tables, reports and claims get the new column without further edits.
-
-Time windows are selected by sample index, never by comparing float times: a grid
-``t = k·h`` does not hit ``0.7 − 0.1`` exactly, and a ``t >= t_d − 0.1`` test then drops
-or adds a sample depending on rounding. Durations are converted to sample counts with
-the grid's step (:func:`sample_step`); the one place that compares durations uses
-:data:`TIME_TOL_FRACTION`.
 """
 
 from __future__ import annotations
@@ -32,6 +27,25 @@ import numpy as np
 import numpy.typing as npt
 
 from ehservo.analysis.context import RunContext
+from ehservo.analysis.windows import (
+    MIN_REST_DURATION,
+    REST_TOL,
+    SETTLE_FRACTION,
+    TIME_TOL_FRACTION,
+    Window,
+    abs_e1,
+    derived,
+    disturbance_onset,
+    disturbance_onset_index,
+    e1,
+    moves,
+    rest_windows,
+    sample_step,
+    samples,
+    seq_sum,
+    seq_trapezoid,
+    settled_span,
+)
 
 if TYPE_CHECKING:  # annotations only: analysis reads signals by name and never builds a Result
     from ehservo.sim.result import Result
@@ -75,13 +89,10 @@ __all__ = [
     "settled_span",
     "sliding_surface_stats",
     "steady_state_errors",
-    "summary",
 ]
 
 FloatArray = npt.NDArray[np.float64]
 
-REST_TOL = 1e-12  # |ẋ_d|, |ẍ_d| below this count as "reference at rest" (exact zeros of the polynomials)
-SETTLE_FRACTION = 0.5  # steady state = the last half of each rest window
 RECOVERY_FLOOR = 1e-6  # m: recovery threshold never below 1 µm (a fine encoder count)
 PRE_STEP_WINDOW = 0.1  # s: the pre-step error level is the max |e1| over this long before the step
 #: Claim 1 threshold [m]: SMC alone leaves ≈ 0.13 mm of steady-state error (docs/design-notes.md §5,
@@ -90,13 +101,6 @@ PRE_STEP_WINDOW = 0.1  # s: the pre-step error level is the max |e1| over this l
 #: It is defined here (the recovery metric needs it) for the claims module to import, so the
 #: threshold exists once; until then a test checks that analysis.claims.SS_LIMIT agrees.
 SS_LIMIT = 0.13e-3 / 4.0
-#: Two times closer than this fraction of the sample step are the same instant. Grids
-#: ``t = k·h`` and saved CSVs (10 significant digits) are off by far less; distinct
-#: samples are a whole step apart.
-TIME_TOL_FRACTION = 1e-3
-#: Minimum length [s] of a rest window for the steady-state metrics: shorter rests (a
-#: sample of zero velocity between two moves) have no "last half" worth averaging.
-MIN_REST_DURATION = 0.05
 
 NAN = math.nan
 _ERR = ("x", "x_ref")  # signals e1 needs
@@ -125,6 +129,9 @@ class Metric:
         ``func(r, ctx) -> float``; only called when the metric applies.
     applies:
         ``applies(r, ctx) -> bool``, or None (applies to every run with samples).
+    tracking:
+        A measure of tracking (of e1): NaN for an open-loop run (``ctx.closed_loop`` False),
+        whose x_ref is no target.
     """
 
     name: str
@@ -132,10 +139,12 @@ class Metric:
     doc: str
     func: MetricFunc
     applies: Applies | None = None
+    tracking: bool = False
 
     def __call__(self, r: Result, ctx: RunContext) -> float:
         """The value, or NaN where the metric does not apply (or the run has no samples)."""
-        if r.t.size == 0 or (self.applies is not None and not self.applies(r, ctx)):
+        if r.t.size == 0 or (self.tracking and not ctx.closed_loop) or (
+                self.applies is not None and not self.applies(r, ctx)):
             return NAN
         return float(self.func(r, ctx))
 
@@ -144,7 +153,8 @@ class Metric:
 METRICS: dict[str, Metric] = {}
 
 
-def metric(name: str, unit: str, doc: str, applies: Applies | None = None) -> Callable[[MetricFunc], MetricFunc]:
+def metric(name: str, unit: str, doc: str, applies: Applies | None = None,
+           tracking: bool = False) -> Callable[[MetricFunc], MetricFunc]:
     """Register ``func(r, ctx) -> float`` as the scalar metric ``name`` in :data:`METRICS`.
 
     Parameters
@@ -158,6 +168,8 @@ def metric(name: str, unit: str, doc: str, applies: Applies | None = None) -> Ca
         One line saying what is measured (becomes the column's documentation).
     applies:
         Predicate ``(r, ctx) -> bool``; where it is False the metric is NaN.
+    tracking:
+        True for a measure of tracking (NaN for open-loop runs, :attr:`Metric.tracking`).
 
     Returns
     -------
@@ -167,7 +179,7 @@ def metric(name: str, unit: str, doc: str, applies: Applies | None = None) -> Ca
     def register(func: MetricFunc) -> MetricFunc:
         if name in METRICS:
             raise ValueError(f"metric {name!r} is already registered")
-        METRICS[name] = Metric(name, unit, doc, func, applies)
+        METRICS[name] = Metric(name, unit, doc, func, applies, tracking)
         return func
 
     return register
@@ -193,132 +205,30 @@ def _has(*names: str) -> Applies:
 
 
 # --------------------------------------------------------------------------------------
-# windows
-# --------------------------------------------------------------------------------------
-@dataclasses.dataclass(frozen=True)
-class Window:
-    """A time span [t0, t1] [s] given by sample indices [i0, i1)."""
-
-    i0: int
-    i1: int
-    t0: float
-    t1: float
-
-
-def sample_step(t: FloatArray) -> float:
-    """Mean sample step [s] of a time grid, (t[-1] − t[0])/(n − 1); 0 for fewer than two samples.
-
-    The mean over the whole grid is robust to the rounding of single steps (``k·h`` grids,
-    CSV round trips) where ``t[1] − t[0]`` is not.
-    """
-    return float((t[-1] - t[0]) / (t.size - 1)) if t.size > 1 else 0.0
-
-
-def _samples(duration: float, t: FloatArray) -> int:
-    """Number of samples [-] spanning ``duration`` [s] on the grid ``t`` (at least 1)."""
-    dt = sample_step(t)
-    return max(1, round(duration / dt)) if dt > 0 else 1
-
-
-def _derived(r: Result, key: Any, compute: Callable[[], Any]) -> Any:
-    """``compute()``, once per result (``Result.derived_cache``; recomputed for objects without one)."""
-    cache = getattr(r, "derived_cache", None)
-    if cache is None:
-        return compute()
-    if key not in cache:
-        cache[key] = compute()
-    return cache[key]
-
-
-def _readonly(a: FloatArray) -> FloatArray:
-    a.flags.writeable = False  # shared by every metric of the run: none may change it
-    return a
-
-
-def _e1(r: Result) -> FloatArray:
-    return _derived(r, "e1", lambda: _readonly(np.asarray(r["x"] - r["x_ref"], dtype=float)))
-
-
-def _abs_e1(r: Result) -> FloatArray:
-    return _derived(r, "abs_e1", lambda: _readonly(np.abs(_e1(r))))
-
-
-def _spans(mask: npt.NDArray[np.bool_], t: FloatArray) -> list[Window]:
-    """Maximal runs of True in ``mask`` as windows (vectorised: batch runs call this per run)."""
-    edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
-    starts = np.flatnonzero(edges == 1)
-    ends = np.flatnonzero(edges == -1)
-    return [Window(int(i), int(j), float(t[i]), float(t[j - 1])) for i, j in zip(starts, ends)]
-
-
-def _at_rest(r: Result) -> npt.NDArray[np.bool_]:
-    return _derived(r, "at_rest", lambda: _readonly(
-        np.asarray((np.abs(r["v_ref"]) <= REST_TOL) & (np.abs(r["a_ref"]) <= REST_TOL))))
-
-
-def rest_windows(r: Result, min_duration: float = MIN_REST_DURATION) -> list[Window]:
-    """Spans at least ``min_duration`` [s] long where the reference is at rest.
-
-    The duration t1 − t0 of a window is compared within :data:`TIME_TOL_FRACTION` of a
-    sample step, so a window of exactly ``min_duration`` on a ``k·h`` grid is kept.
-    """
-    def compute() -> tuple[Window, ...]:
-        tol = TIME_TOL_FRACTION * sample_step(r.t)
-        return tuple(w for w in _spans(_at_rest(r), r.t) if w.t1 - w.t0 >= min_duration - tol)
-
-    return list(_derived(r, ("rest_windows", min_duration), compute))
-
-
-def moves(r: Result) -> list[Window]:
-    """Spans where the reference moves."""
-    return list(_derived(r, "moves", lambda: tuple(_spans(~_at_rest(r), r.t))))
-
-
-def settled_span(w: Window) -> tuple[int, int]:
-    """Sample indices [i0, i1) of the last :data:`SETTLE_FRACTION` of a rest window (after settling)."""
-    return w.i0 + int((w.i1 - w.i0) * (1 - SETTLE_FRACTION)), w.i1
-
-
-# --------------------------------------------------------------------------------------
 # the metrics as functions (lists and dicts), then as registered scalars
 # --------------------------------------------------------------------------------------
-def seq_sum(a: FloatArray) -> float:
-    """Σ a, added left to right (0 for no values).
-
-    Why not ``np.sum``: numpy adds pairwise, in an order that depends on the length; the
-    Monte Carlo kernel judges a run while it runs (:mod:`ehservo.analysis.online`) and can
-    only add in time order. Summed the same way here, a batch row and the same run judged
-    afterwards are equal bit for bit (the difference to pairwise is ~1e-15 relative).
-    """
-    a = np.asarray(a, dtype=float)
-    return float(np.cumsum(a)[-1]) if a.size else 0.0
-
-
-def seq_trapezoid(y: FloatArray, t: FloatArray) -> float:
-    """∫ y dt by the trapezoidal rule, the terms as ``np.trapezoid`` forms them, added in time order."""
-    y, t = np.asarray(y, dtype=float), np.asarray(t, dtype=float)
-    return seq_sum(np.diff(t) * (y[1:] + y[:-1]) / 2.0)
-
-
 def rms_error(r: Result) -> float:
     """RMS of e1 over the whole run [m]."""
-    e = _e1(r)
+    e = e1(r)
     return float(np.sqrt(seq_sum(e * e) / e.size))
 
 
 def max_abs_error(r: Result) -> float:
     """max |e1| [m]."""
-    return float(np.max(_abs_e1(r)))
+    return float(np.max(abs_e1(r)))
 
 
 def steady_state_errors(r: Result) -> list[dict[str, float]]:
-    """Per rest window: mean and max |e1| [m] over its last half (after settling)."""
-    e = _abs_e1(r)
+    """Per rest window: mean and max |e1| [m] over its last half (after settling).
+
+    The mean adds in time order (:func:`seq_sum`), as the in-kernel judge can.
+    """
+    e = abs_e1(r)
     out = []
     for w in rest_windows(r):
         i0, i1 = settled_span(w)
         seg = e[i0:i1]
-        out.append({"t0": w.t0, "t1": w.t1, "mean_abs_e1": float(seg.mean()), "max_abs_e1": float(seg.max())})
+        out.append({"t0": w.t0, "t1": w.t1, "mean_abs_e1": seq_sum(seg) / seg.size, "max_abs_e1": float(seg.max())})
     return out
 
 
@@ -351,13 +261,16 @@ def overshoots(r: Result) -> list[dict[str, float]]:
 def overshoot_segments(r: Result) -> list[tuple[Window, float, float, float, int]]:
     """Per move with a direction: (move, start, target, direction ±1.0, end index) of its overshoot segment.
 
-    The segment is samples [move.i0, end): the move and the rest window after it. Only the
-    reference decides them, so the in-kernel judge (:mod:`ehservo.analysis.online`) plans them
-    before the run.
+    The segment is samples [move.i0, end): the move and the rest window after it, up to the
+    disturbance onset if the load steps in that window (an excursion under a new load is the
+    recovery metrics' subject, ``peak_abs_e1_dist``, not an overshoot of the move). Only the
+    reference and F_ext decide them, so the in-kernel judge (:mod:`ehservo.analysis.online`)
+    plans them before the run.
     """
     xr = r["x_ref"]
     n = r.t.size
     rests = rest_windows(r, min_duration=0.0)
+    onset = disturbance_onset_index(r)
     out = []
     for mv in moves(r):
         start = float(xr[max(mv.i0 - 1, 0)])
@@ -366,27 +279,11 @@ def overshoot_segments(r: Result) -> list[tuple[Window, float, float, float, int
         if direction == 0:
             continue
         after = next((w for w in rests if w.i0 >= mv.i1), None)
-        out.append((mv, start, target, direction, after.i1 if after is not None else n))
+        end = after.i1 if after is not None else n
+        if onset is not None and mv.i0 < onset < end:
+            end = onset
+        out.append((mv, start, target, direction, end))
     return out
-
-
-def disturbance_onset_index(r: Result) -> int | None:
-    """First sample index at which the external force F_ext departs from its initial value, or None."""
-    if "F_ext" not in r or r.t.size == 0:
-        return None
-
-    def compute() -> int | None:
-        F = r["F_ext"]
-        idx = np.flatnonzero(np.abs(F - F[0]) > 0)
-        return int(idx[0]) if idx.size else None
-
-    return _derived(r, "disturbance_onset_index", compute)
-
-
-def disturbance_onset(r: Result) -> float | None:
-    """First time [s] the external force departs from its initial value, or None (also without F_ext)."""
-    i_d = disturbance_onset_index(r)
-    return float(r.t[i_d]) if i_d is not None else None
 
 
 def sliding_surface_stats(r: Result, phi: float) -> dict[str, float]:
@@ -443,7 +340,7 @@ def recovery_time(
     was back below the level for good, however large the level), ``settled`` and
     ``recovered`` (bool) and ``reason`` (str).
     """
-    found = _derived(r, ("recovery_time", floor, settle_limit), lambda: _compute_recovery(r, floor, settle_limit))
+    found = derived(r, ("recovery_time", floor, settle_limit), lambda: _compute_recovery(r, floor, settle_limit))
     return dict(found) if found is not None else None
 
 
@@ -458,7 +355,7 @@ def recovery_spans(r: Result) -> tuple[int, int, int] | None:
         return None
     n = r.t.size
     end = next((w.i1 for w in rest_windows(r, min_duration=0.0) if w.i0 <= i_d < w.i1), n)
-    return i_d, max(i_d - _samples(PRE_STEP_WINDOW, r.t), 0), end
+    return i_d, max(i_d - samples(PRE_STEP_WINDOW, r.t), 0), end
 
 
 def pre_step_level(pre_max: float | None, floor: float) -> float:
@@ -471,7 +368,7 @@ def _compute_recovery(r: Result, floor: float, settle_limit: float) -> dict[str,
     if spans is None:
         return None
     i_d, i_pre, end = spans
-    e = _abs_e1(r)
+    e = abs_e1(r)
     pre = e[i_pre:i_d]
     level = pre_step_level(float(pre.max()) if pre.size else None, floor)
     seg = e[i_d:end]
@@ -520,12 +417,12 @@ def control_stats(r: Result) -> dict[str, float]:
 
 def iae(r: Result) -> float:
     """∫|e1| dt [m·s]."""
-    return seq_trapezoid(_abs_e1(r), r.t)
+    return seq_trapezoid(abs_e1(r), r.t)
 
 
 def itae(r: Result) -> float:
     """∫t·|e1| dt [m·s²]."""
-    return seq_trapezoid(r.t * _abs_e1(r), r.t)
+    return seq_trapezoid(r.t * abs_e1(r), r.t)
 
 
 def _sat_signal(r: Result) -> FloatArray:
@@ -559,24 +456,33 @@ def _recovery(r: Result) -> dict[str, Any]:
     return rec
 
 
-@metric("rms_e1", "m", "RMS of e1 = x − x_ref over the run", applies=_has(*_ERR))
+@metric("rms_e1", "m", "RMS of e1 = x − x_ref over the run", applies=_has(*_ERR), tracking=True)
 def _rms_e1(r: Result, ctx: RunContext) -> float:
     return rms_error(r)
 
 
-@metric("max_abs_e1", "m", "max |e1|", applies=_has(*_ERR))
+@metric("max_abs_e1", "m", "max |e1|", applies=_has(*_ERR), tracking=True)
 def _max_abs_e1(r: Result, ctx: RunContext) -> float:
     return max_abs_error(r)
 
 
 @metric(
-    "ss_abs_e1", "m", "worst steady-state |e1|: max over rest windows of max |e1| in their last half", applies=_has_rest
+    "ss_mean_abs_e1", "m", "steady state: mean |e1| over the last half of the last rest window", applies=_has_rest,
+    tracking=True,
 )
-def _ss_abs_e1(r: Result, ctx: RunContext) -> float:
+def _ss_mean_abs_e1(r: Result, ctx: RunContext) -> float:
+    return steady_state_errors(r)[-1]["mean_abs_e1"]
+
+
+@metric(
+    "ss_max_abs_e1", "m", "worst steady state: max |e1| over the last half of every rest window", applies=_has_rest,
+    tracking=True,
+)
+def _ss_max_abs_e1(r: Result, ctx: RunContext) -> float:
     return max(w["max_abs_e1"] for w in steady_state_errors(r))
 
 
-@metric("overshoot", "m", "largest overshoot beyond a move's target (claim 2)", applies=_has_moves)
+@metric("overshoot", "m", "largest overshoot beyond a move's target (claim 2)", applies=_has_moves, tracking=True)
 def _overshoot(r: Result, ctx: RunContext) -> float:
     return max(o["overshoot"] for o in overshoots(r))
 
@@ -603,13 +509,15 @@ def _time_outside_layer(r: Result, ctx: RunContext) -> float:
     "recovery_time", "s",
     "time after the disturbance onset until |e1| stays below its pre-step level (inf: never; NaN: not settled)",
     applies=_has_onset,
+    tracking=True,
 )
 def _recovery_time(r: Result, ctx: RunContext) -> float:
     return float(_recovery(r)["recovery_time"])
 
 
 @metric(
-    "peak_abs_e1_dist", "m", "max |e1| from the disturbance onset to the end of its rest window", applies=_has_onset
+    "peak_abs_e1_dist", "m", "max |e1| from the disturbance onset to the end of its rest window", applies=_has_onset,
+    tracking=True,
 )
 def _peak_abs_e1_dist(r: Result, ctx: RunContext) -> float:
     return float(_recovery(r)["peak_abs_e1"])
@@ -633,12 +541,12 @@ def _u_rms(r: Result, ctx: RunContext) -> float:
     return float(np.sqrt(seq_sum(u * u) / u.size))
 
 
-@metric("iae", "m*s", "integral of |e1| dt (trapezoidal)", applies=_has(*_ERR))
+@metric("iae", "m*s", "integral of |e1| dt (trapezoidal)", applies=_has(*_ERR), tracking=True)
 def _iae(r: Result, ctx: RunContext) -> float:
     return iae(r)
 
 
-@metric("itae", "m*s^2", "integral of t·|e1| dt (trapezoidal)", applies=_has(*_ERR))
+@metric("itae", "m*s^2", "integral of t·|e1| dt (trapezoidal)", applies=_has(*_ERR), tracking=True)
 def _itae(r: Result, ctx: RunContext) -> float:
     return itae(r)
 
@@ -648,50 +556,3 @@ def _itae(r: Result, ctx: RunContext) -> float:
 )
 def _sat_fraction(r: Result, ctx: RunContext) -> float:
     return float(np.mean(np.abs(_sat_signal(r)) >= ctx.limits.u_max))
-
-
-# --------------------------------------------------------------------------------------
-# summary
-# --------------------------------------------------------------------------------------
-def summary(r: Result, ctx: RunContext) -> dict[str, Any]:
-    """Every metric that applies to this result, as a JSON-ready dict (SI units).
-
-    Keys: ``status``, ``rms_e1``, ``max_abs_e1``, ``iae``, ``itae``, ``steady_state``
-    (per rest window), ``overshoot`` (per move), ``u_min``, ``u_max``,
-    ``u_total_variation`` (as before); ``rest_windows`` and ``moves`` ([t0, t1] lists
-    [s]); ``metrics`` (every applicable scalar of :data:`METRICS`); ``sliding`` (with S:
-    ``max_abs_S``, ``max_abs_S_pre`` and, with a boundary layer, ``phi``,
-    ``time_outside_layer`` and ``in_layer`` = max |S| before the onset <= φ, a bool);
-    ``disturbance`` (with an onset: :func:`recovery_time`); ``diagnostics`` (list of
-    :meth:`~ehservo.analysis.diagnostics.Diagnostic.to_dict`) and ``worst_severity``.
-    Non-finite values stay floats (inf, NaN); :func:`ehservo.sim.result.to_jsonable` maps
-    them to null when saving.
-    """
-    from ehservo.analysis.diagnostics import diagnose, worst_severity
-
-    scalars = scalar_metrics(r, ctx)
-    out: dict[str, Any] = {"status": r.meta.get("status")}
-    if r.t.size and all(n in r for n in _ERR):
-        out.update({"rms_e1": rms_error(r), "max_abs_e1": max_abs_error(r), "iae": iae(r), "itae": itae(r)})
-    if r.t.size and all(n in r for n in _REF):
-        out["steady_state"] = steady_state_errors(r)
-        out["overshoot"] = overshoots(r)
-        out["rest_windows"] = [[w.t0, w.t1] for w in rest_windows(r)]
-        out["moves"] = [[w.t0, w.t1] for w in moves(r)]
-    if r.t.size and "u" in r:
-        out.update(control_stats(r))
-    out["metrics"] = {k: v for k, v in scalars.items() if not (isinstance(v, float) and math.isnan(v))}
-    if r.t.size and "S" in r:
-        sliding: dict[str, Any] = {"max_abs_S": scalars["max_abs_S"], "max_abs_S_pre": scalars["max_abs_S_pre"]}
-        if ctx.boundary_layer is not None:
-            sliding["phi"] = float(ctx.boundary_layer)
-            sliding["time_outside_layer"] = scalars["time_outside_layer"]
-            sliding["in_layer"] = bool(scalars["max_abs_S_pre"] <= ctx.boundary_layer)
-        out["sliding"] = sliding
-    rec = recovery_time(r) if _has_onset(r, ctx) else None
-    if rec is not None:
-        out["disturbance"] = rec
-    diags = diagnose(r, ctx)
-    out["diagnostics"] = [d.to_dict() for d in diags]
-    out["worst_severity"] = worst_severity(diags)
-    return out

@@ -42,23 +42,23 @@ if TYPE_CHECKING:
     from ehservo.analysis.claims import PassCriteria
     from ehservo.sim.result import Result
 
-KNOWN_METRICS = ("rms_e1", "max_abs_e1", "ss_abs_e1", "overshoot", "max_abs_S", "max_abs_S_pre", "time_outside_layer",
-                 "recovery_time", "peak_abs_e1_dist", "u_total_variation", "chattering", "u_rms", "iae", "itae",
-                 "sat_fraction")
+KNOWN_METRICS = ("rms_e1", "max_abs_e1", "ss_mean_abs_e1", "ss_max_abs_e1", "overshoot", "max_abs_S", "max_abs_S_pre",
+                 "time_outside_layer", "recovery_time", "peak_abs_e1_dist", "u_total_variation", "chattering",
+                 "u_rms", "iae", "itae", "sat_fraction")
 KNOWN_CODES = ("reference_start", "reference_stroke", "end_stop", "saturation", "valve_travel", "valve_rate",
                "outside_layer", "limit_cycle")
 
 # accumulator slots (per lane)
 N, SE2, MAXE, SU2, TV, UPREV, IAE, ITAE, TPREV, AEPREV, YPREV, SAT, MAXS, MAXS_PRE, NS_OUT, PRE_MAX, PRE_N, SEG_MAX, \
-    SEG_N, LAST_ABOVE, LEVEL, AFTER_MAX, END_N, XV_N, VV_N = range(25)
-N_FIXED = 25
+    SEG_N, LAST_ABOVE, LEVEL, AFTER_MAX, END_N, XV_N, VV_N, SS_SUM, SS_N = range(27)
+N_FIXED = 27
 # columns of a row (-1: not logged)
 C_X, C_XREF, C_U, C_SAT, C_S, C_XV, C_VV = range(7)
 # per-lane constants
 K_UMAX, K_PHI, K_XMIN, K_XMAX, K_XV, K_VV, K_FLOOR = range(7)
 # per-row plan: steady-state window, overshoot segment, limit-cycle slot, flags
 P_SS, P_MV, P_LC, P_FLAGS = range(4)
-F_PRE_ONSET, F_PRE_STEP, F_RECOVERY = 1, 2, 4
+F_PRE_ONSET, F_PRE_STEP, F_RECOVERY, F_LAST_SS = 1, 2, 4, 8
 
 
 @jit
@@ -89,6 +89,9 @@ def accumulate(acc: Any, r: int, row: Any, cols: Any, k: Any, plan: Any, mv: Any
         acc[YPREV] = y
         if pr[P_SS] >= 0:
             acc[N_FIXED + pr[P_SS]] = _max(acc[N_FIXED + pr[P_SS]], ae)
+        if flags & F_LAST_SS:  # the settled half of the last rest window, added in time order as seq_sum
+            acc[SS_SUM] += ae
+            acc[SS_N] += 1.0
         if pr[P_MV] >= 0:
             j = pr[P_MV]  # mv[j] = (direction, target, accumulator slot)
             slot = int(mv[j, 2])
@@ -221,6 +224,8 @@ def plan_for(columns: tuple[tuple[str, str], ...], ref: np.ndarray, f_ext: np.nd
         i0, i1 = M.settled_span(w)
         plan[i0:i1, P_SS] = w_index
         lc_rows.append(np.arange(i0, i1))
+        if w_index == len(windows) - 1:
+            plan[i0:i1, P_FLAGS] |= F_LAST_SS
     rows = np.concatenate(lc_rows) if lc_rows else np.zeros(0, dtype=np.int64)
     plan[rows, P_LC] = np.arange(rows.size)
     segments = M.overshoot_segments(_as_result(view))
@@ -266,7 +271,8 @@ def row_from(acc: np.ndarray, lc: np.ndarray, plan: Plan, ctx: RunContext,
     out["max_abs_e1"] = float(acc[MAXE])
     ss = [float(acc[N_FIXED + w]) for w in range(plan.n_ss)]
     if ss:
-        out["ss_abs_e1"] = max(ss)
+        out["ss_mean_abs_e1"] = float(acc[SS_SUM]) / float(acc[SS_N])
+        out["ss_max_abs_e1"] = max(ss)
     overs = [max(0.0, float(acc[int(s)])) for s in plan.mv[:, 2]]
     if overs:
         out["overshoot"] = max(overs)
@@ -292,6 +298,10 @@ def row_from(acc: np.ndarray, lc: np.ndarray, plan: Plan, ctx: RunContext,
     out["iae"] = float(acc[IAE])
     out["itae"] = float(acc[ITAE])
     out["sat_fraction"] = float(acc[SAT] / n)
+    if not ctx.closed_loop:
+        for name in KNOWN_METRICS:
+            if M.METRICS[name].tracking:
+                out[name] = math.nan
     # diagnostics: the reference's own checks on the reference, counts for the rest, the limit cycle on its rows
     diags = D._reference_start(_as_result(plan.ref), ctx) + D._reference_stroke(_as_result(plan.ref), ctx)
     if acc[END_N] > 0:

@@ -35,7 +35,7 @@ from ehservo.analysis.claims import (
     evaluate_claims,
     run_key,
 )
-from ehservo.analysis.metrics import summary
+from ehservo.analysis.report import summary
 from ehservo.errors import ConfigError
 from ehservo.outputs import check_output_dir, write_files_atomically
 
@@ -104,18 +104,11 @@ def run_paper(overrides: Sequence[str] = ()) -> dict[str, Result]:
     return {key: sc.run() for key, sc in load_paper_scenarios(overrides).items()}
 
 
-def run_files(r: Result, metrics: Mapping[str, Any]) -> dict[str, str]:
-    """The files of one run: ``signals.csv``, ``run.json`` (as :meth:`Result.save` writes it) and ``metrics.json``."""
+def run_files(r: Result, report: Mapping[str, Any]) -> dict[str, str]:
+    """The files of one run: ``signals.csv``, ``run.json`` (:meth:`Result.files`), ``metrics.json`` (the report)."""
     from ehservo.sim.result import to_jsonable
 
-    record = dict(r.meta)
-    record["metrics"] = dict(metrics)
-    record["units"] = dict(r.units)
-    return {
-        "signals.csv": r.csv_text(),
-        "run.json": json.dumps(to_jsonable(record), indent=2, sort_keys=False) + "\n",
-        "metrics.json": json.dumps(to_jsonable(metrics), indent=2) + "\n",
-    }
+    return {**r.files(report), "metrics.json": json.dumps(to_jsonable(report), indent=2) + "\n"}
 
 
 def kernel_compiled(prep: PreparedRun) -> bool:

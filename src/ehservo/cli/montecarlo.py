@@ -168,6 +168,11 @@ def _read_table(path: Path) -> BatchTable | None:
 
 
 def _replay(args: argparse.Namespace) -> int:
+    from ehservo.analysis.report import summary
+    from ehservo.cli.run import metric_line
+    from ehservo.figures.common import figure_png, plot_result
+    from ehservo.outputs import write_files_atomically
+
     index = parse_count(args.replay, "--replay", minimum=0, maximum=MAX_ROWS - 1)
     out = Path(args.out)
     if args.seed is not None:
@@ -187,8 +192,19 @@ def _replay(args: argparse.Namespace) -> int:
         print(f"{NAME}: {base.design_rule()}")
         result, inputs, overrides = replay_index(config, index, base=base)
         metrics = metric_row(result, config.options.criteria) if result.ok else {}
-        result.save(target, metrics={"row": {**inputs, **overrides}, **metrics})
-    print(f"replayed row {index}: {result.message}; wrote {target / 'signals.csv'} and run.json")
+        report = summary(result, result.scenario.context())
+        write_files_atomically(target, {
+            **result.files({"row": {**inputs, **overrides}, "row_values": metrics, **report}),
+            "response.png": figure_png(plot_result(result, title=f"{config.scenario}, row {index}: {result.message}")),
+        })
+    print(f"replayed row {index}: {result.message}; wrote {target / 'signals.csv'}, run.json and response.png")
+    verdict = {k: v for k, v in metrics.items() if k.startswith("pass")}
+    if verdict:
+        print("verdict: " + ", ".join(f"{k} {'yes' if v == 1.0 else 'no' if v == 0.0 else 'n/a'}"
+                                      for k, v in verdict.items()))
+    for d in report["diagnostics"]:
+        print(f"{d['severity']}: {d['message']}")
+    print(metric_line(report))
     if table is not None:
         rows = np.nonzero(table["index"] == index)[0]
         if rows.size:

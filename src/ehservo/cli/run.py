@@ -9,13 +9,13 @@ metrics and diagnostics) into ``DIR``.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from typing import Any
 
 import numpy as np
 
 from ehservo.cli import codes
+from ehservo.display import length
 from ehservo.errors import ConfigError
 
 #: most logged values `run` writes: ~24 bytes each in signals.csv (17 significant digits),
@@ -57,31 +57,28 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _length(x: float) -> str:
-    """A length [m] for display (mm, µm or nm)."""
-    if not math.isfinite(x):
-        return "n/a"
-    a = abs(x)
-    if a >= 1e-4 or a == 0.0:
-        return f"{x * 1e3:.3g} mm"
-    if a >= 1e-7:
-        return f"{x * 1e6:.3g} µm"
-    return f"{x * 1e9:.3g} nm"
+def metric_line(report: dict[str, Any]) -> str:
+    """One line of the report's metrics: RMS e1, max |e1|, steady state (last rest: mean; worst: max), the range of u.
 
-
-def metric_line(metrics: dict[str, Any]) -> str:
-    """One line: RMS e1, max |e1|, worst steady-state |e1| and the range of u."""
-    scalars = metrics.get("metrics", {})
-    parts = []
-    if "rms_e1" in metrics:
-        parts.append(f"RMS e1 {_length(float(metrics['rms_e1']))}")
-        parts.append(f"max|e1| {_length(float(metrics['max_abs_e1']))}")
-    if "ss_abs_e1" in scalars:
-        parts.append(f"steady state |e1| <= {_length(float(scalars['ss_abs_e1']))}")
+    The names are the registered metrics' (``rms_e1``, ``max_abs_e1``, ``ss_mean_abs_e1``,
+    ``ss_max_abs_e1``), the same numbers ``compare``, the studies and the README show.
+    """
+    m = report.get("metrics", {})
+    if report.get("loop") == "open":
+        parts = ["open loop (no tracking metrics)"]
     else:
-        parts.append("steady state: no rest window")
-    if "u_min" in metrics:
-        parts.append(f"u in [{float(metrics['u_min']):.3g}, {float(metrics['u_max']):.3g}] V")
+        parts = []
+        if "rms_e1" in m:
+            parts.append(f"RMS e1 {length(float(m['rms_e1']))}")
+            parts.append(f"max|e1| {length(float(m['max_abs_e1']))}")
+        if "ss_mean_abs_e1" in m:
+            parts.append(f"steady state mean |e1| {length(float(m['ss_mean_abs_e1']))} (last rest), "
+                         f"worst {length(float(m['ss_max_abs_e1']))}")
+        else:
+            parts.append("steady state: no rest window")
+    if "u_range" in report:
+        lo, hi = report["u_range"]
+        parts.append(f"u in [{float(lo):.3g}, {float(hi):.3g}] V")
     return "metrics: " + ", ".join(parts)
 
 
@@ -110,17 +107,17 @@ def stroke_warning(sc: Any, prepared: Any) -> str | None:
     hi, lo = float(x_ref.max()), float(x_ref.min())
     extreme = hi if hi - lim.x_max >= lim.x_min - lo else lo
     return (
-        f"reference: x_ref leaves the stroke ({_length(lim.x_min)}, {_length(lim.x_max)}) of the plant at "
-        f"t = {k * sc.controller.Ts:.6g} s and reaches {_length(extreme)}: the piston will stop at an end stop "
+        f"reference: x_ref leaves the stroke ({length(lim.x_min)}, {length(lim.x_max)}) of the plant at "
+        f"t = {k * sc.controller.Ts:.6g} s and reaches {length(extreme)}: the piston will stop at an end stop "
         f"(a warning; --strict makes it exit status {codes.WARNINGS})"
     )
 
 
 def run(args: argparse.Namespace) -> int:
-    from ehservo.analysis.diagnostics import WARNING, diagnose
-    from ehservo.analysis.metrics import summary
+    from ehservo.analysis.diagnostics import WARNING
+    from ehservo.analysis.report import summary
     from ehservo.scenario import load_scenario
-    from ehservo.sim.engine import build_result, prepare, run_prepared
+    from ehservo.sim.engine import build_result, prepare, run_prepared, simulate
     from ehservo.study.execution import interrupts_deferred, output_directory
 
     # the scenario and its combination with the numerics are validated first (cheap: a bad
@@ -128,26 +125,24 @@ def run(args: argparse.Namespace) -> int:
     # --out costs one line, not a run)
     sc = load_scenario(args.scenario, args.set, strict=args.strict)
     with interrupts_deferred():  # compiling or loading the kernel: a Ctrl-C inside numba's callbacks was lost
-        prepared = prepare(sc)
+        # sim.method = radau, bdf, lsoda: scipy's solver between the samples (simulate), no compiled loop
+        prepared = prepare(sc, reference_solver=sc.sim.variable_step)
     check_log_size(prepared)
     warning = stroke_warning(sc, prepared)
     with output_directory(args.out, key="--out") as out:
         print(sc.design_rule())
         if warning is not None:
             print(f"ehservo: warning: {warning}", file=sys.stderr)
-        result = build_result(run_prepared(prepared), prepared, sc)
-        ctx = result.scenario.context()
-        diags = diagnose(result, ctx)
-        metrics = summary(result, ctx)
-        metrics["diagnostics"] = [d.to_dict() for d in diags]
-        result.save(out, metrics=metrics)
+        result = simulate(sc) if sc.sim.variable_step else build_result(run_prepared(prepared), prepared, sc)
+        report = summary(result, result.scenario.context())
+        result.save(out, report=report)
     print(f"{sc.name}: {result.message}; wrote {out / 'signals.csv'} and {out / 'run.json'}")
-    for d in diags:
-        print(f"{d.severity}: {d.message}")
-    print(metric_line(metrics))
+    for d in report["diagnostics"]:
+        print(f"{d['severity']}: {d['message']}")
+    print(metric_line(report))
     if not result.ok:
         print(f"ehservo: {result.message}", file=sys.stderr)
         return codes.FAILED
-    if args.strict and any(d.severity == WARNING for d in diags):
+    if args.strict and any(d["severity"] == WARNING for d in report["diagnostics"]):
         return codes.WARNINGS
     return codes.OK

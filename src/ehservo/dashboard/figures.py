@@ -32,7 +32,7 @@ SCALES: dict[str, tuple[float, str]] = {
     "S": (1.0, "m/s²"), "x_v": (1e3, "mm"), "p_L": (1e-6, "MPa"),
 }
 #: Monte Carlo histograms: the metrics (lengths [m] shown in µm, or in mm where a run reaches 1 mm).
-MC_METRICS: tuple[str, ...] = ("rms_e1", "max_abs_e1", "ss_abs_e1", "max_abs_S")
+MC_METRICS: tuple[str, ...] = ("rms_e1", "max_abs_e1", "ss_max_abs_e1", "max_abs_S")
 #: A limit line is drawn where the signal comes within this fraction of the limit
 #: (a ±10 V line would squash a ±2 V control signal into a sliver); every run that reaches
 #: a limit is also flagged by its diagnostics, in the banner above the plots.

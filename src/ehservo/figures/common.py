@@ -30,7 +30,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from ehservo.analysis.metrics import disturbance_onset, recovery_time
+from ehservo.analysis import windows
+from ehservo.analysis.metrics import recovery_time
+from ehservo.analysis.windows import disturbance_onset
 from ehservo.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -50,6 +52,7 @@ __all__ = [
     "finish",
     "mark_onset",
     "mark_recovery",
+    "plot_result",
     "plot_signals",
     "run_label",
     "run_styles",
@@ -172,8 +175,8 @@ def check_results(results: Sequence[Result] | Result, needs: Sequence[str] = ())
 
 
 def e1(r: Result) -> FloatArray:
-    """Tracking error e1 = x − x_ref [m]."""
-    return np.asarray(r["x"] - r["x_ref"], dtype=float)
+    """Tracking error e1 = x − x_ref [m] (the metrics' own, :func:`ehservo.analysis.windows.e1`)."""
+    return windows.e1(r)
 
 
 # --------------------------------------------------------------------------------------
@@ -321,3 +324,15 @@ def plot_signals(
     axes[-1].set_xlabel("time $t$ [s]")
     finish(fig, axes[0], title)
     return fig
+
+
+def plot_result(r: Result, *signals: str | Sequence[str], **kwargs: Any) -> Figure:
+    """A scope-like figure of one run (``ehservo.plot``): the named signals over time, one panel each.
+
+    If none are named: x_ref and x in one panel (mm), and u [V] below. The tracking error
+    e1 = x − x_ref is not a logged signal (the metrics derive it); name the panels to draw
+    others, e.g. ``ehservo.plot(r, "x", ("u_sw", "u_fb"))``. ``kwargs`` go to :func:`plot_signals`.
+    """
+    default: list[str | Sequence[str]] = [("x_ref", "x") if "x_ref" in r else "x", "u"]
+    return plot_signals([r], list(signals) or default, **kwargs)
+

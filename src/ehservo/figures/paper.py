@@ -27,7 +27,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ehservo.analysis.claims import CONTROLLERS, DISTURBANCE, NOMINAL, SMC_FB, run_key
-from ehservo.analysis.metrics import SETTLE_FRACTION, disturbance_onset_index, steady_state_errors
+from ehservo.analysis.metrics import steady_state_errors
+from ehservo.analysis.windows import SETTLE_FRACTION, disturbance_onset_index
 from ehservo.errors import ConfigError
 from ehservo.figures.common import (
     LAYER_COLOR,

@@ -49,7 +49,7 @@ from typing import Any
 from ehservo.analysis.context import RunContext
 from ehservo.config.fields import closest, from_mapping, parse_override, set_dotted, to_mapping, unknown_key_error
 from ehservo.control.composite import ControllerSpec
-from ehservo.errors import ConfigError, ConfigWarning
+from ehservo.errors import ConfigError, ConfigWarning, EhservoError
 from ehservo.inputs.disturbance import disturbance_from_config
 from ehservo.inputs.reference import reference_from_config
 from ehservo.plant.base import ParameterSet, PlantModel, plant_model
@@ -190,6 +190,9 @@ class Scenario:
 
     def design_rule(self) -> str:
         """One line saying what plant.* and design.* mean for this scenario (printed by every command)."""
+        if not is_closed_loop(self):
+            return ("open loop: the controller's input goes to the simulated plant (plant.*) as it is; "
+                    "no design model, no tracking metrics")
         if self.design_follows_plant:
             return "design follows the plant: the controller is designed on the simulated plant (plus design.*)"
         changed = [k for k, v in self.plant.items() if self.design[k] != v] if type(self.plant) is type(
@@ -206,12 +209,13 @@ class Scenario:
         return self._design_numbers
 
     def context(self) -> RunContext:
-        """What analyses of a run of this scenario need (limits, boundary layer, x0, Ts)."""
+        """What analyses of a run of this scenario need (limits, boundary layer, x0, Ts, closed or open loop)."""
         return RunContext(
             limits=self.plant_model.operating_limits(self.plant),
             boundary_layer=self.controller.boundary_layer(),
             x0=self.sim.x0,
             Ts=self.controller.Ts,
+            closed_loop=is_closed_loop(self),
         )
 
     def sensing_plant_figures(self) -> tuple[tuple[str, ...], float | None, float]:
@@ -522,6 +526,21 @@ def require_reference(sc: Scenario) -> None:
     )
 
 
+def load_result(out_dir: str | Path) -> Result:
+    """A run saved by :meth:`Result.save` (``ehservo run --out``), with its scenario rebuilt from run.json.
+
+    The signals are bit-exact; ``result.scenario`` is rebuilt from the recorded resolved
+    configuration, or None if that cannot be rebuilt here (e.g. a user law that is not
+    importable), and the signals still load.
+    """
+    r = Result.load(out_dir)
+    try:
+        sc = Scenario.from_table(r.meta.get("config", {}), source=str(Path(out_dir) / "run.json"))
+    except EhservoError:
+        return r
+    return dataclasses.replace(r, scenario=sc)
+
+
 def scenario(**tables: Mapping[str, Any]) -> Scenario:
     """A scenario from keyword tables, for Python users: ``scenario(controller={"type": "smc"})``."""
     return Scenario.from_table(dict(tables), "<python>")
@@ -534,6 +553,7 @@ __all__ = [
     "builtin_names",
     "check_unused_keys",
     "is_closed_loop",
+    "load_result",
     "load_scenario",
     "read_scenario_table",
     "require_reference",

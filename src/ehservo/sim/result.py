@@ -5,6 +5,10 @@ came from (``result.scenario``); its ``meta`` holds the resolved configuration o
 scenario, the package version and the run's status, so any figure made from it can be
 regenerated. Saved results are written atomically: each file appears complete or not at
 all.
+
+A result is data of the simulation layer: it imports neither the scenario builder, nor the
+analysis, nor figures. ``ehservo.load_result`` reads a saved run back with its scenario
+rebuilt, ``ehservo.plot`` draws one, ``ehservo.analysis.report.summary`` judges one.
 """
 
 from __future__ import annotations
@@ -36,16 +40,6 @@ class Status(enum.StrEnum):
 
     COMPLETED = "completed"
     DIVERGED = "diverged"
-
-
-def _length_text(x: float) -> str:
-    """A length [m] in mm, µm or nm, 3 significant digits."""
-    a = abs(x)
-    if a >= 1e-4 or a == 0.0:
-        return f"{x * 1e3:.3g} mm"
-    if a >= 1e-7:
-        return f"{x * 1e6:.3g} µm"
-    return f"{x * 1e9:.3g} nm"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -119,11 +113,10 @@ class Result:
         return cls(signals=dict(signals), units=dict(units), meta=meta, scenario=scenario)
 
     def __repr__(self) -> str:
-        """One line: ``<Result paper-nominal: completed, 2.5 s, 2501 rows, 27 signals, RMS e1 1.23 µm>``.
+        """One line: ``<Result paper-nominal: completed, 2.5 s, 2501 rows, 27 signals>``.
 
-        The dataclass's own repr printed every array (8.6 kB for a paper run). RMS e1 (the
-        metric ``rms_e1``, :func:`ehservo.analysis.metrics.rms_error`) is shown for a
-        closed-loop run only: an open-loop run tracks nothing.
+        The dataclass's own repr printed every array (8.6 kB for a paper run). The metrics are
+        the analysis layer's (``ehservo.analysis.report.summary``), not a result's own.
         """
         try:
             parts = [Status(str(self.meta.get("status"))).value]
@@ -133,9 +126,6 @@ class Result:
         if t.size:
             parts.append(f"{float(t[-1] - t[0]):.6g} s")
         parts += [f"{t.size} rows", f"{len(self.signals)} signals"]
-        rms = self._rms_e1()
-        if rms is not None:
-            parts.append(f"RMS e1 {_length_text(rms)}")
         return f"<Result {self._name()}: {', '.join(parts)}>"
 
     def _name(self) -> str:
@@ -144,23 +134,6 @@ class Result:
         config = self.meta.get("config")
         name = config.get("scenario", {}).get("name") if isinstance(config, Mapping) else None
         return str(name) if name else "(unnamed)"
-
-    def _rms_e1(self) -> float | None:
-        """RMS e1 [m] of a closed-loop run with x and x_ref, else None (never raises: it is for repr)."""
-        if not ("x" in self.signals and "x_ref" in self.signals and self.t.size):
-            return None
-        try:
-            if self.scenario is not None:
-                from ehservo.scenario import is_closed_loop
-
-                if not is_closed_loop(self.scenario):
-                    return None
-            from ehservo.analysis.metrics import rms_error
-
-            value = rms_error(self)
-        except Exception:  # a repr must not fail
-            return None
-        return value if np.isfinite(value) else None
 
     @property
     def t(self) -> np.ndarray:
@@ -209,18 +182,6 @@ class Result:
         df.attrs["status"] = self.meta.get("status")
         return df
 
-    def plot(self, *signals: str, **kwargs: Any) -> Any:
-        """A scope-like figure of the named signals over time, one panel each.
-
-        If none are named: x_ref and x in one panel (mm), and u [V] below. The tracking
-        error e1 = x_ref − x is not a logged signal (the metrics derive it); name the
-        panels to draw others, e.g. ``r.plot("x", "u_sw", "u_fb")``.
-        """
-        from ehservo.figures.common import plot_signals
-
-        default: list[str | tuple[str, ...]] = [("x_ref", "x") if "x_ref" in self else "x", "u"]
-        return plot_signals([self], list(signals) or default, **kwargs)
-
     # -- files ------------------------------------------------------------------
     def csv_text(self) -> str:
         """The signals as CSV, ``name [unit]`` headers, 17 significant digits (exact round trip)."""
@@ -230,30 +191,40 @@ class Result:
         np.savetxt(buf, data, delimiter=",", header=header, comments="", fmt=CSV_FORMAT)
         return buf.getvalue()
 
-    def save(self, out_dir: str | Path, metrics: Mapping[str, Any] | None = None) -> Path:
-        """Write ``signals.csv`` and ``run.json`` (configuration, version, status, metrics) into ``out_dir``.
+    def files(self, report: Mapping[str, Any] | None = None) -> dict[str, str]:
+        """The texts of ``signals.csv`` and ``run.json``: meta (configuration, version, status), the report, units.
 
-        Both files appear together or not at all (:func:`ehservo.outputs.write_files_atomically`).
+        ``report`` (e.g. ``ehservo.analysis.report.summary``: metrics, metric units, windows,
+        diagnostics) is merged into the record at the top level; its keys must not be meta's.
+        ``units`` are the signals' units.
+        """
+        record = dict(self.meta)
+        clash = sorted(set(record) & set(report or {}) | ({"units"} & set(report or {})))
+        if clash:
+            raise ConfigError("report", f"keys {', '.join(clash)} are the run record's own")
+        record.update(report or {})
+        record["units"] = dict(self.units)
+        return {"signals.csv": self.csv_text(),
+                "run.json": json.dumps(to_jsonable(record), indent=2, sort_keys=False) + "\n"}
+
+    def save(self, out_dir: str | Path, report: Mapping[str, Any] | None = None) -> Path:
+        """Write :meth:`files` into ``out_dir``; both appear together or not at all.
+
+        (:func:`ehservo.outputs.write_files_atomically`.)
         """
         from ehservo.outputs import write_files_atomically
 
         out = Path(out_dir)
-        record = dict(self.meta)
-        if metrics is not None:
-            record["metrics"] = dict(metrics)
-        record["units"] = dict(self.units)
-        write_files_atomically(
-            out,
-            {
-                "signals.csv": self.csv_text(),
-                "run.json": json.dumps(to_jsonable(record), indent=2, sort_keys=False) + "\n",
-            },
-        )
+        write_files_atomically(out, self.files(report))
         return out
 
     @classmethod
     def load(cls, out_dir: str | Path) -> Result:
-        """Read a result written by :meth:`save` (signals bit-exact; the scenario rebuilt from run.json)."""
+        """Read a result written by :meth:`save`: signals bit-exact, meta and the report's keys as saved.
+
+        Without its scenario (``scenario`` None): ``ehservo.load_result`` rebuilds it from the
+        recorded configuration.
+        """
         from ehservo.config.files import read_text
 
         out = Path(out_dir)
@@ -272,14 +243,7 @@ class Result:
         units = {n: h.split(" [", 1)[1].rstrip("]") if " [" in h else "-" for n, h in zip(names, header)}
         signals = {n: data[:, i].copy() for i, n in enumerate(names)}
         meta.pop("units", None)
-        scenario = None
-        try:
-            from ehservo.scenario import Scenario
-
-            scenario = Scenario.from_table(meta.get("config", {}), source=str(out / "run.json"))
-        except EhservoError:
-            scenario = None  # e.g. a user law that is not importable here: signals still load
-        return cls(signals=signals, units=units, meta=meta, scenario=scenario)
+        return cls(signals=signals, units=units, meta=meta)
 
 
 def to_jsonable(obj: Any) -> Any:

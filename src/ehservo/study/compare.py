@@ -55,6 +55,7 @@ import numpy as np
 from ehservo.config.fields import parse_override, set_dotted
 from ehservo.control.base import LAWS, law_class
 from ehservo.control.composite import COMPOSITES
+from ehservo.display import duration, length
 from ehservo.errors import ConfigError
 from ehservo.scenario import Scenario, load_scenario
 from ehservo.sensing.chain import SensingConfig, profile_names
@@ -99,7 +100,8 @@ DEFAULT_SENSING = ("rig", "ideal")
 _NOT_ALONE = {"smc", "fuzzy-pi", "pid", "open-loop"}
 
 #: Nominal metric columns copied from the batch row, and the diagnostic columns.
-NOMINAL_METRICS = ("rms_e1", "max_abs_e1", "ss_abs_e1", "overshoot", "recovery_time", "u_rms", "chattering")
+NOMINAL_METRICS = ("rms_e1", "max_abs_e1", "ss_mean_abs_e1", "ss_max_abs_e1", "overshoot", "recovery_time", "u_rms",
+                   "chattering")
 DIAGNOSTICS = ("end_stop_time", "saturation_fraction", "outside_layer_time", "limit_cycle_freq")
 
 #: (name, unit, meaning) of every column of the comparison table, in order.
@@ -113,7 +115,8 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("status", "-", "status of the nominal run"),
     ("rms_e1", "m", "RMS of e1 (nominal run)"),
     ("max_abs_e1", "m", "max |e1|"),
-    ("ss_abs_e1", "m", "worst steady-state |e1| (last half of each rest window)"),
+    ("ss_mean_abs_e1", "m", "steady state: mean |e1| over the last half of the last rest window"),
+    ("ss_max_abs_e1", "m", "worst steady state: max |e1| over the last half of every rest window"),
     ("overshoot", "m", "largest overshoot beyond a move's target"),
     ("recovery_time", "s", "disturbance recovery time (inf: never; NaN: no disturbance)"),
     ("u_rms", "V", "RMS of the applied control u (control effort)"),
@@ -426,39 +429,14 @@ def run_compare(
 
 
 # ----------------------------------------------------------------------------- markdown
-def _length(v: float) -> str:
-    if math.isnan(v):
-        return "–"
-    if math.isinf(v):
-        return "∞"
-    a = abs(v)
-    if a == 0:
-        return "0"
-    if a >= 1e-3:
-        return f"{v * 1e3:.3g} mm"
-    if a >= 1e-6:
-        return f"{v * 1e6:.3g} µm"
-    if a >= 1e-9:
-        return f"{v * 1e9:.3g} nm"
-    return "< 1 nm"
-
-
-def _time(v: float, none: str = "–") -> str:
-    if math.isnan(v):
-        return none
-    if math.isinf(v):
-        return "never"
-    return f"{v * 1e3:.3g} ms" if v < 1 else f"{v:.3g} s"
-
-
 def _diagnostics(r: Mapping[str, Any]) -> str:
     parts = []
     if r["end_stop_time"] > 0:
-        parts.append(f"end stop {_time(r['end_stop_time'])}")
+        parts.append(f"end stop {duration(r['end_stop_time'])}")
     if r["saturation_fraction"] > 0:
         parts.append(f"saturated {100 * r['saturation_fraction']:.2g} %")
     if r["outside_layer_time"] > 0:
-        parts.append(f"outside layer {_time(r['outside_layer_time'])}")
+        parts.append(f"outside layer {duration(r['outside_layer_time'])}")
     if r["limit_cycle_freq"] > 0:
         parts.append(f"limit cycle {r['limit_cycle_freq']:.3g} Hz")
     return ", ".join(parts) or "none"
@@ -484,7 +462,8 @@ def markdown_table(table: BatchTable) -> str:
 
     ``sensing`` is the profile the row ran under, ``estimator`` what gave the laws their states.
     """
-    head = ["scenario", "law", "sensing", "estimator", "RMS e1", "max \\|e1\\|", "steady state", "overshoot",
+    head = ["scenario", "law", "sensing", "estimator", "RMS e1", "max \\|e1\\|", "steady state (mean, last rest)",
+            "steady state (worst)", "overshoot",
             "recovery", "u_rms [V]", "chattering [V/s]", "diagnostics (nominal)", "pass (nominal)",
             "Monte Carlo pass rate (95 % CI)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -492,8 +471,9 @@ def markdown_table(table: BatchTable) -> str:
         ok = r["status"] == STATUS_COMPLETED
         cells = [
             r["scenario"], r["law"], _profile_label(r["sensing"]), r["estimator"],
-            _length(r["rms_e1"]), _length(r["max_abs_e1"]), _length(r["ss_abs_e1"]), _length(r["overshoot"]),
-            _time(r["recovery_time"]),
+            length(r["rms_e1"]), length(r["max_abs_e1"]), length(r["ss_mean_abs_e1"]), length(r["ss_max_abs_e1"]),
+            length(r["overshoot"]),
+            duration(r["recovery_time"]),
             f"{r['u_rms']:.3g}" if ok else "–", f"{r['chattering']:.3g}" if ok else "–",
             _diagnostics(r) if ok else r["status"],
             ("yes" if r["pass"] == 1 else "no") if ok else "no",

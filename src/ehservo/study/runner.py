@@ -431,8 +431,8 @@ def _flags(rec: Mapping[str, Any] | None, ctx: RunContext, metrics: Mapping[str,
     phi = ctx.boundary_layer  # the controller's own answer (None: no law has a boundary layer)
     if phi is not None and not math.isnan(metrics["max_abs_S_pre"]):
         flags["pass_in_layer"] = float(metrics["max_abs_S_pre"] <= phi)
-    if not math.isnan(metrics["ss_abs_e1"]):
-        flags["pass_steady_state"] = float(metrics["ss_abs_e1"] <= criteria.ss_limit)
+    if not math.isnan(metrics["ss_max_abs_e1"]):
+        flags["pass_steady_state"] = float(metrics["ss_max_abs_e1"] <= criteria.ss_limit)
     # "back below its pre-step level" only means recovery if the run was settled before the step
     if rec is not None:
         flags["pass_recovery"] = float(rec["settled"] and rec["recovery_time"] <= criteria.recovery_limit)
