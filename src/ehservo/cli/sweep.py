@@ -10,8 +10,10 @@ from __future__ import annotations
 import argparse
 import contextlib
 import time
+from collections.abc import Sequence
 from typing import Any
 
+from ehservo._signals import interrupts_deferred
 from ehservo.cli import codes
 from ehservo.errors import ConfigError
 from ehservo.scenario import check_unused_keys, load_scenario
@@ -28,6 +30,7 @@ from ehservo.study.runner import MAX_ROWS, RunOptions, check_base
 from ehservo.study.sweep import (
     GRID_FORM,
     MAX_AXES_PLOTTED,
+    GridAxis,
     check_axes,
     mappable_columns,
     parse_grid,
@@ -35,6 +38,7 @@ from ehservo.study.sweep import (
     text_map,
     write_results,
 )
+from ehservo.study.table import BatchTable
 
 NAME = "sweep"
 DEFAULT_METRIC = "pass"
@@ -95,13 +99,24 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
         )
         wall = time.perf_counter() - t0
-        record = write_results(out, table, axes, args.metric, wall_time=wall)
+        record = write_results(out, table, axes, args.metric, wall_time=wall,
+                               figures=_figures(table, axes, args.metric))
     counts = ", ".join(f"{k} {v}" for k, v in record["status_counts"].items() if v)
     plotted = " and sweep.png" if len(axes) <= MAX_AXES_PLOTTED else ""
     print(f"{NAME} {args.scenario}: {len(table)} points in {wall:.1f} s; {counts}; "
           f"wrote {out / 'table.csv'}, summary.json{plotted}")
     print(text_map(table, axes, args.metric))
     return codes.FAILED if record["status_counts"].get("exception") else codes.OK
+
+
+def _figures(table: BatchTable, axes: Sequence[GridAxis], metric: str) -> dict[str, bytes]:
+    """sweep.png: the map of ``metric`` as a line (1-D) or a heat map (2-D); none for more axes."""
+    if len(axes) > MAX_AXES_PLOTTED:
+        return {}
+    with interrupts_deferred():  # a Ctrl-C halfway through importing matplotlib aborted the interpreter
+        from ehservo.figures.study import plot_sweep, png_bytes
+
+    return {"sweep.png": png_bytes(plot_sweep(table, axes, metric))}
 
 
 __all__ = ["register", "run"]

@@ -2,8 +2,9 @@
 
 ``ehservo sweep SCENARIO --grid plant.omega_v=628:2513:6 --grid controller.Ts=2.5e-4:2e-3:4 --log controller.Ts``
 runs every grid point (the product of the axes, first axis slowest) through
-:func:`ehservo.study.runner.run_batch` and draws the chosen metric or pass flag as a line
-(1-D) or a heat map (2-D) (:func:`ehservo.figures.study.plot_sweep`). A grid point the
+:func:`ehservo.study.runner.run_batch` and maps the chosen metric or pass flag over the grid
+(:func:`metric_grid`, :func:`text_map`); the command draws it as a line (1-D) or a heat map
+(2-D) with :func:`ehservo.figures.study.plot_sweep`. A grid point the
 scenario rejects (e.g. a ``controller.Ts`` that is not a multiple of ``sim.h``, or does
 not divide ``sim.t_end``) is an error row, drawn grey; ``--snap-ts`` snaps Ts to the ``h``
 grid instead and the row's message says so.
@@ -23,7 +24,7 @@ import dataclasses
 import datetime
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -218,12 +219,14 @@ def text_map(table: BatchTable, axes: Sequence[GridAxis], metric: str) -> str:
 
 
 def write_results(out_dir: str | Path, table: BatchTable, axes: Sequence[GridAxis], metric: str,
-                  *, wall_time: float | None = None) -> dict[str, Any]:
-    """Write table.csv (+ parquet), summary.json (grid, map of ``metric``) and sweep.png; returns the summary.
+                  *, wall_time: float | None = None, figures: Mapping[str, bytes] | None = None) -> dict[str, Any]:
+    """Write table.csv (+ parquet), summary.json (grid, map of ``metric``) and ``figures``; returns the summary.
 
-    Files of an earlier study in ``out_dir`` that this one does not write (e.g. the
-    plots of a Monte Carlo study, or sweep.png of an earlier 2-D sweep when this one
-    has three axes) are removed after the new ones are in place.
+    ``figures``: file name -> PNG, drawn by the caller (``ehservo sweep`` draws sweep.png with
+    :func:`ehservo.figures.study.plot_sweep` for at most :data:`MAX_AXES_PLOTTED` axes); they
+    are written in the same group as the table. Files of an earlier study in ``out_dir``
+    that this one does not write (e.g. the plots of a Monte Carlo study, or sweep.png of an
+    earlier 2-D sweep when this one has three axes) are removed after the new ones are in place.
     """
     values, status = metric_grid(table, axes, metric)
     record: dict[str, Any] = {
@@ -241,13 +244,7 @@ def write_results(out_dir: str | Path, table: BatchTable, axes: Sequence[GridAxi
     files: dict[str, str | bytes] = {"table.csv": table.csv_text(), "summary.json": summary_json(record)}
     if parquet_available():
         files["table.parquet"] = table.parquet_bytes()
-    if len(axes) <= MAX_AXES_PLOTTED:
-        from ehservo._signals import interrupts_deferred
-
-        with interrupts_deferred():  # a Ctrl-C halfway through importing matplotlib aborted the interpreter
-            from ehservo.figures.study import plot_sweep, png_bytes
-
-        files["sweep.png"] = png_bytes(plot_sweep(table, axes, metric))
+    files.update(figures or {})
     write_files_atomically(out_dir, files, stale_patterns=STALE_PATTERNS)
     return record
 
