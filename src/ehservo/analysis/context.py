@@ -10,28 +10,10 @@ from __future__ import annotations
 
 import dataclasses
 
+# declared by the plant (its layer); named here too because analysis code and tests read it from here
+from ehservo.plant.parameters import OperatingLimits
 
-@dataclasses.dataclass(frozen=True)
-class OperatingLimits:
-    """Hard limits of a plant, in SI units, as the plant model declares them.
-
-    Attributes
-    ----------
-    x_min, x_max:
-        End stops [m] (piston position range).
-    u_max:
-        Input saturation [V] (|u| is clipped to it).
-    xv_max:
-        Spool travel limit [m].
-    xv_rate_max:
-        Spool rate limit [m/s].
-    """
-
-    x_min: float
-    x_max: float
-    u_max: float
-    xv_max: float
-    xv_rate_max: float
+__all__ = ["OperatingLimits", "RunContext"]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -8,6 +8,12 @@ Errors caused by input (bad TOML, unknown keys, out-of-range values, missing fil
 unusable output paths) print one line ``ehservo: error: <key>: <what is wrong and what is
 allowed>`` and exit with status 2; nothing is written. Ctrl-C exits 130 and writes
 nothing.
+
+Plugins (user modules that register laws, estimators, plants, references, disturbances,
+integrators, metrics or commands by name) are imported before anything is resolved: the
+global option ``--plugin MODULE`` (repeatable, before the command; a module name or a
+``.py`` path), the environment variable ``EHSERVO_PLUGINS`` and the ``ehservo.plugins``
+entry points (:mod:`ehservo.config.registry`). Study workers import the same plugins.
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ from typing import TextIO
 
 from ehservo import __version__
 from ehservo.cli import codes
-from ehservo.errors import ConfigWarning, EhservoError, SimulationError
+from ehservo.errors import ConfigError, ConfigWarning, EhservoError, SimulationError
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -52,10 +58,43 @@ def build_parser() -> argparse.ArgumentParser:
         description="Electro-hydraulic servo simulation and control (Mihajlov et al. 2002 and beyond).",
     )
     parser.add_argument("--version", action="version", version=f"ehservo {__version__}")
+    parser.add_argument(
+        "--plugin", metavar="MODULE", action="append", default=[],
+        help="import MODULE (a module name or a .py file) first, so the names it registers work in every "
+             "command and worker (repeatable; also EHSERVO_PLUGINS, os.pathsep-separated, and the "
+             "'ehservo.plugins' entry points)",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     for name in command_modules():
         importlib.import_module(f"ehservo.cli.{name}").register(sub)
+    from ehservo.config.registry import COMMANDS
+
+    for name, command in COMMANDS.items():  # commands that plugins registered (after the built-in ones)
+        if name in sub.choices:
+            raise ConfigError("--plugin", f"a plugin registers the command {name!r}, which is built in")
+        command.register(sub)
     return parser
+
+
+def plugin_arguments(argv: Sequence[str]) -> list[str]:
+    """The ``--plugin`` values among the global options, i.e. before the command name.
+
+    They are needed before the parser is built (a plugin may add a command), so they are
+    read here by hand, exactly where argparse will accept them.
+    """
+    out: list[str] = []
+    it = iter(argv)
+    for token in it:
+        if token == "--plugin":
+            value = next(it, None)
+            if value is None:
+                break  # argparse reports the missing value
+            out.append(value)
+        elif token.startswith("--plugin="):
+            out.append(token[len("--plugin="):])
+        elif token == "--" or not token.startswith("-"):
+            break  # the command: what follows is its own
+    return out
 
 
 def _one_line(exc: BaseException) -> str:
@@ -112,6 +151,10 @@ def _main_checked(argv: Sequence[str] | None) -> int:
         # `kill` then must end like one later on (exit 130, one line), not by SIGTERM's default
         with sigterm_as_interrupt():  # `kill` stops every command like Ctrl-C: exit 130, nothing half-written
             with interrupts_deferred():  # every command module is imported here: none is left half-imported
+                from ehservo.config.registry import load_plugins
+
+                # before the parser (a plugin may add a command) and before any name is resolved
+                load_plugins(plugin_arguments(sys.argv[1:] if argv is None else argv), "--plugin")
                 parser = build_parser()
             args = parser.parse_args(argv)
             func: Handler = args.func

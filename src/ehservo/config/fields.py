@@ -16,7 +16,7 @@ import functools
 import math
 import os
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, TypeVar
 
 from ehservo.config.files import INT64_MAX, INT64_MIN, MAX_TOML_DEPTH
@@ -27,6 +27,26 @@ T = TypeVar("T")
 _META = "ehservo"
 
 
+@dataclasses.dataclass(frozen=True)
+class Signal:
+    """A named quantity with its SI unit: a plant's states and outputs, a law's or estimator's logged signals.
+
+    Here, in the lowest layer, because plants, laws and estimators all declare them
+    (a law must not import its signal type from the plant package).
+    """
+
+    name: str
+    unit: str
+    doc: str = ""
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.name, str) and self.name.isidentifier()):
+            raise ValueError(f"Signal.name must be an identifier (it names a logged column), got {self.name!r}")
+        if not isinstance(self.unit, str):
+            raise ValueError(f"Signal.unit of {self.name!r} must be a string (SI unit, '-' if none), "
+                             f"got {self.unit!r}")
+
+
 def param(
     default: Any,
     *,
@@ -35,7 +55,7 @@ def param(
     hi: float | None = None,
     lo_open: bool = False,
     hi_open: bool = False,
-    choices: tuple[str, ...] | None = None,
+    choices: tuple[str, ...] | Callable[[], tuple[str, ...]] | None = None,
     source: str = "",
     doc: str = "",
     key: str | None = None,
@@ -52,7 +72,8 @@ def param(
     lo, hi, lo_open, hi_open:
         Allowed range; open ends exclude the bound.
     choices:
-        For string fields, the allowed values.
+        For string fields, the allowed values; or a function returning them, asked at each
+        check, for a set that grows (the names in a registry, which plugins add to).
     source:
         Where the default comes from (paper table, docs/design-notes.md section, ...).
     doc:
@@ -93,10 +114,16 @@ class FieldInfo:
     hi: float | None
     lo_open: bool
     hi_open: bool
-    choices: tuple[str, ...] | None
+    choices_of: tuple[str, ...] | Callable[[], tuple[str, ...]] | None
     source: str
     doc: str
     path: bool = False
+
+    @property
+    def choices(self) -> tuple[str, ...] | None:
+        """The allowed values of a string field (None: any string); a registry's names as of now."""
+        c = self.choices_of
+        return tuple(c()) if callable(c) else c
 
     def range_text(self) -> str:
         """Human-readable allowed range, e.g. ``(0, inf)`` or ``one of 'a', 'b'``."""
@@ -143,7 +170,7 @@ def _fields_of_class(cls: type) -> tuple[FieldInfo, ...]:
                 hi=meta["hi"],
                 lo_open=meta["lo_open"],
                 hi_open=meta["hi_open"],
-                choices=meta["choices"],
+                choices_of=meta["choices"],
                 source=meta["source"],
                 doc=meta["doc"],
                 path=meta.get("path", False),

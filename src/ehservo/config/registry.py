@@ -1,7 +1,8 @@
-"""One registry mechanism for every pluggable part: laws, plant models, references, disturbances, integrators.
+"""One registry mechanism for every pluggable part, and the plugins that add to them.
 
-(``control.base.LAWS``, ``plant.base.PLANTS``, ``inputs.reference.REFERENCES``,
-``inputs.disturbance.DISTURBANCES``, ``sim.integrators.INTEGRATORS``.)
+(``control.base.LAWS``, ``estimators.base.ESTIMATORS``, ``plant.base.PLANTS``,
+``inputs.reference.REFERENCES``, ``inputs.disturbance.DISTURBANCES``,
+``sim.integrators.INTEGRATORS``, :data:`COMMANDS`; all re-exported by :mod:`ehservo.extend`.)
 
 A :class:`Registry` maps a name to a class (or object). A component is added with the
 :meth:`Registry.register` decorator inside its own module, so adding a part touches one
@@ -11,12 +12,34 @@ on demand (its module is then what identifies it, e.g. for compiled-kernel cachi
 
 Lookups of unknown names raise :class:`~ehservo.errors.ConfigError` naming the key and
 suggesting the closest registered name.
+
+**Plugins.** A user module that registers parts by name (``@LAWS.register("pd-ff")``) is
+a *plugin*: it must be imported before a name is looked up, in every process that looks
+names up. Three ways name one, all imported by :func:`load_plugins`:
+
+- the CLI's global option ``--plugin MODULE`` (repeatable);
+- the environment variable :data:`PLUGIN_ENV` (``EHSERVO_PLUGINS``), module names
+  separated by ``os.pathsep``;
+- an entry point in the group :data:`PLUGIN_GROUP` (``ehservo.plugins``) of an installed
+  distribution (``[project.entry-points."ehservo.plugins"] mine = "mypkg.laws"``).
+
+A plugin is a dotted module name, or a path to a ``.py`` file (its directory is put on
+``sys.path`` and it is imported by its stem, so its classes pickle by reference). The
+environment variable and the entry points are loaded by the first lookup in any registry
+(so a Python script, and every process a study starts, sees them too); the CLI loads all
+three before it builds its parser, and passes the list of loaded plugins to its study
+workers (:func:`loaded_plugins`). A plugin that cannot be imported is one
+:class:`~ehservo.errors.ConfigError` naming the plugin and where it was named.
 """
 
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Iterator
+import importlib.metadata
+import os
+import sys
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 from ehservo._signals import interrupts_deferred
@@ -24,6 +47,102 @@ from ehservo.config.fields import closest
 from ehservo.errors import ConfigError
 
 T = TypeVar("T")
+
+#: the entry-point group of plugins an installed distribution provides
+PLUGIN_GROUP = "ehservo.plugins"
+#: the environment variable naming plugin modules (os.pathsep-separated)
+PLUGIN_ENV = "EHSERVO_PLUGINS"
+
+#: plugin as named -> where it was named ("--plugin", "EHSERVO_PLUGINS", "entry point ..."), in load order
+_PLUGINS: dict[str, str] = {}
+#: the environment variable and the entry points have been loaded in this process
+_DEFAULTS_LOADED = False
+
+
+def _plugin_module(spec: str, source: str) -> str:
+    """The module name of plugin ``spec``; a ``.py`` path puts its directory on sys.path first."""
+    if spec.endswith(".py") or os.sep in spec or (os.altsep is not None and os.altsep in spec):
+        path = Path(spec).expanduser()
+        if path.suffix != ".py" or not path.is_file():
+            raise ConfigError(source, f"plugin {spec!r} is not a Python file (a module name like mypkg.laws, "
+                              f"or the path of an existing .py file)")
+        if not path.stem.isidentifier():
+            raise ConfigError(source, f"plugin file {spec!r}: its name {path.stem!r} is not a Python identifier, "
+                              f"so it cannot be imported as a module")
+        folder = str(path.resolve().parent)
+        if folder not in sys.path:
+            sys.path.insert(0, folder)
+        return path.stem
+    if not spec or not all(part.isidentifier() for part in spec.split(".")):
+        raise ConfigError(source, f"plugin {spec!r} is not a module name (dotted identifiers, e.g. mypkg.laws) "
+                          f"or the path of a .py file")
+    return spec
+
+
+def _import_plugin(spec: str, source: str) -> None:
+    name = _plugin_module(spec, source)
+    try:
+        with interrupts_deferred():  # a Ctrl-C inside an import leaves it half done
+            importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        missing = exc.name or name
+        why = (f"no module named {missing!r} (is its directory on PYTHONPATH? a .py path works too)"
+               if missing == name or name.startswith(missing + ".") else f"it imports a missing module: {exc}")
+        raise ConfigError(source, f"cannot import plugin {spec!r}: {why}") from None
+    except SyntaxError as exc:
+        where = f"{exc.filename} line {exc.lineno}" if exc.filename else name
+        raise ConfigError(source, f"plugin {spec!r} has a syntax error ({where}): {exc.msg}") from None
+    except ConfigError as exc:  # a plugin that looks a name up or registers badly while it is imported
+        raise ConfigError(source, f"importing plugin {spec!r} failed: {exc}") from None
+    except Exception as exc:  # the plugin raised while it was imported: its error, in one line
+        raise ConfigError(source, f"importing plugin {spec!r} failed: {type(exc).__name__}: {exc}") from None
+    _PLUGINS.setdefault(spec, source)
+
+
+def load_plugins(plugins: Iterable[str] = (), source: str = "--plugin") -> None:
+    """Import the plugin modules ``plugins`` (names or ``.py`` paths; each once), after the default ones.
+
+    ``source`` names where they came from, for errors (``"--plugin"``). The defaults, the
+    :data:`PLUGIN_ENV` variable and the :data:`PLUGIN_GROUP` entry points, are loaded first
+    (once per process). Raises :class:`ConfigError` keyed by the source of the first plugin
+    that cannot be imported.
+    """
+    load_default_plugins()
+    for spec in plugins:
+        if spec not in _PLUGINS:
+            _import_plugin(spec, source)
+
+
+def env_plugins() -> list[str]:
+    """The plugins named by the environment variable :data:`PLUGIN_ENV` (empty parts ignored)."""
+    return [part.strip() for part in os.environ.get(PLUGIN_ENV, "").split(os.pathsep) if part.strip()]
+
+
+def load_default_plugins() -> None:
+    """Import the :data:`PLUGIN_GROUP` entry points and the :data:`PLUGIN_ENV` plugins, once per process."""
+    global _DEFAULTS_LOADED
+    if _DEFAULTS_LOADED:
+        return
+    _DEFAULTS_LOADED = True  # first: a plugin that looks a name up while it is imported must not recurse
+    for ep in importlib.metadata.entry_points(group=PLUGIN_GROUP):
+        where = f"entry point {ep.name!r} = {ep.value!r} (group {PLUGIN_GROUP})"
+        module = ep.value.partition(":")[0].strip()
+        if module in _PLUGINS:
+            continue
+        _import_plugin(module, where)
+        if ":" in ep.value:  # "pkg.mod:attr": importing the module registers; the attribute must exist too
+            try:
+                ep.load()
+            except Exception as exc:
+                raise ConfigError(where, f"cannot load it: {type(exc).__name__}: {exc}") from None
+    for spec in env_plugins():
+        if spec not in _PLUGINS:
+            _import_plugin(spec, PLUGIN_ENV)
+
+
+def loaded_plugins() -> tuple[str, ...]:
+    """The plugins imported in this process, as named (for study workers to import the same)."""
+    return tuple(_PLUGINS)
 
 
 class Registry(Generic[T]):
@@ -66,6 +185,8 @@ class Registry(Generic[T]):
             with interrupts_deferred():  # a Ctrl-C inside an import left it half done (RuntimeError, traceback)
                 for mod in self._builtin_modules:
                     importlib.import_module(mod)
+            # after the built-ins, so a plugin that reuses a built-in name is the one refused
+            load_default_plugins()
 
     def names(self) -> list[str]:
         """Registered names, in registration order."""
@@ -182,3 +303,10 @@ class Registry(Generic[T]):
         if isinstance(obj, type) or not any(isinstance(obj, k) for k in kinds):
             raise ConfigError(key, f"{path!r} is a {type(obj).__name__}, not a {self.kind} "
                               f"(one of the types {', '.join(sorted(k.__name__ for k in kinds))})")
+
+
+#: Commands a plugin adds to the CLI, by name: an object (a class or module) with
+#: ``register(subparsers)``, which adds its parser and sets ``func`` to a
+#: ``run(args) -> int`` returning a code of :mod:`ehservo.cli.codes` (the built-in commands'
+#: protocol; ``ehservo --plugin mymod mycommand ...``).
+COMMANDS: Registry[Any] = Registry("command")

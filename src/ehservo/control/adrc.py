@@ -57,11 +57,10 @@ import numpy as np
 import scipy.linalg
 
 from ehservo._jit import jit
-from ehservo.config.fields import param, validate
-from ehservo.control.base import LAWS, CompileContext, Law, Meas
+from ehservo.config.fields import Signal, param, validate
+from ehservo.control.base import LAWS, CompileContext, Law, Meas, signal_slots
 from ehservo.control.smc import sign_of
 from ehservo.errors import ConfigError
-from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignModel, DesignVector, control_gain, f_hat
 
 MODELS = ("design", "integrator")
@@ -192,6 +191,16 @@ def adrc_law(
     return u_fb, u_ff, u_d, b_hat
 
 
+#: the logged signals, declared once; step writes them by name through SIG
+SIGNALS = (
+    Signal("u_fb", "V", "state feedback -(k1 e1 + k2 e2 + k3 e3)/b_hat"),
+    Signal("u_ff", "V", "reference jerk and known dynamics (jerk_d - f_hat)/b_hat"),
+    Signal("u_d", "V", "disturbance compensation -d_hat/b_hat"),
+    Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
+)
+SIG = signal_slots(SIGNALS)
+
+
 @jit
 def step(p: ADRCParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
     """The ADRC command [V], clamped to ±u_max; logs u_fb, u_ff, u_d, b̂."""
@@ -199,10 +208,10 @@ def step(p: ADRCParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
         m.e1, m.e2, m.e3, m.x, m.v, m.a, m.x_d, m.v_d, m.a_d, m.p_L, m.d, m.j_d, sign_of(m.u_prev), p.g1, p.g2,
         p.g3, int(p.placement), int(p.model), p.b0, p.design,
     )
-    sig[0] = u_fb
-    sig[1] = u_ff
-    sig[2] = u_d
-    sig[3] = b_hat
+    sig[SIG.u_fb] = u_fb
+    sig[SIG.u_ff] = u_ff
+    sig[SIG.u_d] = u_d
+    sig[SIG.b_hat] = b_hat
     return min(max(u_fb + u_ff + u_d, -p.u_max), p.u_max)
 
 
@@ -213,12 +222,7 @@ class ADRC(Law):
     name = "adrc"
     default_estimator = "eso"  # ADRC is defined with its extended state observer
     Config = ADRCConfig
-    signals = (
-        Signal("u_fb", "V", "state feedback -(k1 e1 + k2 e2 + k3 e3)/b_hat"),
-        Signal("u_ff", "V", "reference jerk and known dynamics (jerk_d - f_hat)/b_hat"),
-        Signal("u_d", "V", "disturbance compensation -d_hat/b_hat"),
-        Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
-    )
+    signals = SIGNALS
     step = step
     needs: ClassVar[frozenset[str]] = NEEDS_DESIGN
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {"omega_c": (20.0, 400.0, True)}

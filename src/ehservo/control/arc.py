@@ -89,11 +89,10 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 
 from ehservo._jit import jit
-from ehservo.config.fields import param, validate
-from ehservo.control.base import LAWS, CompileContext, Law, Meas
+from ehservo.config.fields import Signal, param, validate
+from ehservo.control.base import LAWS, CompileContext, Law, Meas, signal_slots
 from ehservo.control.smc import sign_of, smc_law
 from ehservo.errors import ConfigError
-from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignVector, f_hat
 
 ROBUST = ("quadratic", "tanh")
@@ -204,6 +203,23 @@ def robust_term(z: float, h: float, eps: float, b_min: float, kind: int) -> floa
     return -h / b_min * math.tanh(KAPPA_TANH * h * z / eps)
 
 
+#: the logged signals, declared once; step writes them by name through SIG
+SIGNALS = (
+    Signal("S", "m/s^2", "z = S of (10), the ARC's design variable"),
+    Signal("u_a", "V", "model compensation with the estimates (adaptive u_eq (12) - d_hat/b_hat)"),
+    Signal("u_s1", "V", "linear stabilising feedback -k_s z/b_min"),
+    Signal("u_s2", "V", "robust feedback (conditions (i), (ii))"),
+    Signal("b_hat", "m/(s^3*V)", "estimate theta_b*g of the control gain b"),
+    Signal("h_arc", "m/s^3", "bound h >= |phi' theta~| + |Delta~| of the robust term"),
+    Signal("th_a1", "-", "estimate of a1/a1_nominal"),
+    Signal("th_a2", "-", "estimate of a2/a2_nominal"),
+    Signal("th_a3", "-", "estimate of a3/a3_nominal"),
+    Signal("th_b", "-", "estimate of b/b_nominal"),
+    Signal("d_hat", "m/s^3", "estimate of the disturbance d_n of (5)"),
+)
+SIG = signal_slots(SIGNALS)
+
+
 @jit
 def step(p: ARCParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
     """u_a + u_s1 + u_s2 [V]; logs z (as S), u_a, u_s1, u_s2, b̂, h and the estimates."""
@@ -225,17 +241,17 @@ def step(p: ARCParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
         hi[TH_A3] - lo[TH_A3]) * abs(phi3) + (hi[TH_B] - lo[TH_B]) * abs(phi_b) + (hi[D_HAT] - lo[D_HAT])
     u_s1 = -p.k_s * z / b_min
     u_s2 = robust_term(z, h, p.eps, b_min, int(p.robust))
-    sig[0] = z
-    sig[1] = u_a
-    sig[2] = u_s1
-    sig[3] = u_s2
-    sig[4] = b_hat
-    sig[5] = h
-    sig[6] = state[TH_A1]
-    sig[7] = state[TH_A2]
-    sig[8] = state[TH_A3]
-    sig[9] = state[TH_B]
-    sig[10] = d_hat
+    sig[SIG.S] = z
+    sig[SIG.u_a] = u_a
+    sig[SIG.u_s1] = u_s1
+    sig[SIG.u_s2] = u_s2
+    sig[SIG.b_hat] = b_hat
+    sig[SIG.h_arc] = h
+    sig[SIG.th_a1] = state[TH_A1]
+    sig[SIG.th_a2] = state[TH_A2]
+    sig[SIG.th_a3] = state[TH_A3]
+    sig[SIG.th_b] = state[TH_B]
+    sig[SIG.d_hat] = d_hat
     gm, Ts = p.gamma, p.Ts
     state[TH_A1] = adapt(state[TH_A1], gm[TH_A1] * phi1 * z, lo[TH_A1], hi[TH_A1], Ts)
     state[TH_A2] = adapt(state[TH_A2], gm[TH_A2] * phi2 * z, lo[TH_A2], hi[TH_A2], Ts)
@@ -251,19 +267,7 @@ class ARC(Law):
 
     name = "arc"
     Config = ARCConfig
-    signals = (
-        Signal("S", "m/s^2", "z = S of (10), the ARC's design variable"),
-        Signal("u_a", "V", "model compensation with the estimates (adaptive u_eq (12) - d_hat/b_hat)"),
-        Signal("u_s1", "V", "linear stabilising feedback -k_s z/b_min"),
-        Signal("u_s2", "V", "robust feedback (conditions (i), (ii))"),
-        Signal("b_hat", "m/(s^3*V)", "estimate theta_b*g of the control gain b"),
-        Signal("h_arc", "m/s^3", "bound h >= |phi' theta~| + |Delta~| of the robust term"),
-        Signal("th_a1", "-", "estimate of a1/a1_nominal"),
-        Signal("th_a2", "-", "estimate of a2/a2_nominal"),
-        Signal("th_a3", "-", "estimate of a3/a3_nominal"),
-        Signal("th_b", "-", "estimate of b/b_nominal"),
-        Signal("d_hat", "m/s^3", "estimate of the disturbance d_n of (5)"),
-    )
+    signals = SIGNALS
     n_state = N_THETA
     step = step
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {

@@ -27,13 +27,16 @@ sensing profile's one sample of computation delay.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
+import keyword
+from collections.abc import Sequence
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
+from ehservo.config.fields import Signal
 from ehservo.config.registry import Registry
-from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignModel
 
 LAWS: Registry[type[Law]] = Registry(
@@ -52,6 +55,27 @@ LAWS: Registry[type[Law]] = Registry(
         "ehservo.control.adrc",
     ),
 )
+
+
+def signal_slots(signals: Sequence[Signal], name: str = "Slots") -> Any:
+    """The index of each declared signal by name: ``SIG = signal_slots(SIGNALS)``, then ``sig[SIG.u_eq] = u``.
+
+    A law declares its ``signals`` once (``signals = SIGNALS``) and its compiled ``step``
+    writes through these indices, so declaration and write cannot drift: a renamed or
+    reordered signal moves its index with it, and a name that is not declared is an
+    AttributeError when numba compiles the step. The result is a NamedTuple of ints, which
+    numba freezes as compile-time constants (the stores are exactly ``sig[0] = ...``).
+    """
+    names = [s.name for s in signals]
+    for n in names:
+        if not n.isidentifier() or keyword.iskeyword(n) or n.startswith("_"):
+            raise ValueError(f"signal name {n!r} cannot be a slot: it must be an identifier that is not a Python "
+                             f"keyword and does not start with '_'")
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"signal names {dup} are declared twice")
+    cls = collections.namedtuple(name, names)  # type: ignore[misc]
+    return cls(*range(len(names)))
 
 
 class Meas(NamedTuple):
@@ -163,7 +187,7 @@ class Law:
         Its transitive closure: the user's modules it reaches, whole, and the package
         functions it calls, per function (:func:`ehservo.sim.cache.dependency_files`).
         """
-        from ehservo.sim.cache import dependency_files  # lazily: sim sits above this layer
+        from ehservo.cache.keys import dependency_files
 
         return dependency_files(cls)
 

@@ -26,12 +26,12 @@ from typing import Any
 
 import numpy as np
 
-from ehservo.config.fields import closest, fields_of, from_mapping, param, to_mapping, validate
+from ehservo.config.fields import Signal, closest, fields_of, from_mapping, param, to_mapping, validate
 from ehservo.control.base import LAWS, CompileContext, Law, law_class
+from ehservo.control.conformance import check_on_first_use
 from ehservo.control.sensor import MOVED, EstimatorSpec, SensorParams, check_needs, compile_stage, moved_error
 from ehservo.control.sensor import TABLE as ESTIMATOR_TABLE
 from ehservo.errors import ConfigError
-from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignModel
 from ehservo.sensing.chain import SensingConfig
 
@@ -239,6 +239,8 @@ class ControllerSpec:
         ``P_s`` [Pa] and ``alpha`` describe the simulated plant's outputs to it.
         """
         ctx = CompileContext(design=design, Ts=self.Ts, n_samples=n_samples)
+        for s in self.laws:  # a user's law is checked before its first run: a bad write is silent in compiled code
+            check_on_first_use(s.law, s.config, design)
         sensing = SensingConfig() if sensing is None else sensing
         sp, ss = compile_stage(self.estimator, sensing, design, self.Ts, n_samples, output_names, P_s, alpha)
         return CompiledController(

@@ -27,13 +27,12 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from ehservo._jit import jit
-from ehservo.config.fields import param, validate
-from ehservo.control.base import LAWS, CompileContext, Law, Meas
+from ehservo.config.fields import Signal, param, validate
+from ehservo.control.base import LAWS, CompileContext, Law, Meas, signal_slots
 from ehservo.errors import ConfigError
 from ehservo.fuzzy import CompiledMamdani, infer2
 from ehservo.fuzzy.lookup import MAX_TABLE_N, Scalings, interp2, lookup_table
 from ehservo.fuzzy.toml_form import PAPER, NamedSystem, load_system
-from ehservo.plant.base import Signal
 
 PAPER_SRC = "paper section 6"
 PREFIX = "controller.fuzzy-pi"
@@ -187,6 +186,11 @@ def fuzzy_pi_table_update(
     return min(max(u_fb + interp2(tab_e1, tab_e2, tab_du, e1, e2), -u_fb_max), u_fb_max)
 
 
+#: the logged signals, declared once; step writes them by name through SIG
+SIGNALS = (Signal("u_fb", "V", "fuzzy PI output"),)
+SIG = signal_slots(SIGNALS)
+
+
 @jit
 def step(p: FuzzyPIParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
     """u_fb [V] (updated every ``fuzzy_every`` samples, held in between)."""
@@ -196,7 +200,7 @@ def step(p: FuzzyPIParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float
         else:
             state[0] = fuzzy_pi_update(state[0], m.e1, m.e2, p.N_e1, p.N_e2, p.N_du, p.u_fb_max, p.fz,
                                        p.E_lo, p.E_hi, p.CE_lo, p.CE_hi)
-    sig[0] = state[0]
+    sig[SIG.u_fb] = state[0]
     return state[0]
 
 
@@ -206,7 +210,7 @@ class FuzzyPI(Law):
 
     name = "fuzzy-pi"
     Config = FuzzyPIConfig
-    signals = (Signal("u_fb", "V", "fuzzy PI output"),)
+    signals = SIGNALS
     n_state = 1
     needs = frozenset({"x", "v"})  # E and CE: e1 and e2
     step = step

@@ -18,9 +18,8 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 
 from ehservo._jit import jit
-from ehservo.config.fields import param, validate
-from ehservo.control.base import LAWS, CompileContext, Law, Meas
-from ehservo.plant.base import Signal
+from ehservo.config.fields import Signal, param, validate
+from ehservo.control.base import LAWS, CompileContext, Law, Meas, signal_slots
 from ehservo.plant.design import DesignModel
 
 I_STATE, D_STATE, E_PREV = range(3)
@@ -78,6 +77,12 @@ def pid_update(
     return Kff * v_d + u_p + I_try + D_new, I_try, D_new, u_p
 
 
+#: the logged signals, declared once; step writes them by name through SIG
+SIGNALS = (Signal("u_p", "V", "proportional part"), Signal("u_i", "V", "integral part"),
+           Signal("u_d", "V", "derivative part"))
+SIG = signal_slots(SIGNALS)
+
+
 @jit
 def step(p: PIDParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
     """The PID output [V]; logs u_p, u_i, u_d."""
@@ -88,9 +93,9 @@ def step(p: PIDParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
     state[I_STATE] = I
     state[D_STATE] = D
     state[E_PREV] = e
-    sig[0] = u_p
-    sig[1] = I
-    sig[2] = D
+    sig[SIG.u_p] = u_p
+    sig[SIG.u_i] = I
+    sig[SIG.u_d] = D
     return u
 
 
@@ -100,8 +105,7 @@ class PID(Law):
 
     name = "pid"
     Config = PIDConfig
-    signals = (Signal("u_p", "V", "proportional part"), Signal("u_i", "V", "integral part"),
-               Signal("u_d", "V", "derivative part"))
+    signals = SIGNALS
     n_state = 3
     needs = frozenset({"x"})  # e1 and the reference's v_d: a position loop
     step = step

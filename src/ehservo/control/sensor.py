@@ -23,8 +23,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ehservo._jit import jit
-from ehservo.config.fields import from_mapping, to_mapping
-from ehservo.control.base import Meas
+from ehservo.config.fields import Signal, from_mapping, to_mapping
+from ehservo.control.base import Meas, signal_slots
 from ehservo.errors import ConfigError
 from ehservo.estimators.base import (
     Channels,
@@ -34,7 +34,6 @@ from ehservo.estimators.base import (
     estimator_class,
     missing_text,
 )
-from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignModel
 from ehservo.sensing.chain import N_CHAIN_STATE, ChainParams, SensingConfig, compile_chain, initial_chain_state
 
@@ -91,6 +90,16 @@ class EstimatorSpec:
         self.estimator.check(self.config, Ts, prefix)
 
 
+#: signals every estimator logs (written by make_meas), before the estimator's own
+MEAS_SIGNALS = (
+    Signal("x_meas", "m", "measured position"),
+    Signal("e1", "m", "position error x_hat - x_d"),
+    Signal("e2", "m/s", "velocity error"),
+    Signal("e3", "m/s^2", "acceleration error"),
+)
+MEAS_SIG = signal_slots(MEAS_SIGNALS)
+
+
 @jit
 def make_meas(c: Channels, e: Estimate, ref: np.ndarray, u_prev: float, sig: np.ndarray) -> Meas:
     """The :class:`~ehservo.control.base.Meas` of a sample: the estimate, its errors against ``ref``.
@@ -100,20 +109,13 @@ def make_meas(c: Channels, e: Estimate, ref: np.ndarray, u_prev: float, sig: np.
     e1 = e.x - ref[0]
     e2 = e.v - ref[1]
     e3 = e.a - ref[2]
-    sig[0] = c.x
-    sig[1] = e1
-    sig[2] = e2
-    sig[3] = e3
+    sig[MEAS_SIG.x_meas] = c.x
+    sig[MEAS_SIG.e1] = e1
+    sig[MEAS_SIG.e2] = e2
+    sig[MEAS_SIG.e3] = e3
     return Meas(c.k, c.t, e.x, e.v, e.a, e.p_L, e1, e2, e3, ref[0], ref[1], ref[2], ref[3], u_prev, e.d)
 
 
-#: signals every estimator logs (written by make_meas), before the estimator's own
-MEAS_SIGNALS = (
-    Signal("x_meas", "m", "measured position"),
-    Signal("e1", "m", "position error x_hat - x_d"),
-    Signal("e2", "m/s", "velocity error"),
-    Signal("e3", "m/s^2", "acceleration error"),
-)
 
 
 class SensorParams(NamedTuple):

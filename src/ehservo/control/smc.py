@@ -26,9 +26,8 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 
 from ehservo._jit import jit
-from ehservo.config.fields import param, validate
-from ehservo.control.base import LAWS, CompileContext, Law, Meas
-from ehservo.plant.base import Signal
+from ehservo.config.fields import Signal, param, validate
+from ehservo.control.base import LAWS, CompileContext, Law, Meas, signal_slots
 from ehservo.plant.design import DesignVector, control_gain, f_hat
 
 SWITCHING = ("tanh", "sat", "sgn")
@@ -110,6 +109,16 @@ def sign_of(u: float) -> float:
     return 1.0 if u > 0.0 else (-1.0 if u < 0.0 else 0.0)
 
 
+#: the logged signals, declared once; step writes them by name through SIG
+SIGNALS = (
+    Signal("S", "m/s^2", "sliding variable (10)"),
+    Signal("u_eq", "V", "equivalent control (12)"),
+    Signal("u_sw", "V", "switching control (20)"),
+    Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
+)
+SIG = signal_slots(SIGNALS)
+
+
 @jit
 def step(p: SMCParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
     """u_eq + u_sw [V]; logs S, u_eq, u_sw, b̂."""
@@ -119,10 +128,10 @@ def step(p: SMCParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
     )
     if p.dob != 0.0:  # disturbance observer: −d̂/b̂ in u_eq (the default branch is untouched)
         u_eq -= m.d / b_hat
-    sig[0] = S
-    sig[1] = u_eq
-    sig[2] = u_sw
-    sig[3] = b_hat
+    sig[SIG.S] = S
+    sig[SIG.u_eq] = u_eq
+    sig[SIG.u_sw] = u_sw
+    sig[SIG.b_hat] = b_hat
     return u_eq + u_sw
 
 
@@ -132,12 +141,7 @@ class SMC(Law):
 
     name = "smc"
     Config = SMCConfig
-    signals = (
-        Signal("S", "m/s^2", "sliding variable (10)"),
-        Signal("u_eq", "V", "equivalent control (12)"),
-        Signal("u_sw", "V", "switching control (20)"),
-        Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
-    )
+    signals = SIGNALS
     step = step
     needs: ClassVar[frozenset[str]] = frozenset({"x", "v", "a", "p_L"})
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {

@@ -53,12 +53,11 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from ehservo._jit import jit
-from ehservo.config.fields import param, validate
-from ehservo.control.base import LAWS, CompileContext, Law, Meas
+from ehservo.config.fields import Signal, param, validate
+from ehservo.control.base import LAWS, CompileContext, Law, Meas, signal_slots
 from ehservo.control.smc import B_HAT_RULES, SWITCHING, SMCConfig, sign_of, smc_law
 from ehservo.fuzzy import CompiledMamdani, LeftShoulder, MamdaniSystem, RightShoulder, RuleTable, Triangle, infer2
 from ehservo.fuzzy.variables import LinguisticVariable
-from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignVector
 
 #: Term names of the inputs and the output, most negative first.
@@ -150,6 +149,17 @@ def fuzzy_pd(e1: float, e2: float, N_e1: float, N_e2: float, N_u: float, fz: Com
     return -N_u * infer2(fz, E, CE)
 
 
+#: the logged signals, declared once; step writes them by name through SIG
+SIGNALS = (
+    Signal("S", "m/s^2", "sliding variable (10)"),
+    Signal("u_eq", "V", "equivalent control (12)"),
+    Signal("u_sw", "V", "switching control (20)"),
+    Signal("u_fpd", "V", "fuzzy PD output"),
+    Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
+)
+SIG = signal_slots(SIGNALS)
+
+
 @jit
 def step(p: FuzzyPDSMCParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
     """u_eq + u_sw + u_fpd [V]; logs S, u_eq, u_sw, u_fpd, b̂."""
@@ -158,11 +168,11 @@ def step(p: FuzzyPDSMCParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> fl
         p.b_hat_factor, p.design,
     )
     u_fpd = fuzzy_pd(m.e1, m.e2, p.N_e1, p.N_e2, p.N_u, p.fz)
-    sig[0] = S
-    sig[1] = u_eq
-    sig[2] = u_sw
-    sig[3] = u_fpd
-    sig[4] = b_hat
+    sig[SIG.S] = S
+    sig[SIG.u_eq] = u_eq
+    sig[SIG.u_sw] = u_sw
+    sig[SIG.u_fpd] = u_fpd
+    sig[SIG.b_hat] = b_hat
     return u_eq + u_sw + u_fpd
 
 
@@ -172,13 +182,7 @@ class FuzzyPDSMC(Law):
 
     name = "smc-fuzzy-pd"
     Config = FuzzyPDSMCConfig
-    signals = (
-        Signal("S", "m/s^2", "sliding variable (10)"),
-        Signal("u_eq", "V", "equivalent control (12)"),
-        Signal("u_sw", "V", "switching control (20)"),
-        Signal("u_fpd", "V", "fuzzy PD output"),
-        Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
-    )
+    signals = SIGNALS
     step = step
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {
         "K": (500.0, 20000.0, True), "lambda": (20.0, 300.0, True), "phi": (0.5, 50.0, True),

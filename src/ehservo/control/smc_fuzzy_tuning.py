@@ -58,13 +58,12 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from ehservo._jit import jit
-from ehservo.config.fields import param, validate
-from ehservo.control.base import LAWS, CompileContext, Law, Meas
+from ehservo.config.fields import Signal, param, validate
+from ehservo.control.base import LAWS, CompileContext, Law, Meas, signal_slots
 from ehservo.control.smc import B_HAT_RULES, SWITCHING, SMCConfig, sign_of, smc_law, switch
 from ehservo.errors import ConfigError
 from ehservo.fuzzy import CompiledMamdani, LeftShoulder, MamdaniSystem, RightShoulder, RuleTable, Triangle, infer2
 from ehservo.fuzzy.variables import LinguisticVariable
-from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignVector
 
 DISTANCE_TERMS = ("Z", "M", "B")
@@ -160,6 +159,19 @@ def tuning_factor(S: float, S_rate: float, S_n: float, R_n: float, fz: CompiledM
     return min(max(infer2(fz, A, R), 0.0), 1.0)
 
 
+#: the logged signals, declared once; step writes them by name through SIG
+SIGNALS = (
+    Signal("S", "m/s^2", "sliding variable (10)"),
+    Signal("alpha", "-", "fuzzy tuning factor in [0, 1]"),
+    Signal("K", "m/s^3", "switching gain in use"),
+    Signal("phi", "m/s^2", "boundary-layer thickness in use"),
+    Signal("u_eq", "V", "equivalent control (12)"),
+    Signal("u_sw", "V", "switching control"),
+    Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
+)
+SIG = signal_slots(SIGNALS)
+
+
 @jit
 def step(p: FuzzyTuningParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
     """u_eq + u_sw [V]; logs S, α, K, φ, u_eq, u_sw, b̂."""
@@ -174,13 +186,13 @@ def step(p: FuzzyTuningParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> f
     K = p.K_min + alpha * p.K_span
     phi = p.phi_min + alpha * p.phi_span
     u_sw = -K / b_hat * switch(S / phi, int(p.switching))
-    sig[0] = S
-    sig[1] = alpha
-    sig[2] = K
-    sig[3] = phi
-    sig[4] = u_eq
-    sig[5] = u_sw
-    sig[6] = b_hat
+    sig[SIG.S] = S
+    sig[SIG.alpha] = alpha
+    sig[SIG.K] = K
+    sig[SIG.phi] = phi
+    sig[SIG.u_eq] = u_eq
+    sig[SIG.u_sw] = u_sw
+    sig[SIG.b_hat] = b_hat
     return u_eq + u_sw
 
 
@@ -190,15 +202,7 @@ class FuzzyTuningSMC(Law):
 
     name = "smc-fuzzy-tuning"
     Config = FuzzyTuningConfig
-    signals = (
-        Signal("S", "m/s^2", "sliding variable (10)"),
-        Signal("alpha", "-", "fuzzy tuning factor in [0, 1]"),
-        Signal("K", "m/s^3", "switching gain in use"),
-        Signal("phi", "m/s^2", "boundary-layer thickness in use"),
-        Signal("u_eq", "V", "equivalent control (12)"),
-        Signal("u_sw", "V", "switching control"),
-        Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
-    )
+    signals = SIGNALS
     n_state = 2
     step = step
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {

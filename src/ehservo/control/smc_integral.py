@@ -51,10 +51,9 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 
 from ehservo._jit import jit
-from ehservo.config.fields import param, validate
-from ehservo.control.base import LAWS, CompileContext, Law, Meas
+from ehservo.config.fields import Signal, param, validate
+from ehservo.control.base import LAWS, CompileContext, Law, Meas, signal_slots
 from ehservo.control.smc import B_HAT_RULES, SWITCHING, SMCConfig, sign_of, smc_law, switch
-from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignVector
 
 #: switching functions allowed here (sgn has no layer for the integrator to work in)
@@ -115,6 +114,18 @@ def conditional_integrator(sigma: float, s: float, phi: float, decay: float, gai
     return decay * sigma + gain * phi * min(max(s / phi, -1.0), 1.0)
 
 
+#: the logged signals, declared once; step writes them by name through SIG
+SIGNALS = (
+    Signal("S", "m/s^2", "the law's sliding variable s = S0 + k_i*sigma"),
+    Signal("S0", "m/s^2", "the paper's sliding variable (10)"),
+    Signal("sigma", "m/s", "conditional integrator (integral of S0 inside the layer)"),
+    Signal("u_eq", "V", "equivalent control (12)"),
+    Signal("u_sw", "V", "switching control"),
+    Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
+)
+SIG = signal_slots(SIGNALS)
+
+
 @jit
 def step(p: IntegralSMCParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
     """u_eq + u_sw [V]; logs s (as S), S0, σ, u_eq, u_sw, b̂."""
@@ -126,12 +137,12 @@ def step(p: IntegralSMCParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> f
     s = S0 + p.k_i * sigma
     u_sw = -p.K / b_hat * switch(s / p.phi, int(p.switching))
     state[SIGMA_STATE] = conditional_integrator(sigma, s, p.phi, p.decay, p.gain)
-    sig[0] = s
-    sig[1] = S0
-    sig[2] = sigma
-    sig[3] = u_eq
-    sig[4] = u_sw
-    sig[5] = b_hat
+    sig[SIG.S] = s
+    sig[SIG.S0] = S0
+    sig[SIG.sigma] = sigma
+    sig[SIG.u_eq] = u_eq
+    sig[SIG.u_sw] = u_sw
+    sig[SIG.b_hat] = b_hat
     return u_eq + u_sw
 
 
@@ -141,14 +152,7 @@ class IntegralSMC(Law):
 
     name = "smc-integral"
     Config = IntegralSMCConfig
-    signals = (
-        Signal("S", "m/s^2", "the law's sliding variable s = S0 + k_i*sigma"),
-        Signal("S0", "m/s^2", "the paper's sliding variable (10)"),
-        Signal("sigma", "m/s", "conditional integrator (integral of S0 inside the layer)"),
-        Signal("u_eq", "V", "equivalent control (12)"),
-        Signal("u_sw", "V", "switching control"),
-        Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
-    )
+    signals = SIGNALS
     n_state = 1
     step = step
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {

@@ -71,10 +71,9 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 
 from ehservo._jit import jit
-from ehservo.config.fields import param, validate
-from ehservo.control.base import LAWS, CompileContext, Law, Meas
+from ehservo.config.fields import Signal, param, validate
+from ehservo.control.base import LAWS, CompileContext, Law, Meas, signal_slots
 from ehservo.control.smc import B_HAT_RULES, SWITCHING, SMCConfig, sign_of, smc_law, switch
-from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignVector, f_hat
 
 #: switching functions allowed here (sgn has no layer)
@@ -159,6 +158,18 @@ def balance_update(phi: float, K_d: float, lambda_phi: float, beta_d: float, dec
     return target + (phi - target) * decay
 
 
+#: the logged signals, declared once; step writes them by name through SIG
+SIGNALS = (
+    Signal("S", "m/s^2", "sliding variable (10)"),
+    Signal("phi", "m/s^2", "boundary-layer thickness in use (balance condition)"),
+    Signal("K_bar", "m/s^3", "modified switching gain K(x) - K(x_d) + lambda_phi*phi/beta_d"),
+    Signal("u_eq", "V", "equivalent control (12)"),
+    Signal("u_sw", "V", "switching control"),
+    Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
+)
+SIG = signal_slots(SIGNALS)
+
+
 @jit
 def step(p: VariableLayerParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
     """u_eq + u_sw [V]; logs S, φ, K̄, u_eq, u_sw, b̂."""
@@ -176,12 +187,12 @@ def step(p: VariableLayerParams, state: np.ndarray, m: Meas, sig: np.ndarray) ->
     K_bar = max(K_x - K_d + p.lambda_phi * phi / p.beta_d, 0.0)
     u_sw = -K_bar / b_hat * switch(S / phi, int(p.switching))
     state[PHI_STATE] = balance_update(phi, K_d, p.lambda_phi, p.beta_d, p.decay_up, p.decay_down)
-    sig[0] = S
-    sig[1] = phi
-    sig[2] = K_bar
-    sig[3] = u_eq
-    sig[4] = u_sw
-    sig[5] = b_hat
+    sig[SIG.S] = S
+    sig[SIG.phi] = phi
+    sig[SIG.K_bar] = K_bar
+    sig[SIG.u_eq] = u_eq
+    sig[SIG.u_sw] = u_sw
+    sig[SIG.b_hat] = b_hat
     return u_eq + u_sw
 
 
@@ -191,14 +202,7 @@ class VariableLayerSMC(Law):
 
     name = "smc-variable-layer"
     Config = VariableLayerConfig
-    signals = (
-        Signal("S", "m/s^2", "sliding variable (10)"),
-        Signal("phi", "m/s^2", "boundary-layer thickness in use (balance condition)"),
-        Signal("K_bar", "m/s^3", "modified switching gain K(x) - K(x_d) + lambda_phi*phi/beta_d"),
-        Signal("u_eq", "V", "equivalent control (12)"),
-        Signal("u_sw", "V", "switching control"),
-        Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
-    )
+    signals = SIGNALS
     n_state = 2
     step = step
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {

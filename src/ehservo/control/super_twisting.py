@@ -67,10 +67,9 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 
 from ehservo._jit import jit
-from ehservo.config.fields import param, validate
-from ehservo.control.base import LAWS, CompileContext, Law, Meas
+from ehservo.config.fields import Signal, param, validate
+from ehservo.control.base import LAWS, CompileContext, Law, Meas, signal_slots
 from ehservo.control.smc import B_HAT_RULES, SMCConfig, sign_of, smc_law
-from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignVector
 
 #: Levant's recommended factors (Levant 1998; Moreno & Osorio 2012): k1 = C1·√L, k2 = C2·L
@@ -147,6 +146,17 @@ def super_twisting_explicit(S: float, w: float, k1: float, k2: float, Ts: float)
     return -k1 * math.sqrt(abs(S)) * s + w, w - Ts * k2 * s
 
 
+#: the logged signals, declared once; step writes them by name through SIG
+SIGNALS = (
+    Signal("S", "m/s^2", "sliding variable (10)"),
+    Signal("w_st", "m/s^3", "super-twisting integral w (converges to minus the perturbation)"),
+    Signal("u_eq", "V", "equivalent control (12)"),
+    Signal("u_sw", "V", "super-twisting term v/b̂"),
+    Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
+)
+SIG = signal_slots(SIGNALS)
+
+
 @jit
 def step(p: STSMCParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
     """u_eq + v/b̂ [V]; logs S, w, u_eq, u_sw = v/b̂, b̂."""
@@ -158,11 +168,11 @@ def step(p: STSMCParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> float:
     v, w_new = super_twisting_explicit(S, w, p.k1, p.k2, p.Ts)
     state[W_STATE] = min(max(w_new, -p.w_max), p.w_max)
     u_sw = v / b_hat
-    sig[0] = S
-    sig[1] = w
-    sig[2] = u_eq
-    sig[3] = u_sw
-    sig[4] = b_hat
+    sig[SIG.S] = S
+    sig[SIG.w_st] = w
+    sig[SIG.u_eq] = u_eq
+    sig[SIG.u_sw] = u_sw
+    sig[SIG.b_hat] = b_hat
     return u_eq + u_sw
 
 
@@ -172,13 +182,7 @@ class SuperTwistingSMC(Law):
 
     name = "stsmc"
     Config = STSMCConfig
-    signals = (
-        Signal("S", "m/s^2", "sliding variable (10)"),
-        Signal("w_st", "m/s^3", "super-twisting integral w (converges to minus the perturbation)"),
-        Signal("u_eq", "V", "equivalent control (12)"),
-        Signal("u_sw", "V", "super-twisting term v/b̂"),
-        Signal("b_hat", "m/(s^3*V)", "estimate of the control gain b"),
-    )
+    signals = SIGNALS
     n_state = 1
     step = step
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {

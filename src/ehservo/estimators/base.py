@@ -36,8 +36,8 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
+from ehservo.config.fields import Signal
 from ehservo.config.registry import Registry
-from ehservo.plant.base import Signal
 from ehservo.plant.design import DesignModel
 
 #: measured channels a sensing profile may deliver (SI: m, m/s, m/s², Pa)
@@ -155,7 +155,7 @@ class Estimator:
 
         Its transitive closure, as for a law (:func:`ehservo.sim.cache.dependency_files`).
         """
-        from ehservo.sim.cache import dependency_files  # lazily: sim sits above this layer
+        from ehservo.cache.keys import dependency_files
 
         return dependency_files(cls)
 

@@ -49,13 +49,13 @@ from typing import Any
 import numpy as np
 
 from ehservo._jit import jit, jit_inline
-from ehservo.analysis.context import OperatingLimits
 from ehservo.config.fields import param, validate
 from ehservo.errors import ConfigError
 from ehservo.plant.base import PLANTS, ParameterSet, PlantModel, PlantVector, Signal, StateInfo, make_vector
 from ehservo.plant.cylinder import acceleration
 from ehservo.plant.design import DesignModel
 from ehservo.plant.friction import STATIC, FrictionParams, friction
+from ehservo.plant.parameters import OperatingLimits
 from ehservo.plant.valve import ValveParams, signed_sqrt, spool_derivatives, spool_opening
 
 MERRITT = "Merritt 1967, Hydraulic Control Systems"

@@ -26,11 +26,11 @@ from typing import Any
 import numpy as np
 
 from ehservo._jit import jit_inline
-from ehservo.analysis.context import OperatingLimits
 from ehservo.plant.base import PLANTS, ParameterSet, PlantModel, PlantVector, Signal, StateInfo, make_vector
 from ehservo.plant.cylinder import CylinderParams, acceleration, pressure_rate
 from ehservo.plant.design import DesignModel
 from ehservo.plant.friction import STATIC, FrictionParams, friction
+from ehservo.plant.parameters import OperatingLimits
 from ehservo.plant.valve import SupplyParams, ValveParams, load_flow, spool_derivatives
 
 #: divergence: a state beyond this multiple of its physical range means the run blew up

@@ -11,7 +11,7 @@ import math
 
 from ehservo._jit import jit_inline as jit
 from ehservo.config.fields import param, validate
-from ehservo.plant.base import PlantVector
+from ehservo.plant.parameters import PlantVector
 
 TABLE1 = "paper Table 1"
 NOTES = "docs/design-notes.md §1"

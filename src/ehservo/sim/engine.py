@@ -72,20 +72,43 @@ class SimConfig:
         1e-5, unit="s", lo=1e-8, hi=1e-2, source="docs/design-notes.md §4",
         doc="integration step (controller.Ts must be a multiple)",
     )
-    method: str = param("rk4", choices=("rk4", "heun", "euler", "ralston3"), source="ehservo",
-                        doc="fixed-step explicit Runge-Kutta method (ehservo.sim.integrators)")
+    method: str = param(
+        "rk4", choices=integrators.method_names, source="ehservo",
+        doc="integrator: a fixed-step explicit Runge-Kutta tableau registered in ehservo.sim.integrators "
+            "(a plugin may register more), or a variable-step scipy solver (radau, bdf, lsoda: a single run only, "
+            "to sim.rtol and sim.atol_scale)",
+    )
     log_every: int = param(
         0, lo=0, hi=10**9, source="ehservo",
         doc="log a row every this many integration steps (0 = once per controller sample)",
     )
     x0: float = param(0.0, unit="m", lo=-1.0, hi=1.0, source="docs/design-notes.md §4",
                       doc="initial piston position (at rest)")
+    rtol: float = param(1e-8, lo=1e-13, hi=1e-2, source="ehservo",
+                        doc="relative tolerance of a variable-step solver (sim.method = radau, bdf or lsoda)")
+    atol_scale: float = param(
+        1e-9, lo=1e-15, hi=1e-2, source="ehservo",
+        doc="absolute tolerance of a variable-step solver, per state as a fraction of its typical magnitude",
+    )
 
     def __post_init__(self) -> None:
         validate(self, "sim")
 
     @property
+    def variable_step(self) -> bool:
+        """Whether ``method`` is one of scipy's variable-step solvers (:data:`integrators.VARIABLE_STEP`)."""
+        return self.method in integrators.VARIABLE_STEP
+
+    @property
     def tableau(self) -> ButcherTableau:
+        """The fixed-step tableau; a variable-step method has none (ConfigError naming sim.method)."""
+        if self.variable_step:
+            raise ConfigError(
+                "sim.method",
+                f"{self.method!r} is a variable-step solver: only a single run uses it (ehservo run, Scenario.run); "
+                f"studies, lanes, exports and the stepper need a fixed-step tableau, one of "
+                f"{', '.join(repr(n) for n in integrators.INTEGRATORS.names())}",
+            )
         return integrators.get(self.method)
 
 
@@ -206,8 +229,13 @@ class PreparedRun:
                 self.f_ext, self.h, self.n_sub, self.n_samples, self.log_every, self.limits)
 
 
-def prepare(sc: Scenario) -> PreparedRun:
-    """Validate the combination and tabulate inputs on the time grids (no simulation yet)."""
+def prepare(sc: Scenario, *, reference_solver: bool = False) -> PreparedRun:
+    """Validate the combination and tabulate inputs on the time grids (no simulation yet).
+
+    A variable-step ``sim.method`` is refused (:attr:`SimConfig.tableau`: the compiled loop
+    is fixed-step) unless ``reference_solver`` (:func:`simulate_reference`, which uses the
+    kernel's functions but not its loop; its step check is then moot).
+    """
     sim = sc.sim
     model = sc.plant_model
     Ts = sc.controller.Ts
@@ -215,9 +243,11 @@ def prepare(sc: Scenario) -> PreparedRun:
     n_samples = round(sim.t_end / Ts)
     if n_samples < 1 or abs(n_samples * Ts - sim.t_end) > GRID_RTOL * sim.t_end:
         raise ConfigError("sim.t_end", f"must be an integer multiple of controller.Ts = {Ts:g} s, got {sim.t_end:g} s")
-    tab = sim.tableau
+    # the reference solver calls the kernel's output, controller and rhs functions only: any tableau will do
+    tab = integrators.RK4 if reference_solver and sim.variable_step else sim.tableau
     p = sc.plant.vector()
-    check_step(model, p, sim.h, tab)
+    if not (reference_solver and sim.variable_step):
+        check_step(model, p, sim.h, tab)
     n_steps = n_samples * n_sub
     log_every = sim.log_every or n_sub
     n_rows = n_steps // log_every + 1
@@ -451,7 +481,14 @@ def build_result(raw: RawRun, run: PreparedRun, sc: Scenario, *, record_config: 
 
 
 def simulate(sc: Scenario) -> Result:
-    """Simulate a scenario: its plant under its sampled controller (see the module docstring)."""
+    """Simulate a scenario: its plant under its sampled controller (see the module docstring).
+
+    With a variable-step ``sim.method`` (radau, bdf, lsoda) the same loop runs through
+    :func:`simulate_reference` with scipy's solver to ``sim.rtol`` / ``sim.atol_scale``.
+    """
+    if sc.sim.variable_step:
+        return simulate_reference(sc, solver=integrators.VARIABLE_STEP[sc.sim.method], rtol=sc.sim.rtol,
+                                  atol_scale=sc.sim.atol_scale)
     run = prepare(sc)
     return build_result(run_prepared(run), run, sc)
 
@@ -470,7 +507,7 @@ def simulate_reference(sc: Scenario, *, solver: str = "Radau", rtol: float = 1e-
     """
     from scipy.integrate import solve_ivp
 
-    run = prepare(sc)
+    run = prepare(sc, reference_solver=True)
     mod = run.module
     p, u_max, sp, ss, law_args = run.p, run.u_max, run.sensor, run.sensor_state.copy(), run.law_args()
     ref, f_ext, h, n_sub, n_samples = run.ref, run.f_ext, run.h, run.n_sub, run.n_samples
@@ -523,9 +560,13 @@ def simulate_reference(sc: Scenario, *, solver: str = "Radau", rtol: float = 1e-
 
             sol = solve_ivp(fun, (k * Ts, (k + 1) * Ts), y, method=solver, rtol=rtol, atol=atol_scale * scales)
             ok = bool(sol.success) and bool(np.all(np.isfinite(sol.y[:, -1])))
-            why = f"reference solver failed at t = {k * Ts:.6g} s: {sol.message}"
+            why = f"{solver} failed at t = {k * Ts:.6g} s: {sol.message}"
             if ok:
                 y = sol.y[:, -1].copy()
+                if sc.plant_model.project is not None:  # the plant's hard bounds, as the kernel applies them
+                    y = np.array(sc.plant_model.project(tuple(y), p))
+                if not np.all(np.abs(y) <= run.limits):
+                    ok, why = False, divergence_message(run, (k + 1) * Ts, y)
         if not ok:
             status, message = Status.DIVERGED, why
             rows = rows[: k + 1]

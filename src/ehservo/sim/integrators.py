@@ -7,7 +7,10 @@ its reported order. Coefficients are exact fractions so the generated code can c
 the stages with one division by a common denominator, exactly as a hand-written RK4
 ``y + h/6·(k1 + 2k2 + 2k3 + k4)`` does.
 
-Adding a method is one ``INTEGRATORS.register`` call in this file.
+Adding a method is one ``INTEGRATORS.register`` call, here or in a plugin (a user module
+loaded with ``--plugin`` / ``EHSERVO_PLUGINS``, see :mod:`ehservo.extend`); ``sim.method``
+then accepts its name. ``radau``, ``bdf`` and ``lsoda`` (:data:`VARIABLE_STEP`) are scipy's
+variable-step solvers for a single run.
 """
 
 from __future__ import annotations
@@ -102,6 +105,21 @@ EULER = INTEGRATORS.register("euler")(ButcherTableau("euler", ((),), _f(1), 1))
 RALSTON3 = INTEGRATORS.register("ralston3")(
     ButcherTableau("ralston3", ((), _f("1/2"), _f(0, "3/4")), _f("2/9", "1/3", "4/9"), 3)
 )
+
+
+#: ``sim.method`` names of scipy's variable-step solvers -> their ``solve_ivp`` method: a single run
+#: goes through :func:`ehservo.sim.engine.simulate_reference` (the same plant and sampled controller)
+VARIABLE_STEP = {"radau": "Radau", "bdf": "BDF", "lsoda": "LSODA"}
+
+
+def method_names() -> tuple[str, ...]:
+    """Every accepted ``sim.method``: the registered tableaux (plugins' too, as of now), then the scipy solvers.
+
+    The field's choices, asked at each check (:func:`ehservo.config.fields.param`), so a tableau
+    a plugin registers is accepted by name. Not an import path: the dashboard offers exactly
+    these names, and ``sim.method`` is one of its panel keys.
+    """
+    return (*INTEGRATORS.names(), *(n for n in VARIABLE_STEP if n not in INTEGRATORS))
 
 
 def get(name: str, key: str = "sim.method") -> ButcherTableau:

@@ -37,6 +37,7 @@ import concurrent.futures
 import concurrent.futures.process
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -54,6 +55,7 @@ from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any, ClassVar, Protocol
 
 from ehservo._signals import interrupts_deferred, sigterm_as_interrupt
+from ehservo.config.registry import loaded_plugins
 from ehservo.errors import ConfigError, SimulationError
 from ehservo.outputs import remove_stale, write_files_atomically
 from ehservo.study.table import BatchTable
@@ -194,6 +196,10 @@ def warm_up(scenario: Scenario) -> None:
             if key is not None:
                 run_variants(short, [{f"plant.{key}": value}] * 2)
     except Exception as exc:
+        from ehservo.control.conformance import ConformanceError
+
+        if isinstance(exc, ConformanceError):  # a user's law that breaks the protocol: every row would fail
+            raise
         error = compile_error(exc)
         if error is not None:  # a law that does not compile fails every row: say so once, up front
             raise error from None
@@ -245,8 +251,15 @@ def _watch_parent(parent: int) -> None:
         time.sleep(PARENT_POLL_S)
 
 
-def _worker_init(warm: Callable[[], None] | None, parent: int = 0, slots: Any = None, counter: Any = None) -> None:
-    """Pool worker start-up: leave Ctrl-C to the parent, die with it, and (spawned) load the kernels once."""
+def _worker_init(warm: Callable[[], None] | None, parent: int = 0, slots: Any = None, counter: Any = None,
+                 plugins: tuple[str, ...] = ()) -> None:
+    """Pool worker start-up: leave Ctrl-C to the parent, die with it, import the parent's plugins, and
+    (spawned) load the kernels once.
+
+    ``plugins`` are the parent's (:func:`ehservo.config.registry.loaded_plugins`): a spawned
+    worker rebuilds each row's scenario from its table, so the names they register must be
+    known here too (a forked one has them already; importing again is then a no-op).
+    """
     global _SLOTS, _SLOT
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # a forked worker inherits the parent's SIGTERM handler (an interrupt); the parent
@@ -266,8 +279,20 @@ def _worker_init(warm: Callable[[], None] | None, parent: int = 0, slots: Any = 
             slots[2 * _SLOT + 1] = -1
         else:
             _SLOTS = None
+    if plugins:
+        from ehservo.config.registry import load_plugins
+
+        load_plugins(plugins)
     if warm is not None:
         warm()
+
+
+def _with_plugins(plugins: tuple[str, ...], fn: ChunkFn, task: ChunkTask) -> ChunkOutput:
+    """``fn(task)`` after importing the parent's plugins (a Dask worker, maybe restarted, has no initialiser)."""
+    from ehservo.config.registry import load_plugins
+
+    load_plugins(plugins)
+    return fn(task)
 
 
 def _run_tracked(fn: ChunkFn, task: ChunkTask) -> ChunkOutput:
@@ -487,7 +512,7 @@ class LocalExecutor:
         counter = ctx.Value("i", 0)
         pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=n_workers, mp_context=ctx, initializer=_worker_init,
-            initargs=(warm, os.getpid(), slots, counter),
+            initargs=(warm, os.getpid(), slots, counter, loaded_plugins()),
         )
         futures: list[concurrent.futures.Future[ChunkOutput]] = []
         processes: dict[int, Any] = {}
@@ -565,7 +590,9 @@ def _dask_map(client: Any, fn: ChunkFn, tasks: Sequence[ChunkTask]) -> Generator
         # submissions of identical work are recognised by the scheduler
         keys = [f"ehservo-chunk-{t.chunk:05d}-{t.digest[:16]}" for t in tasks]
         chunk_of = dict(zip(keys, (t.chunk for t in tasks)))
-        futures = client.map(fn, list(tasks), key=keys, pure=False)
+        plugins = loaded_plugins()
+        run = functools.partial(_with_plugins, plugins, fn) if plugins else fn
+        futures = client.map(run, list(tasks), key=keys, pure=False)
         for fut in as_completed(futures):
             try:
                 result = fut.result()
@@ -649,6 +676,13 @@ def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
     says nothing (Dask would wait forever) and one that sends anything else (Dask would
     allocate whatever length its first 8 bytes say) into one line. Other protocols
     (``tls://``, ...) are left to Dask.
+
+    Why not only ``Client(address, timeout=...)``, the supported route: measured with
+    distributed 2026.11.0, its timeout does not cover the handshake. Against an endpoint
+    that accepts and stays silent, ``Client(..., timeout="3s")`` returned only when the
+    peer closed the connection 60 s later (never, if it does not); against an HTTP server
+    it raised ``MemoryError: Unable to allocate 3.07 EiB``. The client still gets its
+    timeout (:data:`CONNECT_TIMEOUT`) for everything after the probe.
 
     Raises
     ------
