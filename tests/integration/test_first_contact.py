@@ -161,7 +161,8 @@ def test_set_reference_type_drops_the_old_type_keys_and_names_the_new_ones() -> 
 def test_step_reference_is_an_honest_step_with_a_warning() -> None:
     import numpy as np
 
-    from ehservo.inputs.reference import Step, check_feasibility
+    from ehservo.inputs.feasibility import check_feasibility
+    from ehservo.inputs.reference import Step
 
     with pytest.warns(UserWarning, match="'step' jumps by 0.002 m at t = 0.1 s"):
         sc = load_scenario("paper-nominal", ["reference.type=step", "reference.x1=0.002", "reference.t0=0.1"])
@@ -268,3 +269,29 @@ def test_sweep_and_montecarlo_over_a_law_not_in_use_warn(
         assert code == codes.USAGE and lines[-1] == "ehservo: error: test: stopped", err
         assert lines[0].startswith("ehservo: warning: controller.smc.K: law 'smc' is not in use"), err
         assert not (tmp_path / "o").exists()
+
+
+def test_run_plot_and_parquet(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 22: single runs wrote CSV only (23 MB for 5 s at every step) and no figure."""
+    import ehservo
+    from ehservo.sim.result import Result
+
+    out = tmp_path / "o"
+    assert main(["run", "paper-nominal", "--out", str(out), "--set", "sim.t_end=0.3", "--signals", "parquet",
+                 "--plot", "x", "u_sw", "u_fb"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["response.png", "run.json", "signals.parquet"]
+    assert (out / "response.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    back = ehservo.load_result(out)
+    fresh = load_scenario("paper-nominal", ["sim.t_end=0.3"]).run()
+    assert all(np.array_equal(back[k], fresh[k]) for k in fresh) and back.units == dict(fresh.units)
+    assert back.scenario is not None
+    # a signal the run does not log: one line before the run, nothing written
+    capsys.readouterr()
+    assert main(["run", "paper-nominal", "--out", str(tmp_path / "p"), "--plot", "x_hat"]) == codes.USAGE
+    err = capsys.readouterr().err
+    assert "--plot" in err and "'x_hat'" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "p").exists()
+    # a damaged Parquet table is one line, not a pyarrow traceback
+    (out / "signals.parquet").write_bytes(b"PAR1 not really")
+    with pytest.raises(ConfigError, match="not a saved ehservo result"):
+        Result.load(out)

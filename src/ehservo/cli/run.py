@@ -2,8 +2,10 @@
 
 Prints the scenario's design rule (what ``plant.*`` and ``design.*`` mean), the run's
 status, each diagnostic on its own line (``warning: ...`` / ``info: ...``) and a one-line
-metric summary; writes ``signals.csv`` and ``run.json`` (resolved configuration, status,
-metrics and diagnostics) into ``DIR``.
+metric summary; writes ``signals.csv`` (or ``signals.parquet`` with ``--signals parquet``)
+and ``run.json`` (resolved configuration, status, the run's report: metrics with units,
+windows, diagnostics) into ``DIR``, and with ``--plot`` a scope figure ``response.png``;
+all of them together or none.
 """
 
 from __future__ import annotations
@@ -14,9 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from ehservo._signals import interrupts_deferred
 from ehservo.cli import codes
 from ehservo.display import length
 from ehservo.errors import ConfigError
+from ehservo.sim.result import SIGNAL_FORMATS
 
 #: most logged values `run` writes: ~24 bytes each in signals.csv (17 significant digits),
 #: so about 0.5 GB of CSV and 160 MB of log in memory (the engine's own limit is for memory only)
@@ -51,6 +55,12 @@ def register(subparsers: Any) -> None:
         help="override a scenario key, e.g. plant.m=30 (the simulated plant only), design.m=30 (the controller's "
         "design model only), controller.smc.K=3000; repeatable",
     )
+    p.add_argument("--signals", choices=SIGNAL_FORMATS, default="csv",
+                   help="format of the signal table: csv (17 significant digits, exact; default) or parquet "
+                   "(needs pyarrow: pip install 'ehservo[parquet]'; ~5x smaller, exact doubles)")
+    p.add_argument("--plot", nargs="*", metavar="SIGNAL", default=None,
+                   help="also write response.png, a scope figure: x_ref and x, then u by default, or one panel per "
+                   "SIGNAL named (e.g. --plot x u_sw u_fb S)")
     p.add_argument("--strict", action="store_true",
                    help=f"exit with status {codes.WARNINGS} if the run has warning diagnostics; a --set of a key "
                    f"of a law not in use is an error (exit {codes.USAGE}) instead of a warning")
@@ -80,6 +90,14 @@ def metric_line(report: dict[str, Any]) -> str:
         lo, hi = report["u_range"]
         parts.append(f"u in [{float(lo):.3g}, {float(hi):.3g}] V")
     return "metrics: " + ", ".join(parts)
+
+
+def scope_png(result: Any, signals: list[str]) -> bytes:
+    """The scope figure of ``ehservo.plot`` as PNG bytes."""
+    with interrupts_deferred():  # importing matplotlib must not stop halfway
+        from ehservo.figures.common import figure_png, plot_result
+
+    return figure_png(plot_result(result, *signals, title=f"{result.scenario.name}: {result.message}"))
 
 
 def check_log_size(prepared: Any) -> None:
@@ -116,9 +134,10 @@ def stroke_warning(sc: Any, prepared: Any) -> str | None:
 def run(args: argparse.Namespace) -> int:
     from ehservo.analysis.diagnostics import WARNING
     from ehservo.analysis.report import summary
+    from ehservo.outputs import write_files_atomically
     from ehservo.scenario import load_scenario
     from ehservo.sim.engine import build_result, prepare, run_prepared, simulate
-    from ehservo.study.execution import interrupts_deferred, output_directory
+    from ehservo.study.execution import output_directory
 
     # the scenario and its combination with the numerics are validated first (cheap: a bad
     # --set creates nothing), the output directory next, before any simulation (a bad
@@ -128,6 +147,10 @@ def run(args: argparse.Namespace) -> int:
         # sim.method = radau, bdf, lsoda: scipy's solver between the samples (simulate), no compiled loop
         prepared = prepare(sc, reference_solver=sc.sim.variable_step)
     check_log_size(prepared)
+    logged = [name for name, _ in prepared.columns]
+    for name in args.plot or ():
+        if name not in logged:  # before the run: a typo costs one line, not a run
+            raise ConfigError("--plot", f"the run logs no signal {name!r}; it logs: {', '.join(logged)}")
     warning = stroke_warning(sc, prepared)
     with output_directory(args.out, key="--out") as out:
         print(sc.design_rule())
@@ -135,8 +158,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"ehservo: warning: {warning}", file=sys.stderr)
         result = simulate(sc) if sc.sim.variable_step else build_result(run_prepared(prepared), prepared, sc)
         report = summary(result, result.scenario.context())
-        result.save(out, report=report)
-    print(f"{sc.name}: {result.message}; wrote {out / 'signals.csv'} and {out / 'run.json'}")
+        files = result.files(report, signals=args.signals)
+        if args.plot is not None:
+            files["response.png"] = scope_png(result, args.plot)
+        write_files_atomically(out, files)
+    print(f"{sc.name}: {result.message}; wrote {', '.join(str(out / name) for name in files)}")
     for d in report["diagnostics"]:
         print(f"{d['severity']}: {d['message']}")
     print(metric_line(report))

@@ -250,6 +250,15 @@ def read_text(path: StrPath, key: str, *, what: str = "file", max_bytes: int = M
         than ``max_bytes`` or is not valid UTF-8 (the message names the byte offset and
         line). The message never contains the file's contents.
     """
+    return _decode_utf8(read_bytes(path, key, what=what, max_bytes=max_bytes), key, what, show_path(path))
+
+
+def read_bytes(path: StrPath, key: str, *, what: str = "file", max_bytes: int = MAX_TEXT_BYTES) -> bytes:
+    """Read a file given by the user as bytes, with the checks of :func:`read_text` (no decoding).
+
+    For binary inputs (a Parquet signal table): a regular file of at most ``max_bytes``,
+    errors naming ``key`` and the operating system's reason, never the contents.
+    """
     if max_bytes < 0:
         raise ValueError(f"max_bytes must be >= 0, got {max_bytes}")
     shown = show_path(path)
@@ -269,7 +278,7 @@ def read_text(path: StrPath, key: str, *, what: str = "file", max_bytes: int = M
         raise ConfigError(key, f"cannot read {what} {shown}: {os_reason(exc)}") from None
     if len(data) > max_bytes:
         raise _too_large(key, what, shown, "larger than its size when opened (it is growing)", max_bytes)
-    return _decode_utf8(data, key, what, shown)
+    return data
 
 
 def _decode_utf8(data: bytes, key: str, what: str, shown: str) -> str:

@@ -329,9 +329,10 @@ def plot_signals(
 def plot_result(r: Result, *signals: str | Sequence[str], **kwargs: Any) -> Figure:
     """A scope-like figure of one run (``ehservo.plot``): the named signals over time, one panel each.
 
-    If none are named: x_ref and x in one panel (mm), and u [V] below. The tracking error
-    e1 = x − x_ref is not a logged signal (the metrics derive it); name the panels to draw
-    others, e.g. ``ehservo.plot(r, "x", ("u_sw", "u_fb"))``. ``kwargs`` go to :func:`plot_signals`.
+    If none are named: x_ref and x in one panel (mm), and u [V] below. Name the panels to
+    draw others, e.g. ``ehservo.plot(r, "x", ("u_sw", "u_fb"))``; a law's logged ``e1`` is
+    the error the controller saw (from its measurements), the metrics' e1 = x − x_ref the
+    true one. ``kwargs`` go to :func:`plot_signals`.
     """
     default: list[str | Sequence[str]] = [("x_ref", "x") if "x_ref" in r else "x", "u"]
     return plot_signals([r], list(signals) or default, **kwargs)

@@ -31,6 +31,8 @@ from ehservo.errors import ConfigError, EhservoError
 CSV_FORMAT = "%.17g"
 #: signal names are CSV columns and DataFrame columns: identifiers only
 SIGNAL_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+#: how signals can be saved (:meth:`Result.files`)
+SIGNAL_FORMATS = ("csv", "parquet")
 #: a saved signal table larger than this is refused on load (a 2.5 s run at 1 ms is ~1 MB)
 MAX_SIGNALS_BYTES = 2 * 1024**3
 
@@ -191,23 +193,44 @@ class Result:
         np.savetxt(buf, data, delimiter=",", header=header, comments="", fmt=CSV_FORMAT)
         return buf.getvalue()
 
-    def files(self, report: Mapping[str, Any] | None = None) -> dict[str, str]:
-        """The texts of ``signals.csv`` and ``run.json``: meta (configuration, version, status), the report, units.
+    def parquet_bytes(self) -> bytes:
+        """The signals as a Parquet file (one float64 column each; units in the schema metadata).
+
+        Needs pyarrow (``pip install 'ehservo[parquet]'``). Far smaller and faster to read than
+        the CSV for long runs logged at every step; values are the doubles themselves.
+        """
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            raise EhservoError("signals as Parquet need pyarrow: pip install 'ehservo[parquet]'") from None
+        table = pa.Table.from_pydict({k: np.asarray(v, dtype=float) for k, v in self.signals.items()})
+        table = table.replace_schema_metadata({"ehservo.units": json.dumps(dict(self.units))})
+        sink = pa.BufferOutputStream()
+        pq.write_table(table, sink)
+        return bytes(sink.getvalue().to_pybytes())
+
+    def files(self, report: Mapping[str, Any] | None = None, *, signals: str = "csv") -> dict[str, str | bytes]:
+        """``signals.csv`` (or ``.parquet``) and ``run.json``: meta (configuration, version, status), report, units.
 
         ``report`` (e.g. ``ehservo.analysis.report.summary``: metrics, metric units, windows,
         diagnostics) is merged into the record at the top level; its keys must not be meta's.
-        ``units`` are the signals' units.
+        ``units`` are the signals' units. ``signals``: ``"csv"`` (17 significant digits, exact)
+        or ``"parquet"`` (:meth:`parquet_bytes`).
         """
+        if signals not in SIGNAL_FORMATS:
+            raise ConfigError("signals", f"format {signals!r} is not one of {', '.join(SIGNAL_FORMATS)}")
         record = dict(self.meta)
         clash = sorted(set(record) & set(report or {}) | ({"units"} & set(report or {})))
         if clash:
             raise ConfigError("report", f"keys {', '.join(clash)} are the run record's own")
         record.update(report or {})
         record["units"] = dict(self.units)
-        return {"signals.csv": self.csv_text(),
+        table: str | bytes = self.csv_text() if signals == "csv" else self.parquet_bytes()
+        return {f"signals.{signals}": table,
                 "run.json": json.dumps(to_jsonable(record), indent=2, sort_keys=False) + "\n"}
 
-    def save(self, out_dir: str | Path, report: Mapping[str, Any] | None = None) -> Path:
+    def save(self, out_dir: str | Path, report: Mapping[str, Any] | None = None, *, signals: str = "csv") -> Path:
         """Write :meth:`files` into ``out_dir``; both appear together or not at all.
 
         (:func:`ehservo.outputs.write_files_atomically`.)
@@ -215,7 +238,7 @@ class Result:
         from ehservo.outputs import write_files_atomically
 
         out = Path(out_dir)
-        write_files_atomically(out, self.files(report))
+        write_files_atomically(out, self.files(report, signals=signals))
         return out
 
     @classmethod
@@ -229,6 +252,8 @@ class Result:
 
         out = Path(out_dir)
         key = str(out)
+        if not (out / "signals.csv").exists() and (out / "signals.parquet").is_file():
+            return cls._load_parquet(out)
         try:
             meta = json.loads(read_text(out / "run.json", key, what="run record"))
             text = read_text(out / "signals.csv", key, what="signal table", max_bytes=MAX_SIGNALS_BYTES)
@@ -243,6 +268,30 @@ class Result:
         units = {n: h.split(" [", 1)[1].rstrip("]") if " [" in h else "-" for n, h in zip(names, header)}
         signals = {n: data[:, i].copy() for i, n in enumerate(names)}
         meta.pop("units", None)
+        return cls(signals=signals, units=units, meta=meta)
+
+    @classmethod
+    def _load_parquet(cls, out: Path) -> Result:
+        from ehservo.config.files import read_bytes, read_text
+
+        key = str(out)
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            raise EhservoError(f"{out / 'signals.parquet'}: reading it needs pyarrow: pip install "
+                               "'ehservo[parquet]'") from None
+        try:
+            meta = json.loads(read_text(out / "run.json", key, what="run record"))
+            data = read_bytes(out / "signals.parquet", key, what="signal table", max_bytes=MAX_SIGNALS_BYTES)
+            table = pq.read_table(pa.BufferReader(data))
+            units = json.loads((table.schema.metadata or {}).get(b"ehservo.units", b"{}"))
+        except (ValueError, OSError, pa.ArrowException) as exc:
+            raise ConfigError(key, f"not a saved ehservo result: {type(exc).__name__}") from None
+        if not isinstance(meta, dict) or "status" not in meta:
+            raise ConfigError(key, "not a saved ehservo result: run.json is incomplete")
+        meta.pop("units", None)
+        signals = {name: np.asarray(table.column(name).to_numpy(), dtype=float) for name in table.column_names}
         return cls(signals=signals, units=units, meta=meta)
 
 

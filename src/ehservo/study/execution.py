@@ -684,6 +684,13 @@ def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
     it raised ``MemoryError: Unable to allocate 3.07 EiB``. The client still gets its
     timeout (:data:`CONNECT_TIMEOUT`) for everything after the probe.
 
+    Why not only ``Client(address, timeout=...)``, the supported route: measured with
+    distributed 2026.11.0, its timeout does not cover the handshake. Against an endpoint
+    that accepts and stays silent, ``Client(..., timeout="3s")`` returned only when the
+    peer closed the connection 60 s later (never, if it does not); against an HTTP server
+    it raised ``MemoryError: Unable to allocate 3.07 EiB``. The client still gets its
+    timeout (:data:`CONNECT_TIMEOUT`) for everything after the probe.
+
     Raises
     ------
     ConfigError
@@ -909,7 +916,13 @@ def directory_names(scenarios: Sequence[str]) -> dict[str, str]:
 
 # ----------------------------------------------------------------------------- progress
 class Progress:
-    """A one-line text progress bar on a stream (stderr by default); no dependency."""
+    """Progress of a study: a tqdm bar on a terminal or in a notebook, a line every few seconds in a log.
+
+    On a terminal or in Jupyter (a widget, via ``tqdm.auto``) the bar is tqdm's: rate, ETA,
+    resizing. Written to a file or a pipe (a batch system's log) a redrawn bar would be one
+    endless line of carriage returns, so there it prints a plain line every
+    :data:`PROGRESS_LOG_INTERVAL` seconds and at the end.
+    """
 
     def __init__(self, total: int, label: str, stream: IO[str] | None = None, enabled: bool = True) -> None:
         self.total = total
@@ -920,33 +933,35 @@ class Progress:
         self.t0 = time.perf_counter()
         self._last = -math.inf
         self._tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        notebook = "ipykernel" in sys.modules and self.stream in (sys.stderr, sys.stdout)
+        self._bar: Any = None
+        if enabled and (self._tty or notebook):
+            from tqdm.auto import tqdm
+
+            self._bar = tqdm(total=total, desc=label, unit="run", file=self.stream,
+                             mininterval=PROGRESS_TTY_INTERVAL, dynamic_ncols=True)
 
     def update(self, n: int) -> None:
         self.done += n
-        if self.done == 0 and not self._tty:
+        if self._bar is not None:
+            self._bar.update(n)
+            return
+        if self.done == 0:
             return  # a log line saying "0 done" says nothing
         now = time.perf_counter()
-        interval = PROGRESS_TTY_INTERVAL if self._tty else PROGRESS_LOG_INTERVAL
-        if self.enabled and (now - self._last >= interval or self.done >= self.total):
+        if self.enabled and (now - self._last >= PROGRESS_LOG_INTERVAL or self.done >= self.total):
             self._last = now
-            self._draw(now)
-
-    def _draw(self, now: float) -> None:
-        width = 30
-        frac = self.done / self.total if self.total else 1.0
-        elapsed = now - self.t0
-        rate = self.done / elapsed if elapsed > 0 else 0.0
-        eta = (self.total - self.done) / rate if rate > 0 else math.inf
-        bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
-        eta_text = f"{eta:4.0f} s" if math.isfinite(eta) else "   ? s"
-        line = f"{self.label} [{bar}] {self.done}/{self.total} runs, {rate:6.1f} runs/s, ETA {eta_text}"
-        self.stream.write(("\r" + line) if self._tty else (line + "\n"))
-        self.stream.flush()
+            elapsed = now - self.t0
+            rate = self.done / elapsed if elapsed > 0 else 0.0
+            eta = (self.total - self.done) / rate if rate > 0 else math.inf
+            eta_text = f"{eta:.0f} s" if math.isfinite(eta) else "?"
+            self.stream.write(f"{self.label}: {self.done}/{self.total} runs, {rate:.1f} runs/s, ETA {eta_text}\n")
+            self.stream.flush()
 
     def close(self) -> None:
-        if self.enabled and self._tty:
-            self.stream.write("\n")
-            self.stream.flush()
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
 
 
 # ----------------------------------------------------------------------------- CLI

@@ -24,8 +24,8 @@ from ehservo.study.runner import (
 from ehservo.study.table import BatchTable
 
 __all__ = [
+    "CONFIDENCE",
     "QUANTILE_LEVELS",
-    "Z95",
     "failed_mask",
     "pass_rates",
     "quantiles",
@@ -36,8 +36,8 @@ __all__ = [
 ]
 
 QUANTILE_LEVELS = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
-#: two-sided 95 % normal quantile, for the Wilson interval of the failure rate
-Z95 = 1.959963984540054
+#: confidence level of the Wilson intervals of pass and failure rates
+CONFIDENCE = 0.95
 #: how many distinct error messages a summary lists (most frequent first)
 TOP_MESSAGES = 10
 
@@ -48,18 +48,19 @@ def status_counts(table: BatchTable) -> dict[str, int]:
     return {s: int(np.sum(status == s)) for s in STATUSES}
 
 
-def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion k/n (95 % by default); (NaN, NaN) for n = 0."""
+def wilson_interval(k: int, n: int, level: float = CONFIDENCE) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k/n (95 % by default); (NaN, NaN) for n = 0.
+
+    scipy's ``binomtest(k, n).proportion_ci(method="wilson")`` (no continuity correction):
+    the interval keeps its coverage near 0 % and 100 % failure rates, where the normal
+    approximation collapses to a point.
+    """
     if n == 0:
         return (math.nan, math.nan)
-    p = k / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    # the bounds are exactly 0 at k = 0 and 1 at k = n; floating point misses them by an ulp
-    lo = 0.0 if k == 0 else max(0.0, centre - half)
-    hi = 1.0 if k == n else min(1.0, centre + half)
-    return (lo, hi)
+    from scipy.stats import binomtest  # lazily: scipy.stats takes ~0.3 s to import
+
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=level, method="wilson")
+    return (float(ci.low), float(ci.high))
 
 
 def failed_mask(table: BatchTable) -> np.ndarray:
