@@ -684,13 +684,6 @@ def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
     it raised ``MemoryError: Unable to allocate 3.07 EiB``. The client still gets its
     timeout (:data:`CONNECT_TIMEOUT`) for everything after the probe.
 
-    Why not only ``Client(address, timeout=...)``, the supported route: measured with
-    distributed 2026.11.0, its timeout does not cover the handshake. Against an endpoint
-    that accepts and stays silent, ``Client(..., timeout="3s")`` returned only when the
-    peer closed the connection 60 s later (never, if it does not); against an HTTP server
-    it raised ``MemoryError: Unable to allocate 3.07 EiB``. The client still gets its
-    timeout (:data:`CONNECT_TIMEOUT`) for everything after the probe.
-
     Raises
     ------
     ConfigError
