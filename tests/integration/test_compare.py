@@ -11,7 +11,7 @@ import pytest
 
 from ehservo.cli import main
 from ehservo.errors import ConfigError
-from ehservo.inputs.reference import check_feasibility
+from ehservo.inputs.feasibility import check_feasibility
 from ehservo.scenario import load_scenario
 from ehservo.study.compare import (
     COLUMNS,

@@ -1040,7 +1040,7 @@ def test_property_a_csv_error_never_echoes_the_file(tmp_path: Path, body: list[l
     (Header cells that look like column names are named in messages, with a suggestion.)
     """
     from ehservo.errors import ConfigError
-    from ehservo.inputs.reference import read_csv_columns
+    from ehservo.inputs.tabulated import read_csv_columns
 
     secret = "s3cr3tZZ"
     text = "t,x\n" + "\n".join(",".join(r) for r in body)

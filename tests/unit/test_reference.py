@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from ehservo.config import fields_of
 from ehservo.errors import ConfigError
+from ehservo.inputs.feasibility import check_feasibility
 from ehservo.inputs.reference import (
     Constant,
     CsvReference,
@@ -24,7 +25,6 @@ from ehservo.inputs.reference import (
     Septic,
     Sequence,
     Sine,
-    check_feasibility,
     paper_reference,
     reference_from_config,
 )
@@ -684,14 +684,15 @@ def test_feasibility_at_rest_and_for_a_sine() -> None:
 
 
 def test_friction_slope_matches_a_finite_difference_of_the_curve() -> None:
-    from ehservo.inputs.reference import _friction_slope
+    from ehservo.inputs.feasibility import _friction_slope, steady_friction
     from ehservo.plant.friction import steady_state_friction
-    from ehservo.plant.symmetric import SymmetricParams
+    from ehservo.plant.symmetric import Symmetric, SymmetricParams
 
     fp = SymmetricParams.default().friction
+    force = steady_friction(Symmetric, SymmetricParams.default())
     v = np.array([-0.3, -0.05, 0.02, 0.1, 0.25])
     h = 1e-4
     fd = (steady_state_friction(v + h, fp) - steady_state_friction(v - h, fp)) / (2 * h)
-    np.testing.assert_allclose(_friction_slope(v, fp), fd, rtol=1e-5)
+    np.testing.assert_allclose(_friction_slope(v, force), fd, rtol=1e-5)
     # at rest: the one-sided limit σ2 (the Stribeck term is flat at v = 0), not the jump
-    np.testing.assert_allclose(_friction_slope(np.array([0.0]), fp), fp.sigma_2, rtol=1e-3)
+    np.testing.assert_allclose(_friction_slope(np.array([0.0]), force), fp.sigma_2, rtol=1e-3)

@@ -64,7 +64,7 @@ class OpenLoopConfig:
 
 def _csv_voltage(path: Path, t: np.ndarray) -> np.ndarray:
     """Replay a (t, u) table with zero-order hold: the last row at or before each t."""
-    from ehservo.inputs.reference import read_csv_columns  # the project's one strict CSV reader
+    from ehservo.inputs.tabulated import read_csv_columns  # the project's one strict CSV reader
 
     cols = read_csv_columns(path, ("t", "u"), "controller.open-loop.file", min_rows=1)
     tt, uu = cols["t"], cols["u"]

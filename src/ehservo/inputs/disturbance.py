@@ -37,7 +37,9 @@ from numpy.typing import ArrayLike, NDArray
 from ehservo.config import param, to_mapping, unknown_key_error, validate
 from ehservo.config.registry import Registry
 from ehservo.errors import ConfigError
-from ehservo.inputs.reference import _as_times, choose_type, load_csv_path, load_fields, require_table
+from ehservo.inputs.base import as_times
+from ehservo.inputs.loading import choose_type, load_fields, require_table
+from ehservo.inputs.tabulated import load_csv_path
 
 FloatArray = NDArray[np.float64]
 
@@ -87,7 +89,7 @@ class NoForce:
 
     def force(self, t: ArrayLike) -> FloatArray:
         """Zero force [N] at times ``t`` [s]."""
-        return np.zeros(_as_times(t).size)
+        return np.zeros(as_times(t).size)
 
     def to_config(self) -> dict[str, Any]:
         """Configuration table (inverse of :func:`disturbance_from_config`)."""
@@ -118,7 +120,7 @@ class StepForce:
 
     def force(self, t: ArrayLike) -> FloatArray:
         """Force [N] at times ``t`` [s]."""
-        return np.where(_switched_on(_as_times(t), self.t0), self.F, 0.0)
+        return np.where(_switched_on(as_times(t), self.t0), self.F, 0.0)
 
     def to_config(self) -> dict[str, Any]:
         """Configuration table (inverse of :func:`disturbance_from_config`)."""
@@ -152,7 +154,7 @@ class RampForce:
 
     def force(self, t: ArrayLike) -> FloatArray:
         """Force [N] at times ``t`` [s]."""
-        t = _as_times(t)
+        t = as_times(t)
         frac = np.clip((t - self.t0) / (self.t1 - self.t0), 0.0, 1.0)
         return self.F * frac
 
@@ -194,7 +196,7 @@ class SineForce:
 
     def force(self, t: ArrayLike) -> FloatArray:
         """Force [N] at times ``t`` [s]."""
-        t = _as_times(t)
+        t = as_times(t)
         value = self.offset + self.amplitude * np.sin(2.0 * math.pi * self.frequency * (t - self.t0))
         return np.where(_switched_on(t, self.t0), value, 0.0)
 
@@ -237,7 +239,7 @@ class CsvForce:
 
     def force(self, t: ArrayLike) -> FloatArray:
         """Force [N] at times ``t`` [s] (np.interp holds the end values outside the table)."""
-        return np.interp(_as_times(t), self._t, self._f)
+        return np.interp(as_times(t), self._t, self._f)
 
     def to_config(self) -> dict[str, Any]:
         """Configuration table (inverse of :func:`disturbance_from_config`)."""
@@ -272,7 +274,7 @@ class SumForce:
 
     def force(self, t: ArrayLike) -> FloatArray:
         """Total force [N] at times ``t`` [s]."""
-        t = _as_times(t)
+        t = as_times(t)
         total = np.zeros(t.size)
         for part in self.parts:
             total += part.force(t)
