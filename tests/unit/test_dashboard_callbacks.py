@@ -29,24 +29,13 @@ from ehservo.cli import main as cli
 from ehservo.dashboard import callbacks as C
 from ehservo.dashboard import figures as F
 from ehservo.dashboard import layout as L
-from ehservo.dashboard.model import (
-    SECTION_DESIGN,
-    SECTION_GAINS,
-    SECTION_PLANT,
-    SLIDER_DIGITS,
-    Model,
-    MonteCarloJob,
-    Settings,
-    Slider,
-    controller_override,
-    fuzzy_systems,
-    mc_summary,
-    monte_carlo_config,
-    override_text,
-    scenario_toml,
-    shown_signals_csv,
-)
+from ehservo.dashboard.choices import controller_override
+from ehservo.dashboard.controls import SECTION_DESIGN, SECTION_GAINS, SECTION_PLANT, SLIDER_DIGITS, Slider
+from ehservo.dashboard.model import Model
+from ehservo.dashboard.montecarlo import MonteCarloJob, mc_summary, monte_carlo_config
+from ehservo.dashboard.runs import fuzzy_systems, scenario_toml, shown_signals_csv
 from ehservo.dashboard.security import Limits, Policy
+from ehservo.dashboard.settings import Settings, override_text
 from ehservo.errors import ConfigError
 from ehservo.estimators import ESTIMATORS
 from ehservo.scenario import Scenario, load_scenario
@@ -448,7 +437,7 @@ def test_the_page_polls_a_running_study(model: Model) -> None:
 
 
 def test_a_failed_study_shows_one_line_without_its_text(monkeypatch: pytest.MonkeyPatch) -> None:
-    import ehservo.dashboard.model as M
+    import ehservo.dashboard.montecarlo as M
 
     m = Model(SCENARIO)
     settings = m.settings(SCENARIO, "", {}).to_json()
@@ -509,12 +498,13 @@ def test_the_model_needs_no_dash() -> None:
     import ast
     from pathlib import Path
 
-    import ehservo.dashboard.model as m
+    import ehservo.dashboard as d
 
-    tree = ast.parse(Path(m.__file__).read_text(encoding="utf-8"))
-    top = {a.name.split(".")[0] for n in tree.body if isinstance(n, ast.Import) for a in n.names}
-    top |= {(n.module or "").split(".")[0] for n in tree.body if isinstance(n, ast.ImportFrom)}
-    assert not top & {"dash", "plotly", "flask", "matplotlib"}
+    for name in ("model", "controls", "choices", "settings", "runs", "montecarlo", "security"):
+        tree = ast.parse((Path(d.__file__).parent / f"{name}.py").read_text(encoding="utf-8"))
+        top = {a.name.split(".")[0] for n in tree.body if isinstance(n, ast.Import) for a in n.names}
+        top |= {(n.module or "").split(".")[0] for n in tree.body if isinstance(n, ast.ImportFrom)}
+        assert not top & {"dash", "plotly", "flask", "matplotlib"}, name
 
 
 def test_without_the_extra_the_command_says_what_to_install(monkeypatch: pytest.MonkeyPatch,

@@ -6,9 +6,14 @@
     app("paper-nominal").run(jupyter_mode="inline")
 
 Needs the ``dashboard`` extra (``pip install 'ehservo[dashboard]'``). The simulation-free
-logic (controls from the parameter metadata, page values to overrides, exports, the
-Monte Carlo job) is :mod:`ehservo.dashboard.model`, importable without dash; the page is
-:mod:`~ehservo.dashboard.layout`, its behaviour :mod:`~ehservo.dashboard.callbacks`.
+logic imports without dash: the server's state :mod:`ehservo.dashboard.model` (runs and their
+cache, Monte Carlo jobs), built from :mod:`~ehservo.dashboard.controls` (the panel from the
+parameter metadata, page values to overrides), :mod:`~ehservo.dashboard.choices` (the
+controller, sensing and estimator menus), :mod:`~ehservo.dashboard.settings` (what the page
+set, as ``--set`` lines), :mod:`~ehservo.dashboard.runs` (a run as shown, and its exports),
+:mod:`~ehservo.dashboard.montecarlo` and :mod:`~ehservo.dashboard.security` (what the untrusted
+page may ask). The page is :mod:`~ehservo.dashboard.layout`, its behaviour
+:mod:`~ehservo.dashboard.callbacks`, its plots :mod:`~ehservo.dashboard.figures`.
 See docs/dashboard.md.
 """
 

@@ -27,21 +27,13 @@ from dash import ALL, MATCH, Input, Output, State, ctx, html
 from ehservo.analysis.metrics import METRICS
 from ehservo.dashboard import figures
 from ehservo.dashboard import layout as L
-from ehservo.dashboard.model import (
-    AUTO,
-    DEFAULT_PROFILE,
-    SLIDER_DIGITS,
-    Model,
-    RunView,
-    Settings,
-    check_values,
-    controller_choices,
-    fuzzy_systems,
-    mc_summary,
-    scenario_toml,
-    shown_signals_csv,
-)
+from ehservo.dashboard.choices import AUTO, DEFAULT_PROFILE, controller_choices
+from ehservo.dashboard.controls import SLIDER_DIGITS, check_values
+from ehservo.dashboard.model import Model
+from ehservo.dashboard.montecarlo import mc_summary
+from ehservo.dashboard.runs import RunView, fuzzy_systems, scenario_toml, shown_signals_csv
 from ehservo.dashboard.security import one_line
+from ehservo.dashboard.settings import Settings
 from ehservo.errors import ConfigError, EhservoError
 
 NO = dash.no_update

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ehservo.analysis.metrics import METRICS
-from ehservo.dashboard.model import RunView, control_parts
+from ehservo.dashboard.runs import RunView, control_parts
 from ehservo.fuzzy.plotting import _curve
 from ehservo.fuzzy.system import MamdaniSystem
 from ehservo.study.table import BatchTable

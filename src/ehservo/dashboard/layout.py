@@ -14,19 +14,16 @@ from typing import Any
 
 from dash import dcc, html
 
-from ehservo.dashboard.model import (
-    AUTO,
+from ehservo.dashboard.choices import AUTO, controller_choices, estimator_choices, profile_choices
+from ehservo.dashboard.controls import (
     SECTION_CONTROLLER,
     SECTION_DESIGN,
     SECTION_GAINS,
     SECTION_PLANT,
     SECTION_SIM,
     Control,
-    Model,
-    controller_choices,
-    estimator_choices,
-    profile_choices,
 )
+from ehservo.dashboard.model import Model
 
 VALUE = "value"
 SLIDER = "slider"
