@@ -394,3 +394,29 @@ def test_the_extension_module_exports_what_it_lists() -> None:
     missing = [n for n in ext.__all__ if not hasattr(ext, n)]
     assert not missing
     assert not [n for n in ext.__all__ if n.startswith("_")]
+
+
+# ----------------------------------------------------------------------------- the recipes, from the doc itself
+def _recipe(heading: str) -> str:
+    text = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    section = text[text.index(f"### {heading}"):]
+    match = re.search(r"```python\n(.*?)```", section, re.S)
+    assert match is not None, heading
+    return match.group(1)
+
+
+def test_the_documented_recipes_run_as_plugins(tmp_path: Path) -> None:
+    """docs/architecture.md's law, disturbance, integrator, metric and command, each a file, loaded by --plugin."""
+    files = {"mylaws.py": "Add a control law", "mydist.py": "Add a reference or a disturbance",
+             "myrk.py": "Add an integrator", "mymetric.py": "Add a metric", "mycmd.py": "Add a command"}
+    for name, heading in files.items():
+        (tmp_path / name).write_text(_recipe(heading))
+    plugins = [a for name in files for a in ("--plugin", str(tmp_path / name))]
+    out = _ehservo(*plugins, "run", "paper-nominal", *SHORT, "--set", 'controller.laws=["p-only"]',
+                   "--set", "disturbance.type=pulse", "--set", "disturbance.t0=0.01", "--set", "disturbance.t1=0.02",
+                   "--set", "sim.method=ssprk3", "--out", str(tmp_path / "run"), cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert "u_p" in _header(tmp_path / "run" / "signals.csv")
+    assert "u_peak" in (tmp_path / "run" / "run.json").read_text()
+    out = _ehservo(*plugins, "hello", cwd=tmp_path)
+    assert out.returncode == 0 and out.stdout.strip() == "hello", out.stderr
