@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from ehservo._signals import interrupts_deferred
 from ehservo.cli import codes
 from ehservo.errors import ConfigError
 from ehservo.scenario import check_unused_keys
@@ -125,7 +126,10 @@ def run(args: argparse.Namespace) -> int:
         )
         wall = time.perf_counter() - t0
         workers = "dask " + str(args.dask) if args.dask else (args.workers or cpu_count())
-        record = write_results(out, table, workers=workers, wall_time=wall)
+        with interrupts_deferred():  # a Ctrl-C halfway through importing matplotlib aborted the interpreter
+            from ehservo.figures.study import montecarlo_figures
+
+        record = write_results(out, table, workers=workers, wall_time=wall, figures=montecarlo_figures(table))
     stats = table.meta["stats"]
     lo, hi = record["failure_rate_ci95"]
     counts = ", ".join(f"{k} {v}" for k, v in record["status_counts"].items() if v)

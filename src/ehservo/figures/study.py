@@ -14,6 +14,7 @@ import numpy as np
 
 from ehservo.errors import ConfigError
 from ehservo.figures.common import figure_png
+from ehservo.study.montecarlo import sampled_inputs
 from ehservo.study.runner import FLAG_COLUMNS
 from ehservo.study.summary import failed_mask, summarise, wilson_interval
 from ehservo.study.sweep import MAX_AXES_PLOTTED, GridAxis, fmt, metric_grid
@@ -22,7 +23,14 @@ from ehservo.study.table import BatchTable
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["plot_failure_rate", "plot_failure_vs_inputs", "plot_metric", "plot_sweep", "png_bytes"]
+__all__ = [
+    "montecarlo_figures",
+    "plot_failure_rate",
+    "plot_failure_vs_inputs",
+    "plot_metric",
+    "plot_sweep",
+    "png_bytes",
+]
 
 #: resolution of the study PNG files [dots per inch]: their labels are larger than the paper figures'
 DPI = 110
@@ -48,6 +56,27 @@ def png_bytes(fig: Figure) -> bytes:
 
 
 # ----------------------------------------------------------------------------- Monte Carlo
+def montecarlo_figures(table: BatchTable) -> dict[str, bytes]:
+    """The plots of a Monte Carlo table as PNG files, by file name (what ``ehservo montecarlo`` writes).
+
+    rms_e1.png and recovery_time.png (where the table has them), failure_rate.png, and
+    failure_vs_inputs.png over the drawn inputs (:func:`ehservo.study.montecarlo.sampled_inputs`).
+    """
+    crit = dict(table.meta.get("options", {}).get("criteria", {}))
+    files: dict[str, bytes] = {}
+    if "rms_e1" in table:
+        files["rms_e1.png"] = png_bytes(plot_metric(table, "rms_e1", scale=1e3, unit="mm"))
+    if "recovery_time" in table and np.any(~np.isnan(table["recovery_time"])):
+        files["recovery_time.png"] = png_bytes(
+            plot_metric(table, "recovery_time", scale=1e3, unit="ms", limit=crit.get("recovery_limit"))
+        )
+    files["failure_rate.png"] = png_bytes(plot_failure_rate(table, summarise(table)))
+    sampled = sampled_inputs(table)
+    if sampled:
+        files["failure_vs_inputs.png"] = png_bytes(plot_failure_vs_inputs(table, sampled))
+    return files
+
+
 def _hist_ecdf(values: np.ndarray, scale: float, unit: str, title: str, limit: float | None, n_total: int) -> Figure:
     from matplotlib.figure import Figure
 

@@ -594,25 +594,24 @@ def load_config(out_dir: str | Path) -> MonteCarloConfig:
 
 
 # ----------------------------------------------------------------------------- outputs
-def _sampled_inputs(table: BatchTable, cfg: Mapping[str, Any]) -> list[str]:
+def sampled_inputs(table: BatchTable) -> list[str]:
+    """The drawn inputs of a Monte Carlo table (the factors ``f_*``, else the varied keys) that are numbers."""
+    cfg = dict(table.meta.get("montecarlo", {}))
     sampled = [c for c in table.names if c.startswith("f_")] or list(cfg.get("vary", {}))
     return [c for c in sampled if c in table and table[c].dtype.kind == "f"]
 
 
 def write_results(
-    out_dir: str | Path, table: BatchTable, *, workers: int | str | None = None, wall_time: float | None = None
+    out_dir: str | Path, table: BatchTable, *, workers: int | str | None = None, wall_time: float | None = None,
+    figures: Mapping[str, bytes] | None = None,
 ) -> dict[str, Any]:
-    """Write table.csv (+ table.parquet), summary.json and the plots atomically; returns the summary.
+    """Write table.csv (+ table.parquet), summary.json and ``figures`` atomically; returns the summary.
 
-    Files of an earlier study in ``out_dir`` that this one does not write (a plot it
-    does not draw, a Parquet table without pyarrow now) are removed after the new ones
-    are in place.
+    ``figures``: file name -> PNG, drawn by the caller (``ehservo montecarlo`` draws the plots of
+    :func:`ehservo.figures.study.montecarlo_figures`), written in the same group as the table.
+    Files of an earlier study in ``out_dir`` that this one does not write (a plot it does not
+    draw, a Parquet table without pyarrow now) are removed after the new ones are in place.
     """
-    from ehservo._signals import interrupts_deferred
-
-    with interrupts_deferred():  # a Ctrl-C halfway through importing matplotlib aborted the interpreter
-        from ehservo.figures.study import plot_failure_rate, plot_failure_vs_inputs, plot_metric, png_bytes
-
     cfg = dict(table.meta.get("montecarlo", {}))
     summ = summarise(table)
     record: dict[str, Any] = {
@@ -628,17 +627,7 @@ def write_results(
     files: dict[str, str | bytes] = {"table.csv": table.csv_text(), "summary.json": summary_json(record)}
     if parquet_available():
         files["table.parquet"] = table.parquet_bytes()
-    crit = record["criteria"]
-    if "rms_e1" in table:
-        files["rms_e1.png"] = png_bytes(plot_metric(table, "rms_e1", scale=1e3, unit="mm"))
-    if "recovery_time" in table and np.any(~np.isnan(table["recovery_time"])):
-        files["recovery_time.png"] = png_bytes(
-            plot_metric(table, "recovery_time", scale=1e3, unit="ms", limit=crit.get("recovery_limit"))
-        )
-    files["failure_rate.png"] = png_bytes(plot_failure_rate(table, summ))
-    sampled = _sampled_inputs(table, cfg)
-    if sampled:
-        files["failure_vs_inputs.png"] = png_bytes(plot_failure_vs_inputs(table, sampled))
+    files.update(figures or {})
     write_files_atomically(out_dir, files, stale_patterns=STALE_PATTERNS)
     return record
 
