@@ -1,12 +1,24 @@
-"""The import structure of ``src/ehservo``: no cycles, and lower layers never import upper ones.
+"""The import structure of ``src/ehservo``: no import cycles at any level, and no layer imports one above it.
 
-Only module-level imports count (imports inside functions are deliberate, lazy, and
-cannot form an import-time cycle); ``if TYPE_CHECKING:`` blocks are skipped.
+Every import statement counts, wherever it stands: at module level, inside a function or a
+method (a lazy import still makes the two modules depend on each other, and is a cycle the
+day someone moves it to the top), and under ``if TYPE_CHECKING:`` (an annotation names the
+other layer's type). ``from P import m`` where ``P.m`` is a module is an edge to ``P.m`` (the
+package ``P`` itself is imported for any of its modules either way); ``from P import name``
+of anything else is an edge to ``P``.
+
+Every module of the package must sit in one of :data:`LAYERS`: a new package has to be placed
+there, so the layer test covers it from its first commit.
+
+What is not fixed yet is listed in :data:`ALLOWED_CYCLES` and :data:`ALLOWED_UPWARD`, each
+entry with who removes it (issue 21, item 5). The lists only shrink: a new cycle or upward
+import fails, and so does an entry that no longer occurs (delete it when you fix it).
 """
 
 from __future__ import annotations
 
 import ast
+from functools import cache
 from pathlib import Path
 
 import networkx as nx
@@ -14,23 +26,54 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[2] / "src" / "ehservo"
 
-#: package -> packages it must not import at module level (the layers, bottom to top:
-#: config/errors -> plant, fuzzy, inputs -> control -> sim -> scenario -> analysis -> study, figures -> cli)
-FORBIDDEN = {
-    "ehservo.config": ("ehservo.plant", "ehservo.control", "ehservo.sim", "ehservo.scenario", "ehservo.study",
-                       "ehservo.cli", "ehservo.figures"),
-    "ehservo.plant": ("ehservo.control", "ehservo.sim", "ehservo.scenario", "ehservo.study", "ehservo.cli",
-                      "ehservo.figures"),
-    "ehservo.control": ("ehservo.sim", "ehservo.scenario", "ehservo.study", "ehservo.cli", "ehservo.figures"),
-    "ehservo.sim": ("ehservo.scenario", "ehservo.study", "ehservo.cli", "ehservo.figures"),
-    "ehservo.scenario": ("ehservo.study", "ehservo.cli", "ehservo.figures"),
-    "ehservo.study": ("ehservo.cli",),
-    "ehservo.fuzzy": ("ehservo.sim", "ehservo.scenario", "ehservo.study", "ehservo.cli"),
-    "ehservo.dashboard": ("ehservo.cli",),
+#: The layers, bottom to top; a module may import its own layer and the layers below, never one above.
+#: (The root ``ehservo`` is its ``__init__``: the version and lazy entry points named by string.)
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("ehservo", "ehservo.errors", "ehservo._signals"),
+    ("ehservo.cache",),  # where compiled code is cached and what its keys cover
+    ("ehservo._jit",),  # how equations are compiled (uses the cache)
+    ("ehservo.config",),
+    ("ehservo.outputs", "ehservo.plant", "ehservo.fuzzy"),
+    ("ehservo.inputs", "ehservo.estimators"),  # references and disturbances; the estimators' protocol
+    ("ehservo.sensing",),  # the measurement chain: channels of the estimators
+    ("ehservo.control",),  # laws, the sensor stage (sensing + estimator)
+    ("ehservo.sim",),
+    ("ehservo.scenario",),
+    ("ehservo.analysis",),
+    ("ehservo.study",),
+    ("ehservo.figures", "ehservo.export"),
+    ("ehservo.dashboard",),
+    ("ehservo.cli",),
+    ("ehservo.extend", "ehservo.__main__"),  # the public extension API re-exports every layer
+)
+
+#: Import cycles not removed yet: each found cycle must lie inside one of these (module sets).
+ALLOWED_CYCLES: dict[frozenset[str], str] = {
+    # Scenario.run() calls the engine, the engine's simulate() builds a Scenario: the lead removes
+    # it with the Result/scenario/engine split (issue 21 item 5: "Result imports neither the scenario
+    # builder nor figures")
+    frozenset({"ehservo.scenario", "ehservo.sim.engine"}): "lead",
+    # execution's worker entry imports runner.run_variants lazily, runner imports execution:
+    # the owner of study/execution.py removes it
+    frozenset({"ehservo.study.execution", "ehservo.study.runner"}): "owner of study/execution.py",
 }
-#: simulation code never imports a plotting library at module level
-NO_MATPLOTLIB = ("ehservo.config", "ehservo.plant", "ehservo.control", "ehservo.sim", "ehservo.scenario",
-                 "ehservo.study", "ehservo.analysis")
+
+#: Imports of a higher layer not removed yet: (importer, imported) -> who removes it.
+ALLOWED_UPWARD: dict[tuple[str, str], str] = {
+    # the same knot as the scenario <-> engine cycle (lead)
+    ("ehservo.scenario", "ehservo.analysis.context"): "lead (Scenario.context() builds the RunContext)",
+    ("ehservo.sim.engine", "ehservo.scenario"): "lead (engine.simulate builds a Scenario)",
+    ("ehservo.sim.engine", "ehservo.analysis.online"): "lead (in-kernel judging, analysis.online)",
+    ("ehservo.sim.stepper", "ehservo.scenario"): "lead (TYPE_CHECKING: the steppers are built from a Scenario)",
+    # the paper reproduction draws its own figures; as for sweep and montecarlo, the command
+    # (cli/paper.py) should draw them from the data it returns: not assigned yet
+    ("ehservo.analysis.paper", "ehservo.figures.common"): "unassigned (analysis/paper.py)",
+    ("ehservo.analysis.paper", "ehservo.figures.paper"): "unassigned (analysis/paper.py)",
+}
+
+#: Who may import matplotlib (at any level): the figures, the commands that draw, and the fuzzy
+#: package's own plots of membership functions.
+MATPLOTLIB_OK = ("ehservo.figures", "ehservo.cli", "ehservo.fuzzy.plotting")
 
 
 def _module_name(path: Path) -> str:
@@ -41,77 +84,111 @@ def _module_name(path: Path) -> str:
     return ".".join(parts)
 
 
-def _top_level_imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text(encoding="utf-8"))
+@cache
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in sorted(SRC.rglob("*.py"))}
+
+
+def _imports(path: Path) -> set[str]:
+    """Every module or package ``path`` imports, at every level (functions, TYPE_CHECKING included)."""
+    modules = _modules()
+    name = _module_name(path)
+    pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
     out: set[str] = set()
-    pkg = _module_name(path) if path.name == "__init__.py" else _module_name(path).rsplit(".", 1)[0]
-
-    def visit(nodes: list[ast.stmt]) -> None:
-        for node in nodes:
-            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-                continue
-            if isinstance(node, ast.Import):
-                out.update(a.name for a in node.names)
-            elif isinstance(node, ast.ImportFrom):
-                if node.level:
-                    base = pkg.rsplit(".", node.level - 1)[0] if node.level > 1 else pkg
-                    mod = f"{base}.{node.module}" if node.module else base
-                else:
-                    mod = node.module or ""
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = pkg.rsplit(".", node.level - 1)[0] if node.level > 1 else pkg
+                mod = f"{base}.{node.module}" if node.module else base
+            else:
+                mod = node.module or ""
+            submodules = {f"{mod}.{a.name}" for a in node.names} & modules.keys()
+            out |= submodules
+            if len(submodules) < len(node.names):  # a name defined in ``mod`` itself
                 out.add(mod)
-                out.update(f"{mod}.{a.name}" for a in node.names)
-            elif isinstance(node, (ast.If, ast.Try)):
-                visit(node.body)
-                visit(getattr(node, "orelse", []))
-                for h in getattr(node, "handlers", []):
-                    visit(h.body)
-
-    visit(tree.body)
     return out
 
 
+@cache
 def _graph() -> nx.DiGraph:
-    modules = {_module_name(p): p for p in SRC.rglob("*.py")}
+    modules = _modules()
     g = nx.DiGraph()
     for name, path in modules.items():
         g.add_node(name)
-        for imp in _top_level_imports(path):
+        for imp in _imports(path):
             if imp in modules and imp != name:
                 g.add_edge(name, imp)
     return g
 
 
-def test_no_import_cycles() -> None:
+def _layer(module: str) -> int:
+    """The index in :data:`LAYERS` of the longest entry that is ``module`` or a package above it."""
+    parts = module.split(".")
+    for n in range(len(parts), 0, -1):
+        prefix = ".".join(parts[:n])
+        for i, layer in enumerate(LAYERS):
+            if prefix in layer:
+                return i
+    raise KeyError(module)
+
+
+def _cycles() -> list[frozenset[str]]:
+    return [frozenset(c) for c in nx.strongly_connected_components(_graph()) if len(c) > 1]
+
+
+def _upward() -> list[tuple[str, str]]:
+    return sorted((a, b) for a, b in _graph().edges if _layer(b) > _layer(a))
+
+
+def test_the_graph_sees_function_level_and_type_checking_imports() -> None:
+    """The reader itself: a lazy import and an annotation-only import are edges."""
     g = _graph()
-    cycles = [sorted(c) for c in nx.strongly_connected_components(g) if len(c) > 1]
-    assert not cycles, f"import cycles: {cycles}"
+    assert ("ehservo.cli.cache", "ehservo.cache.inventory") in g.edges  # inside run()
+    assert ("ehservo.export.c_text", "ehservo.export.c_export") in g.edges  # under TYPE_CHECKING
+    assert ("ehservo.cli.sweep", "ehservo.figures.study") in g.edges  # inside a helper, not ``ehservo.figures``
 
 
-@pytest.mark.parametrize("package", sorted(FORBIDDEN))
-def test_layers(package: str) -> None:
-    g = _graph()
-    bad = [
-        (a, b)
-        for a, b in g.edges
-        if (a == package or a.startswith(package + "."))
-        and any(b == f or b.startswith(f + ".") for f in FORBIDDEN[package])
-    ]
-    assert not bad, f"{package} imports an upper layer: {bad}"
+def test_every_module_is_in_a_layer() -> None:
+    unplaced = [m for m in _modules() if not any(m == p or m.startswith(p + ".") for layer in LAYERS for p in layer)]
+    assert not unplaced, f"modules in no layer of LAYERS (add their package): {unplaced}"
 
 
-def test_simulation_code_does_not_import_matplotlib() -> None:
+def test_no_new_import_cycles() -> None:
+    new = [sorted(c) for c in _cycles() if not any(c <= allowed for allowed in ALLOWED_CYCLES)]
+    assert not new, f"import cycles (at any level: module, function, TYPE_CHECKING): {new}"
+
+
+def test_no_new_upward_imports() -> None:
+    new = [(a, b) for a, b in _upward() if (a, b) not in ALLOWED_UPWARD]
+    assert not new, "imports of a higher layer (see LAYERS): " + ", ".join(f"{a} -> {b}" for a, b in new)
+
+
+@pytest.mark.parametrize("kind", ["cycles", "upward"])
+def test_the_allow_lists_only_hold_what_is_still_there(kind: str) -> None:
+    """An entry fixed is deleted from its list, so the lists shrink to empty."""
+    if kind == "cycles":
+        found = _cycles()
+        stale = [sorted(a) for a in ALLOWED_CYCLES if not any(c <= a and len(c) > 1 for c in found)]
+    else:
+        up = set(_upward())
+        stale = [list(e) for e in ALLOWED_UPWARD if e not in up]
+    assert not stale, f"fixed, remove from the allow-list: {stale}"
+
+
+def test_matplotlib_only_where_figures_are_drawn() -> None:
     bad = []
-    for path in SRC.rglob("*.py"):
-        name = _module_name(path)
-        if any(name == p or name.startswith(p + ".") for p in NO_MATPLOTLIB):
-            if any(i.split(".")[0] == "matplotlib" for i in _top_level_imports(path)):
-                bad.append(name)
-    assert not bad, f"import matplotlib at module level: {bad}"
+    for name, path in _modules().items():
+        if any(name == p or name.startswith(p + ".") for p in MATPLOTLIB_OK):
+            continue
+        if any(i.split(".")[0] == "matplotlib" for i in _imports(path)):
+            bad.append(name)
+    assert not bad, f"import matplotlib (at any level) outside {MATPLOTLIB_OK}: {bad}"
 
 
 def test_only_the_cli_imports_the_dashboard() -> None:
     """The dashboard is a top layer beside the CLI (it needs the optional dash): nothing below imports it."""
-    g = _graph()
-    bad = [(a, b) for a, b in g.edges if b.startswith("ehservo.dashboard")
+    bad = [(a, b) for a, b in _graph().edges if b.startswith("ehservo.dashboard")
            and not a.startswith(("ehservo.dashboard", "ehservo.cli"))]
     assert not bad, f"a lower layer imports the dashboard: {bad}"
