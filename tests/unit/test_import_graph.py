@@ -27,9 +27,10 @@ import pytest
 SRC = Path(__file__).resolve().parents[2] / "src" / "ehservo"
 
 #: The layers, bottom to top; a module may import its own layer and the layers below, never one above.
-#: (The root ``ehservo`` is its ``__init__``: the version and lazy entry points named by string.)
+#: An entry is a package (with everything in it) or a module; the root ``ehservo`` is only its
+#: ``__init__`` (the version, and lazy entry points named by string), not the whole package.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("ehservo", "ehservo.errors", "ehservo._signals"),
+    ("ehservo", "ehservo.errors", "ehservo._signals", "ehservo.display"),
     ("ehservo.cache",),  # where compiled code is cached and what its keys cover
     ("ehservo._jit",),  # how equations are compiled (uses the cache)
     ("ehservo.config",),
@@ -65,10 +66,11 @@ ALLOWED_UPWARD: dict[tuple[str, str], str] = {
     ("ehservo.sim.engine", "ehservo.scenario"): "lead (engine.simulate builds a Scenario)",
     ("ehservo.sim.engine", "ehservo.analysis.online"): "lead (in-kernel judging, analysis.online)",
     ("ehservo.sim.stepper", "ehservo.scenario"): "lead (TYPE_CHECKING: the steppers are built from a Scenario)",
-    # the paper reproduction draws its own figures; as for sweep and montecarlo, the command
-    # (cli/paper.py) should draw them from the data it returns: not assigned yet
-    ("ehservo.analysis.paper", "ehservo.figures.common"): "unassigned (analysis/paper.py)",
-    ("ehservo.analysis.paper", "ehservo.figures.paper"): "unassigned (analysis/paper.py)",
+    # reproduce() draws the paper's figures itself (documented so in docs/paper-reproduction.md);
+    # as for sweep and montecarlo, the command (cli/paper.py) should draw them from the runs it
+    # returns: analysis/paper.py has no owner in issue 21's split, the lead decides
+    ("ehservo.analysis.paper", "ehservo.figures.common"): "lead (analysis/paper.py, unassigned)",
+    ("ehservo.analysis.paper", "ehservo.figures.paper"): "lead (analysis/paper.py, unassigned)",
 }
 
 #: Who may import matplotlib (at any level): the figures, the commands that draw, and the fuzzy
@@ -123,15 +125,15 @@ def _graph() -> nx.DiGraph:
     return g
 
 
-def _layer(module: str) -> int:
-    """The index in :data:`LAYERS` of the longest entry that is ``module`` or a package above it."""
+def _layer(module: str) -> int | None:
+    """The index in :data:`LAYERS` of the longest entry that is ``module`` or a package above it (None: unplaced)."""
     parts = module.split(".")
-    for n in range(len(parts), 0, -1):
+    for n in range(len(parts), 1 if len(parts) > 1 else 0, -1):  # the root entry is the root module only
         prefix = ".".join(parts[:n])
         for i, layer in enumerate(LAYERS):
             if prefix in layer:
                 return i
-    raise KeyError(module)
+    return None
 
 
 def _cycles() -> list[frozenset[str]]:
@@ -139,7 +141,12 @@ def _cycles() -> list[frozenset[str]]:
 
 
 def _upward() -> list[tuple[str, str]]:
-    return sorted((a, b) for a, b in _graph().edges if _layer(b) > _layer(a))
+    up = []
+    for a, b in _graph().edges:
+        la, lb = _layer(a), _layer(b)
+        if la is not None and lb is not None and lb > la:
+            up.append((a, b))
+    return sorted(up)
 
 
 def test_the_graph_sees_function_level_and_type_checking_imports() -> None:
@@ -151,7 +158,7 @@ def test_the_graph_sees_function_level_and_type_checking_imports() -> None:
 
 
 def test_every_module_is_in_a_layer() -> None:
-    unplaced = [m for m in _modules() if not any(m == p or m.startswith(p + ".") for layer in LAYERS for p in layer)]
+    unplaced = [m for m in _modules() if _layer(m) is None]
     assert not unplaced, f"modules in no layer of LAYERS (add their package): {unplaced}"
 
 
