@@ -232,6 +232,37 @@ def test_a_plugin_adds_a_command(plugin_dir: Path, tmp_path: Path) -> None:
     assert out.stdout.strip() == "hello: True True"
 
 
+def test_tune_by_name(plugin_dir: Path, tmp_path: Path) -> None:
+    out = _ehservo("--plugin", "userplug", "tune", "pd-ff", "--gain", "pd-ff.Kp=100:800", "--scenarios",
+                   "paper-nominal", "--draws", "1", "--maxiter", "1", "--popsize", "1", "--validate", "0",
+                   "--workers", "2", "--no-progress", *SHORT, "--out", str(tmp_path / "tune"), cwd=tmp_path,
+                   env={"PYTHONPATH": str(plugin_dir)})
+    assert out.returncode == 0, out.stderr
+    assert "[controller.pd-ff]" in (tmp_path / "tune" / "tuned.toml").read_text()
+
+
+def test_dask_local_workers_import_a_plugin_file(plugin_dir: Path, tmp_path: Path) -> None:
+    """A Dask worker has no initialiser (and may be restarted): each chunk imports the plugins first."""
+    pytest.importorskip("distributed")
+    out = _ehservo("--plugin", str(plugin_dir / "userplug.py"), "montecarlo", "paper-nominal", "--n", "2", "--seed",
+                   "1", "--dask", "local:1", "--no-progress", *SHORT, *BY_NAME, "--out", str(tmp_path / "mc"),
+                   cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    rows = (tmp_path / "mc" / "table.csv").read_text().splitlines()[1:]
+    assert len(rows) == 2 and all(",completed," in r for r in rows), rows
+
+
+def test_an_installed_entry_point_is_a_plugin(plugin_dir: Path, tmp_path: Path) -> None:
+    """A distribution's ``ehservo.plugins`` entry point is imported without any option."""
+    info = plugin_dir / "userplug-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: userplug\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[ehservo.plugins]\nuser = userplug\n")
+    out = _ehservo("hello", cwd=tmp_path, env={"PYTHONPATH": str(plugin_dir)})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "hello: True True"
+
+
 SPAWNED = r"""
 import sys
 from ehservo.config.registry import load_plugins

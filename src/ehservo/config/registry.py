@@ -59,9 +59,13 @@ _PLUGINS: dict[str, str] = {}
 _DEFAULTS_LOADED = False
 
 
+def _is_path(spec: str) -> bool:
+    return spec.endswith(".py") or os.sep in spec or (os.altsep is not None and os.altsep in spec)
+
+
 def _plugin_module(spec: str, source: str) -> str:
     """The module name of plugin ``spec``; a ``.py`` path puts its directory on sys.path first."""
-    if spec.endswith(".py") or os.sep in spec or (os.altsep is not None and os.altsep in spec):
+    if _is_path(spec):
         path = Path(spec).expanduser()
         if path.suffix != ".py" or not path.is_file():
             raise ConfigError(source, f"plugin {spec!r} is not a Python file (a module name like mypkg.laws, "
@@ -96,7 +100,8 @@ def _import_plugin(spec: str, source: str) -> None:
         raise ConfigError(source, f"importing plugin {spec!r} failed: {exc}") from None
     except Exception as exc:  # the plugin raised while it was imported: its error, in one line
         raise ConfigError(source, f"importing plugin {spec!r} failed: {type(exc).__name__}: {exc}") from None
-    _PLUGINS.setdefault(spec, source)
+    # a file by its absolute path: the workers (a Dask worker elsewhere too) need not share our directory
+    _PLUGINS.setdefault(str(Path(spec).expanduser().resolve()) if _is_path(spec) else spec, source)
 
 
 def load_plugins(plugins: Iterable[str] = (), source: str = "--plugin") -> None:
@@ -109,7 +114,7 @@ def load_plugins(plugins: Iterable[str] = (), source: str = "--plugin") -> None:
     """
     load_default_plugins()
     for spec in plugins:
-        if spec not in _PLUGINS:
+        if spec not in _PLUGINS and not (_is_path(spec) and str(Path(spec).expanduser().resolve()) in _PLUGINS):
             _import_plugin(spec, source)
 
 
