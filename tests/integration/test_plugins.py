@@ -298,6 +298,8 @@ BAD_PLUGINS = {
     "missing": (None, "no module named 'badplug'"),
     "raises": ("raise RuntimeError('no licence server')\n", "RuntimeError: no licence server"),
     "syntax": ("def broken(:\n", "syntax error"),
+    "built-in name": ("from ehservo.extend import LAWS, Law\n\n@LAWS.register('smc')\nclass Mine(Law):\n"
+                      "    name = 'smc'\n", "control law 'smc' is already registered"),
 }
 
 

@@ -172,6 +172,11 @@ class Registry(Generic[T]):
         """Decorator: register the decorated class or object under ``name``."""
 
         def deco(obj: T) -> T:
+            module = str(getattr(obj, "__module__", "") or "")
+            if not self._loaded and module.split(".")[0] != "ehservo":
+                # a user's part: the built-ins first, so that reusing a built-in name is refused here, in
+                # the user's import (one line), not later inside the built-in module's own import
+                self._load_builtins()
             if name in self._items and self._items[name] is not obj:
                 existing = self._items[name]
                 same = getattr(existing, "__qualname__", None) == getattr(obj, "__qualname__", None) and getattr(
