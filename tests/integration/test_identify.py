@@ -241,7 +241,10 @@ def test_cli_strict_exits_3_with_warnings(run_dir: Path, tmp_path: Path, capsys:
 @pytest.mark.parametrize(
     "args,match",
     [
-        (["--fit", "beta"], "did you mean 'plant.beta_e'"),
+        (["--fit", "beta"], "plant model 'single-rod' (--model single-rod) has no parameter 'beta'; did you mean "
+                            "'beta_e'?"),
+        (["--fit", "C_tp"], "plant model 'single-rod' (--model single-rod) has no parameter 'C_tp'; plant model "
+                            "'symmetric' has it: --model symmetric"),
         (["--fit", "Q_N", "--column", "x=pos"], "no column 'pos'"),
         (["--fit", "Q_N", "--set", "controller.smc.K=1"], "plant parameters only"),
         (["--fit", "Q_N", "--noise", "x=-1"], "positive"),

@@ -85,6 +85,9 @@ def register(subparsers: Any) -> None:
                    help="largest integration step of the replay [s] (default 1e-5; the step divides the sample time)")
     p.add_argument("--method", default="rk4", help="integration method of the replay (default rk4)")
     p.add_argument("--max-nfev", type=int, default=None, metavar="N", help="at most N optimiser evaluations")
+    p.add_argument("--starts", type=int, default=1, metavar="N",
+                   help="fit from N start points (the given one and N-1 spread over the ranges) and keep the lowest "
+                   "chi2 (default 1; a fit that fails the chi2 test tries 4 more on its own)")
     p.add_argument("--add-noise", action="store_true",
                    help="add Gaussian noise of the --noise levels to the data first (synthetic round trips)")
     p.add_argument("--seed", type=int, default=0, help="seed of --add-noise (default 0)")
@@ -163,6 +166,8 @@ def run(args: argparse.Namespace) -> int:
         experiments = ident.add_noise(experiments, {**ident.DEFAULT_NOISE, **noise}, seed=args.seed)
     if args.max_nfev is not None and args.max_nfev < 1:
         raise ConfigError("--max-nfev", f"must be a positive integer, got {args.max_nfev}")
+    if not 1 <= args.starts <= 100:
+        raise ConfigError("--starts", f"must be an integer in [1, 100], got {args.starts}")
     if args.h is not None and not (1e-8 <= args.h <= 1e-2):
         raise ConfigError("--h", f"must be within [1e-8, 1e-2] s, got {args.h:g}")
     problem = ident.Problem(
@@ -177,8 +182,8 @@ def run(args: argparse.Namespace) -> int:
         for e in problem.experiments:
             print(f"{e.name}: {e.n} samples at {e.Ts * 1e3:.6g} ms from {e.source}; fitting "
                   f"{', '.join(problem.signals[e.name])}")
-        print(f"fitting {', '.join(fit)} of plant model {args.model!r} ...", flush=True)
-        result = ident.identify(problem, max_nfev=args.max_nfev)
+        print(f"fitting {', '.join(fit)} of plant model {args.model!r} (--model) ...", flush=True)
+        result = ident.identify(problem, max_nfev=args.max_nfev, starts=args.starts, seed=args.seed)
         files: dict[str, str | bytes] = {
             "fitted.toml": result.fitted_toml(),
             "params.toml": result.params_toml(),
@@ -192,6 +197,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"reduced chi2 {result.s2:.4g} ({result.n_residuals} residuals, {result.dof} degrees of freedom); "
           f"{result.nfev} optimiser evaluations, {problem.n_evaluations} replays of each experiment in all; "
           f"{result.message}")
+    mis = result.settings["misfit"]
+    print(f"misfit tests: chi2 p = {mis['chi2_p_high']:.3g} (small: residuals above the noise), residual whiteness "
+          f"(Ljung-Box, corrected) p = {mis['p_min_corrected']:.3g}; the initial state re-linearised "
+          f"{result.settings['relinearisations']} time(s) at the estimate")
+    if len(result.settings["starts"]["runs"]) > 1:
+        print(result.settings["starts"]["summary"])
     for name, rms in result.signal_rms.items():
         print(f"  {name}: RMS residual " + ", ".join(f"{s} {v:.3g} ({v / problem.noise[s]:.3g} sigma)"
                                                    for s, v in rms.items()))
