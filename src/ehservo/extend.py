@@ -16,7 +16,8 @@ What is here, by component kind (SI units throughout):
 - every kind: :func:`param` / :func:`validate` (documented, range-checked config fields),
   :class:`Signal` (a logged quantity and its unit), :func:`jit` / :func:`jit_inline`
   (numba, cached under ehservo's cache root), :class:`Registry`, :func:`load_plugins`;
-- control law: :class:`Law`, :data:`LAWS`, :class:`Meas` (what a law sees each sample),
+- control law: :class:`Law`, :data:`LAWS`, :data:`COMPOSITES` (named sums of laws,
+  ``controller.type``), :class:`Meas` (what a law sees each sample),
   :class:`CompileContext`, :func:`signal_slots` (write signals by name: ``sig[SIG.u] = u``),
   the design model (5): :class:`DesignModel`, :class:`DesignVector`, :func:`control_gain`,
   :func:`f_hat`; :func:`check_law` (the conformance check a new law gets on first use);
@@ -45,6 +46,7 @@ from ehservo.cli import codes
 from ehservo.config.fields import Signal, param, validate
 from ehservo.config.registry import COMMANDS, PLUGIN_ENV, PLUGIN_GROUP, Registry, load_plugins
 from ehservo.control.base import LAWS, CompileContext, Law, Meas, signal_slots
+from ehservo.control.composite import COMPOSITES
 from ehservo.errors import ConfigError
 from ehservo.estimators.base import ESTIMATORS, Channels, Estimate, Estimator, EstimatorContext
 from ehservo.inputs.disturbance import DISTURBANCES, Disturbance
@@ -57,6 +59,7 @@ from ehservo.sim.result import Result
 
 __all__ = [
     "COMMANDS",
+    "COMPOSITES",
     "DISTURBANCES",
     "ESTIMATORS",
     "INTEGRATORS",

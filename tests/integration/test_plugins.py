@@ -41,8 +41,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ehservo.extend import (COMMANDS, DISTURBANCES, INTEGRATORS, LAWS, REFERENCES, ButcherTableau, CompileContext,
-                            Law, Signal, codes, jit, metric, param, signal_slots, validate)
+from ehservo.extend import (COMMANDS, COMPOSITES, DISTURBANCES, INTEGRATORS, LAWS, REFERENCES, ButcherTableau,
+                            CompileContext, Law, Signal, codes, jit, metric, param, signal_slots, validate)
 
 
 @metric("u_peak_user", "V", "largest |u| (a plugin's metric)")
@@ -90,6 +90,9 @@ class PDFF(Law):
     @classmethod
     def compile(cls, config, ctx: CompileContext):
         return PDFFParams(config.Kp, config.Kd, config.Kff)
+
+
+COMPOSITES.register("pd-ff+fuzzy")(("pd-ff", "fuzzy-pi"))
 
 
 # Shu-Osher SSP RK3
@@ -218,12 +221,12 @@ def test_run_and_montecarlo_by_import_path(plugin_dir: Path, tmp_path: Path) -> 
 
 
 def test_compare_by_name_and_by_import_path(plugin_dir: Path, tmp_path: Path) -> None:
-    out = _ehservo("--plugin", "userplug", "compare", "--laws", "pd-ff", "userplug:PDFF", "--scenarios",
+    out = _ehservo("--plugin", "userplug", "compare", "--laws", "pd-ff", "userplug:PDFF", "pd-ff+fuzzy", "--scenarios",
                    "paper-nominal", "--sensing", "ideal", "--workers", "2", "--no-progress", "--no-figures", *SHORT,
                    "--out", str(tmp_path / "cmp"), cwd=tmp_path, env={"PYTHONPATH": str(plugin_dir)})
     assert out.returncode == 0, out.stderr
     table = next((tmp_path / "cmp").rglob("*.csv")).read_text()
-    assert "pd-ff" in table and "userplug:PDFF" in table
+    assert "pd-ff" in table and "userplug:PDFF" in table and "pd-ff+fuzzy" in table
 
 
 def test_a_plugin_adds_a_command(plugin_dir: Path, tmp_path: Path) -> None:

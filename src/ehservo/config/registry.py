@@ -205,7 +205,12 @@ class Registry(Generic[T]):
 
     def __contains__(self, name: object) -> bool:
         self._load_builtins()
-        return name in self._items
+        return isinstance(name, str) and name in self._items
+
+    def __getitem__(self, name: str) -> T:
+        """The part registered as ``name`` (KeyError otherwise; :meth:`get` names the setting instead)."""
+        self._load_builtins()
+        return self._items[name]
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.names())

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from ehservo.config.fields import Signal, closest, fields_of, from_mapping, param, to_mapping, validate
+from ehservo.config.registry import Registry
 from ehservo.control.base import LAWS, CompileContext, Law, law_class
 from ehservo.control.conformance import check_on_first_use
 from ehservo.control.sensor import MOVED, EstimatorSpec, SensorParams, check_needs, compile_stage, moved_error
@@ -35,14 +36,13 @@ from ehservo.errors import ConfigError
 from ehservo.plant.design import DesignModel
 from ehservo.sensing.chain import SensingConfig
 
-#: Names of the built-in composites (``controller.type``) and their laws, in summation order.
-COMPOSITES: dict[str, tuple[str, ...]] = {
-    "smc": ("smc",),
-    "smc+fuzzy": ("smc", "fuzzy-pi"),
-    "fuzzy-pi": ("fuzzy-pi",),
-    "pid": ("pid",),
-    "open-loop": ("open-loop",),
-}
+#: Composites by name (``controller.type``): their laws, in summation order. A plugin adds one with
+#: ``COMPOSITES.register("pd-ff+fuzzy")(("pd-ff", "fuzzy-pi"))``; registered names only (no import path:
+#: the dashboard offers controller.type from this registry).
+COMPOSITES: Registry[tuple[str, ...]] = Registry("controller composite")
+for _name, _laws in (("smc", ("smc",)), ("smc+fuzzy", ("smc", "fuzzy-pi")), ("fuzzy-pi", ("fuzzy-pi",)),
+                     ("pid", ("pid",)), ("open-loop", ("open-loop",))):
+    COMPOSITES.register(_name)(_laws)
 DEFAULT_TYPE = "smc+fuzzy"
 #: estimators tried, in order, when a study puts a law under a profile its own estimator does not fit
 FALLBACK_ESTIMATORS = ("eso", "kalman", "differentiator")
@@ -265,7 +265,7 @@ def _law_refs(table: Mapping[str, Any], prefix: str) -> tuple[str, ...]:
             raise ConfigError(f"{prefix}.laws", f"must be a non-empty list of law names, got {laws!r}")
         if has_type:
             ctype = table["type"]
-            if COMPOSITES.get(ctype) != tuple(laws):
+            if ctype not in COMPOSITES or COMPOSITES[ctype] != tuple(laws):
                 raise ConfigError(
                     f"{prefix}.type", f"{ctype!r} contradicts {prefix}.laws = {laws!r}; give one of the two"
                 )
