@@ -149,9 +149,9 @@ def test_a_file_edited_after_import_never_stamps_the_older_code(user_modules: Pa
 
 
 NOT_COMPILED = ("analysis", "cli", "figures", "study", "dashboard", "scenario", "export", "config")
-#: compiled code inside those packages: the in-kernel judging (issue 18) is part of every kernel
-#: by design; metrics.py and diagnostics.py, which it plans its windows with, must stay out
-COMPILED_THERE = {os.path.join("analysis", "online.py")}
+#: compiled code inside those packages: none (the in-kernel judging's compiled half is sim/judge.py,
+#: part of every kernel by design; metrics.py and diagnostics.py, which plan its windows, stay out)
+COMPILED_THERE: set[str] = set()
 
 
 def test_no_registered_plant_or_law_depends_on_metrics_cli_or_help_files() -> None:

@@ -50,28 +50,13 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 
 #: Import cycles not removed yet: each found cycle must lie inside one of these (module sets).
 ALLOWED_CYCLES: dict[frozenset[str], str] = {
-    # Scenario.run() calls the engine, the engine's simulate() builds a Scenario: the lead removes
-    # it with the Result/scenario/engine split (issue 21 item 5: "Result imports neither the scenario
-    # builder nor figures")
-    frozenset({"ehservo.scenario", "ehservo.sim.engine"}): "lead",
     # execution's worker entry imports runner.run_variants lazily, runner imports execution:
     # the owner of study/execution.py removes it
     frozenset({"ehservo.study.execution", "ehservo.study.runner"}): "owner of study/execution.py",
 }
 
 #: Imports of a higher layer not removed yet: (importer, imported) -> who removes it.
-ALLOWED_UPWARD: dict[tuple[str, str], str] = {
-    # the same knot as the scenario <-> engine cycle (lead)
-    ("ehservo.scenario", "ehservo.analysis.context"): "lead (Scenario.context() builds the RunContext)",
-    ("ehservo.sim.engine", "ehservo.scenario"): "lead (engine.simulate builds a Scenario)",
-    ("ehservo.sim.engine", "ehservo.analysis.online"): "lead (in-kernel judging, analysis.online)",
-    ("ehservo.sim.stepper", "ehservo.scenario"): "lead (TYPE_CHECKING: the steppers are built from a Scenario)",
-    # reproduce() draws the paper's figures itself (documented so in docs/paper-reproduction.md);
-    # as for sweep and montecarlo, the command (cli/paper.py) should draw them from the runs it
-    # returns: analysis/paper.py has no owner in issue 21's split, the lead decides
-    ("ehservo.analysis.paper", "ehservo.figures.common"): "lead (analysis/paper.py, unassigned)",
-    ("ehservo.analysis.paper", "ehservo.figures.paper"): "lead (analysis/paper.py, unassigned)",
-}
+ALLOWED_UPWARD: dict[tuple[str, str], str] = {}
 
 #: Who may import matplotlib (at any level): the figures, the commands that draw, and the fuzzy
 #: package's own plots of membership functions.

@@ -88,8 +88,9 @@ def with_error(t: np.ndarray, e1: np.ndarray, **extra: np.ndarray) -> Result:
 # registry
 # --------------------------------------------------------------------------------------
 EXPECTED = (
-    "rms_e1", "max_abs_e1", "ss_mean_abs_e1", "ss_max_abs_e1", "overshoot", "max_abs_S", "max_abs_S_pre", "time_outside_layer",
-    "recovery_time", "peak_abs_e1_dist", "u_total_variation", "chattering", "u_rms", "iae", "itae", "sat_fraction",
+    "rms_e1", "max_abs_e1", "ss_mean_abs_e1", "ss_max_abs_e1", "overshoot", "max_abs_S", "max_abs_S_pre",
+    "time_outside_layer", "recovery_time", "peak_abs_e1_dist", "u_total_variation", "chattering", "u_rms", "iae",
+    "itae", "sat_fraction",
 )
 
 
@@ -464,7 +465,8 @@ def test_an_open_loop_run_has_no_tracking_metrics() -> None:
     assert all(math.isnan(m[name]) for name in tracking)
     assert not math.isnan(m["u_rms"]) and not math.isnan(m["sat_fraction"])
     s = summary(r, ctx)
-    assert s["loop"] == "open" and not {"steady_state_per_rest", "overshoot_per_move", "disturbance", "rest_windows"} & set(s)
+    assert s["loop"] == "open"
+    assert not {"steady_state_per_rest", "overshoot_per_move", "disturbance", "rest_windows"} & set(s)
     assert not {"reference_start", "reference_stroke", "limit_cycle"} & {d["code"] for d in s["diagnostics"]}
 
 

@@ -1,45 +1,13 @@
-"""What an analysis needs to know about a run besides its signals.
+"""What an analysis needs to know about a run besides its signals: :class:`RunContext`, :class:`OperatingLimits`.
 
-Metrics and diagnostics are pure functions of a :class:`~ehservo.sim.result.Result` and a
-:class:`RunContext`. The context is built from the run's scenario (plant model limits,
-the controller's own answer to "what is my boundary layer"), so generic analysis code
-never imports a specific plant or controller.
+Both are declared below the analysis (``RunContext`` in :mod:`ehservo.sim.context`, built by
+``Scenario.context()``; ``OperatingLimits`` by the plant) and named here too, where analysis
+code and user metrics read them.
 """
 
 from __future__ import annotations
 
-import dataclasses
-
-# declared by the plant (its layer); named here too because analysis code and tests read it from here
 from ehservo.plant.parameters import OperatingLimits
+from ehservo.sim.context import RunContext
 
 __all__ = ["OperatingLimits", "RunContext"]
-
-
-@dataclasses.dataclass(frozen=True)
-class RunContext:
-    """Scenario facts an analysis of one run may use.
-
-    Attributes
-    ----------
-    limits:
-        The simulated plant's :class:`OperatingLimits`.
-    boundary_layer:
-        Thickness φ [m/s²] of the controller's boundary layer on the sliding variable ``S``,
-        or None when no law of the controller has one.
-    x0:
-        Initial piston position [m] (the plant starts at rest there).
-    Ts:
-        Controller sample time [s].
-    closed_loop:
-        Whether a law of the controller reads the plant's measurements. An open-loop run
-        (a chirp, an identification input) tracks nothing: the metrics and diagnostics of
-        tracking (e1, steady state, overshoot, recovery, limit cycle at rest, the reference
-        checks) do not apply to it.
-    """
-
-    limits: OperatingLimits
-    boundary_layer: float | None
-    x0: float
-    Ts: float
-    closed_loop: bool = True

@@ -4,8 +4,9 @@ Why: a Monte Carlo row needs ~40 numbers, but judging it afterwards needs the wh
 (~25 signals x 2501 rows), a :class:`~ehservo.sim.result.Result` around it and ~30 numpy
 passes over it, in Python: as much time as the simulation itself once the plant step is
 vectorised. Here the lanes kernel (:mod:`ehservo.sim.lanes`) hands every row it would log
-(the same ``log_row``, into one scratch row) to :func:`accumulate`, which keeps what the
-metrics need in a few floats per lane.
+(the same ``log_row``, into one scratch row) to :func:`ehservo.sim.judge.accumulate` (the
+kernel half: the simulation layer compiles it), which keeps what the metrics need in a few
+floats per lane.
 
 One definition of every window: the rest windows, moves, overshoot segments, disturbance
 onset and recovery spans depend on the reference and F_ext only, so :func:`plan_for`
@@ -33,10 +34,43 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from ehservo._jit import jit
 from ehservo.analysis import diagnostics as D
 from ehservo.analysis import metrics as M
 from ehservo.analysis.context import RunContext
+from ehservo.sim.judge import (  # the kernel half: layout and accumulate
+    AFTER_MAX,
+    END_N,
+    F_LAST_SS,
+    F_PRE_ONSET,
+    F_PRE_STEP,
+    F_RECOVERY,
+    IAE,
+    ITAE,
+    LAST_ABOVE,
+    LEVEL,
+    MAXE,
+    MAXS,
+    MAXS_PRE,
+    N_FIXED,
+    NS_OUT,
+    P_FLAGS,
+    P_LC,
+    P_MV,
+    P_SS,
+    PRE_MAX,
+    PRE_N,
+    SAT,
+    SE2,
+    SEG_MAX,
+    SEG_N,
+    SS_N,
+    SS_SUM,
+    SU2,
+    TV,
+    VV_N,
+    XV_N,
+    N,
+)
 
 if TYPE_CHECKING:
     from ehservo.analysis.claims import PassCriteria
@@ -47,95 +81,6 @@ KNOWN_METRICS = ("rms_e1", "max_abs_e1", "ss_mean_abs_e1", "ss_max_abs_e1", "ove
                  "u_rms", "iae", "itae", "sat_fraction")
 KNOWN_CODES = ("reference_start", "reference_stroke", "end_stop", "saturation", "valve_travel", "valve_rate",
                "outside_layer", "limit_cycle")
-
-# accumulator slots (per lane)
-N, SE2, MAXE, SU2, TV, UPREV, IAE, ITAE, TPREV, AEPREV, YPREV, SAT, MAXS, MAXS_PRE, NS_OUT, PRE_MAX, PRE_N, SEG_MAX, \
-    SEG_N, LAST_ABOVE, LEVEL, AFTER_MAX, END_N, XV_N, VV_N, SS_SUM, SS_N = range(27)
-N_FIXED = 27
-# columns of a row (-1: not logged)
-C_X, C_XREF, C_U, C_SAT, C_S, C_XV, C_VV = range(7)
-# per-lane constants
-K_UMAX, K_PHI, K_XMIN, K_XMAX, K_XV, K_VV, K_FLOOR = range(7)
-# per-row plan: steady-state window, overshoot segment, limit-cycle slot, flags
-P_SS, P_MV, P_LC, P_FLAGS = range(4)
-F_PRE_ONSET, F_PRE_STEP, F_RECOVERY, F_LAST_SS = 1, 2, 4, 8
-
-
-@jit
-def _max(m: float, a: float) -> float:
-    # np.max semantics: a NaN anywhere makes the maximum NaN
-    return a if (a > m or a != a) else m
-
-
-@jit
-def accumulate(acc: Any, r: int, row: Any, cols: Any, k: Any, plan: Any, mv: Any, lc: Any) -> None:
-    """Fold logged row ``r`` (its values as ``log_row`` wrote them) into one lane's accumulators."""
-    t = row[0]
-    n = acc[N]
-    pr = plan[r]
-    flags = pr[P_FLAGS]
-    if cols[C_X] >= 0 and cols[C_XREF] >= 0:
-        x = row[cols[C_X]]
-        e = x - row[cols[C_XREF]]
-        ae = abs(e)
-        acc[SE2] += e * e
-        acc[MAXE] = _max(acc[MAXE], ae)
-        y = t * ae
-        if n > 0:
-            d = t - acc[TPREV]
-            acc[IAE] += d * (ae + acc[AEPREV]) / 2.0
-            acc[ITAE] += d * (y + acc[YPREV]) / 2.0
-        acc[AEPREV] = ae
-        acc[YPREV] = y
-        if pr[P_SS] >= 0:
-            acc[N_FIXED + pr[P_SS]] = _max(acc[N_FIXED + pr[P_SS]], ae)
-        if flags & F_LAST_SS:  # the settled half of the last rest window, added in time order as seq_sum
-            acc[SS_SUM] += ae
-            acc[SS_N] += 1.0
-        if pr[P_MV] >= 0:
-            j = pr[P_MV]  # mv[j] = (direction, target, accumulator slot)
-            slot = int(mv[j, 2])
-            acc[slot] = _max(acc[slot], mv[j, 0] * (x - mv[j, 1]))
-        if flags & F_PRE_STEP:
-            acc[PRE_MAX] = _max(acc[PRE_MAX], ae)
-            acc[PRE_N] += 1.0
-        if flags & F_RECOVERY:
-            if acc[SEG_N] == 0.0:
-                acc[LEVEL] = max(acc[PRE_MAX] if acc[PRE_N] > 0.0 else 0.0, k[K_FLOOR])
-            acc[SEG_MAX] = _max(acc[SEG_MAX], ae)
-            if ae > acc[LEVEL]:
-                acc[LAST_ABOVE] = acc[SEG_N]
-            acc[SEG_N] += 1.0
-        if not flags & F_PRE_ONSET:
-            acc[AFTER_MAX] = _max(acc[AFTER_MAX], ae)
-        if x > k[K_XMAX] or x < k[K_XMIN]:
-            acc[END_N] += 1.0
-        if pr[P_LC] >= 0:
-            lc[pr[P_LC], 0] = x
-    if cols[C_U] >= 0:
-        u = row[cols[C_U]]
-        acc[SU2] += u * u
-        if n > 0:
-            acc[TV] += abs(u - acc[UPREV])
-        acc[UPREV] = u
-        if pr[P_LC] >= 0:
-            lc[pr[P_LC], 1] = u
-    if cols[C_SAT] >= 0 and abs(row[cols[C_SAT]]) >= k[K_UMAX]:
-        acc[SAT] += 1.0
-    if cols[C_S] >= 0:
-        aS = abs(row[cols[C_S]])
-        acc[MAXS] = _max(acc[MAXS], aS)
-        if flags & F_PRE_ONSET:
-            acc[MAXS_PRE] = _max(acc[MAXS_PRE], aS)
-        if aS > k[K_PHI]:
-            acc[NS_OUT] += 1.0
-    if cols[C_XV] >= 0 and abs(row[cols[C_XV]]) >= k[K_XV]:
-        acc[XV_N] += 1.0
-    if cols[C_VV] >= 0 and abs(row[cols[C_VV]]) >= k[K_VV]:
-        acc[VV_N] += 1.0
-    acc[TPREV] = t
-    acc[N] = n + 1.0
-
 
 class _RefView:
     """Signals on the log's grid, read by the metrics' and diagnostics' own functions as a Result is read."""
@@ -204,6 +149,11 @@ def supported() -> bool:
     """Whether the registries hold exactly what :func:`row_from` computes (else rows are judged post-hoc)."""
     return tuple(M.METRICS) == KNOWN_METRICS and tuple(D.CODES) == KNOWN_CODES and tuple(
         c.__name__ for c in D._CHECKS) == tuple(f"_{c}" for c in KNOWN_CODES)
+
+
+def plan_of(run: Any) -> Plan | None:
+    """The plan of a prepared run (:class:`~ehservo.sim.engine.PreparedRun`), or None (judge post-hoc)."""
+    return plan_for(run.columns, run.ref, run.f_ext, run.n_rows, run.log_every, run.n_sub, run.h)
 
 
 def plan_for(columns: tuple[tuple[str, str], ...], ref: np.ndarray, f_ext: np.ndarray, n_rows: int, log_every: int,

@@ -2,7 +2,9 @@
 
 ``ehservo paper --out DIR`` (or :func:`reproduce`) runs the built-in scenarios
 ``paper-nominal`` and ``paper-disturbance`` as they are (SMC+FB, ``controller.type =
-"smc+fuzzy"``) and with ``controller.type = "smc"`` (four runs), and writes into DIR::
+"smc+fuzzy"``) and with ``controller.type = "smc"`` (four runs), and writes into DIR
+(the figures when given ``figures=ehservo.figures.paper.PAPER_FIGURES``, as the command
+does: the analysis returns data and the figures layer draws it)::
 
     fig02_friction.png ... fig12_sliding_disturbance.png   the paper's Figs. 2-12
     runs/<scenario>_<controller>/signals.csv, run.json     each run
@@ -23,7 +25,7 @@ import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import TYPE_CHECKING, Any, Protocol, TextIO
 
 from ehservo import __version__
 from ehservo.analysis.claims import (
@@ -104,7 +106,7 @@ def run_paper(overrides: Sequence[str] = ()) -> dict[str, Result]:
     return {key: sc.run() for key, sc in load_paper_scenarios(overrides).items()}
 
 
-def run_files(r: Result, report: Mapping[str, Any]) -> dict[str, str]:
+def run_files(r: Result, report: Mapping[str, Any]) -> dict[str, str | bytes]:
     """The files of one run: ``signals.csv``, ``run.json`` (:meth:`Result.files`), ``metrics.json`` (the report)."""
     from ehservo.sim.result import to_jsonable
 
@@ -166,12 +168,29 @@ class _Progress:
 # --------------------------------------------------------------------------------------
 # the whole reproduction
 # --------------------------------------------------------------------------------------
+class PaperFigures(Protocol):
+    """Figures :func:`reproduce` writes: their files and how to draw one from the four runs.
+
+    ``ehservo.figures.paper.PAPER_FIGURES`` is the paper's Figs. 2-12.
+    """
+
+    @property
+    def names(self) -> Sequence[tuple[str, str]]:
+        """(file name, what it shows) of every figure, in order."""
+        ...
+
+    def png(self, results: Mapping[str, Result], name: str) -> bytes:
+        """The PNG of figure ``name`` drawn from the runs keyed by :func:`~ehservo.analysis.claims.run_key`."""
+        ...
+
+
 def reproduce(
     out_dir: str | os.PathLike[str] = DEFAULT_OUT,
     overrides: Sequence[str] = (),
     *,
     progress: bool = True,
     stream: TextIO | None = None,
+    figures: PaperFigures | None = None,
 ) -> dict[str, Any]:
     """Run the paper's four configurations and write figures, per-run files and the claims.
 
@@ -187,6 +206,9 @@ def reproduce(
         Print one line per step (what, and how long it took [s]) on ``stream``.
     stream:
         Where progress goes (default ``sys.stderr``).
+    figures:
+        The figures to draw and write (``ehservo.figures.paper.PAPER_FIGURES``: Figs. 2-12,
+        what ``ehservo paper`` writes); None writes the runs and the claims only.
 
     Returns
     -------
@@ -200,8 +222,6 @@ def reproduce(
     ConfigError
         For a bad override or output directory, before anything is written.
     """
-    from ehservo.figures.common import figure_png
-    from ehservo.figures.paper import FIGURES, paper_figures
     from ehservo.sim.engine import build_result, prepare, run_prepared
 
     t_start = time.perf_counter()
@@ -209,7 +229,8 @@ def reproduce(
     scenarios = load_paper_scenarios(overrides)  # every override validated ...
     prepared = {key: prepare(sc) for key, sc in scenarios.items()}  # ... and every run's numerics
     out = check_output_dir(out_dir)  # ... before the directory is created
-    prog = _Progress(len(scenarios) + len(FIGURES) + 1, (stream or sys.stderr) if progress else None)
+    drawn = list(figures.names) if figures is not None else []
+    prog = _Progress(len(scenarios) + len(drawn) + 1, (stream or sys.stderr) if progress else None)
     prog.note(f"design model: {scenarios[run_key(SCENARIOS[0], SMC_FB)].design_rule()}")
     results: dict[str, Result] = {}
     metrics: dict[str, Any] = {}
@@ -233,11 +254,11 @@ def reproduce(
                       after=lambda _dt: " (compiled, cached for next time)")
         written += [f"{RUNS_DIR}/{key}/{name}" for name in ("signals.csv", "run.json", "metrics.json")]
 
-    makers = paper_figures(results)
-    for name, what in FIGURES:
+    for name, what in drawn:
 
         def draw(name: str = name) -> None:
-            write_files_atomically(out, {name: figure_png(makers[name]())})
+            assert figures is not None
+            write_files_atomically(out, {name: figures.png(results, name)})
 
         prog.step(f"drawing {name} ({what})", draw)
         written.append(name)

@@ -32,8 +32,9 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Reproduce, print one line per claim and where the files went; the exit code says whether all claims hold."""
     from ehservo.analysis.paper import reproduce
+    from ehservo.figures.paper import PAPER_FIGURES
 
-    report = reproduce(args.out, args.set or [], progress=not args.quiet)
+    report = reproduce(args.out, args.set or [], progress=not args.quiet, figures=PAPER_FIGURES)
     for c in report["claims"]:
         print(f"claim {c['id']:<3} {'pass' if c['pass'] else 'FAIL'}  {c['summary']}")
     print(f"wrote {len(report['files'])} files into {report['out_dir']} in {report['total_s']:.1f} s")

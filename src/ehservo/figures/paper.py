@@ -44,6 +44,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "FIGURES",
+    "PAPER_FIGURES",
     "lugre_sine_response",
     "paper_figures",
     "plot_control",
@@ -112,3 +113,19 @@ def paper_figures(results: Mapping[str, Result]) -> dict[str, Callable[[], Figur
     }
     assert list(makers) == [name for name, _ in FIGURES]
     return makers
+
+
+class _PaperFigures:
+    """The paper's Figs. 2-12 for :func:`ehservo.analysis.paper.reproduce` (its ``figures=``)."""
+
+    names = FIGURES
+
+    def png(self, results: Mapping[str, Result], name: str) -> bytes:
+        from ehservo.figures.common import figure_png
+
+        return figure_png(paper_figures(dict(results))[name]())
+
+
+#: what ``ehservo paper`` draws: ``reproduce(out, figures=PAPER_FIGURES)``
+PAPER_FIGURES = _PaperFigures()
+

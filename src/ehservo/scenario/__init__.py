@@ -46,7 +46,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from ehservo.analysis.context import RunContext
 from ehservo.config.fields import closest, from_mapping, parse_override, set_dotted, to_mapping, unknown_key_error
 from ehservo.control.composite import ControllerSpec
 from ehservo.errors import ConfigError, ConfigWarning, EhservoError
@@ -55,6 +54,7 @@ from ehservo.inputs.reference import reference_from_config
 from ehservo.plant.base import ParameterSet, PlantModel, plant_model
 from ehservo.plant.design import DesignModel
 from ehservo.sensing.chain import SensingConfig
+from ehservo.sim.context import RunContext
 from ehservo.sim.engine import SimConfig
 from ehservo.sim.result import Result
 

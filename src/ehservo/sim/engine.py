@@ -31,7 +31,7 @@ import math
 import signal
 import threading
 from types import ModuleType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -44,7 +44,10 @@ from ehservo.sim.integrators import ButcherTableau
 from ehservo.sim.result import Result, Status
 
 if TYPE_CHECKING:
-    from ehservo.scenario import Scenario
+    from ehservo.control.composite import ControllerSpec
+    from ehservo.plant.base import ParameterSet
+    from ehservo.plant.design import DesignModel
+    from ehservo.sensing.chain import SensingConfig
 
 #: stability test: |R(hλ)| may exceed 1 by this much (rounding of the polynomial)
 STABILITY_TOL = 1e-12
@@ -110,6 +113,33 @@ class SimConfig:
                 f"{', '.join(repr(n) for n in integrators.INTEGRATORS.names())}",
             )
         return integrators.get(self.method)
+
+
+class RunSpec(Protocol):
+    """What the engine reads of a scenario; a :class:`~ehservo.scenario.Scenario` is one.
+
+    The engine sits below the scenario builder: it names only what it reads (structurally
+    typed), so the simulation layer imports nothing above it.
+    """
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def plant_model(self) -> type[PlantModel]: ...
+    @property
+    def plant(self) -> ParameterSet: ...
+    @property
+    def controller(self) -> ControllerSpec: ...
+    @property
+    def sensing(self) -> SensingConfig: ...
+    @property
+    def reference(self) -> Any: ...
+    @property
+    def disturbance(self) -> Any: ...
+    @property
+    def sim(self) -> SimConfig: ...
+    def design_model_numbers(self) -> DesignModel: ...
+    def sensing_plant_figures(self) -> tuple[tuple[str, ...], float | None, float]: ...
 
 
 def ticks_per_sample(Ts: float, h: float) -> int:
@@ -229,7 +259,7 @@ class PreparedRun:
                 self.f_ext, self.h, self.n_sub, self.n_samples, self.log_every, self.limits)
 
 
-def prepare(sc: Scenario, *, reference_solver: bool = False) -> PreparedRun:
+def prepare(sc: RunSpec, *, reference_solver: bool = False) -> PreparedRun:
     """Validate the combination and tabulate inputs on the time grids (no simulation yet).
 
     A variable-step ``sim.method`` is refused (:attr:`SimConfig.tableau`: the compiled loop
@@ -365,7 +395,7 @@ class Lane:
     limits: np.ndarray
 
 
-def lane_of(run: PreparedRun, sc: Scenario) -> Lane:
+def lane_of(run: PreparedRun, sc: RunSpec) -> Lane:
     """The lane of ``sc`` on the prepared run of a scenario that differs from it only in plant values.
 
     The caller guarantees that (same plant model, grid, integrator, reference, disturbance and
@@ -388,13 +418,6 @@ def lanes_supported(run: PreparedRun) -> bool:
     return all(type(v) is float for v in run.p)
 
 
-def online_plan(run: PreparedRun) -> Any:
-    """The in-kernel judging plan of a prepared run (:func:`ehservo.analysis.online.plan_for`), or None."""
-    from ehservo.analysis import online
-
-    return online.plan_for(run.columns, run.ref, run.f_ext, run.n_rows, run.log_every, run.n_sub, run.h)
-
-
 def run_lanes(run: PreparedRun, lanes: list[Lane], plan: Any = None, consts: np.ndarray | None = None) -> list[RawRun]:
     """Many runs in one compiled call: ``run`` with each lane's plant values, state copies and log.
 
@@ -405,7 +428,7 @@ def run_lanes(run: PreparedRun, lanes: list[Lane], plan: Any = None, consts: np.
     Dask, where the per-lane metrics (Python) run in parallel too. Ctrl-C stops the call within
     one controller sample (:class:`KeyboardInterrupt`, no lane becomes a result).
 
-    With a ``plan`` (:func:`online_plan`) and each lane's ``consts`` (``plan.constants``) the
+    With a ``plan`` (:func:`ehservo.analysis.online.plan_of`) and each lane's ``consts`` (``plan.constants``) the
     kernel judges the rows while it runs instead of logging them: each RawRun has an empty
     log and ``judged`` set (:mod:`ehservo.analysis.online`).
     """
@@ -469,7 +492,7 @@ def divergence_message(run: PreparedRun, t: float, y: np.ndarray, limits: np.nda
     return f"diverged at t = {t:.6g} s: state {what} {why}; state: {state}"
 
 
-def build_result(raw: RawRun, run: PreparedRun, sc: Scenario, *, record_config: bool = True) -> Result:
+def build_result(raw: RawRun, run: PreparedRun, sc: RunSpec, *, record_config: bool = True) -> Result:
     """Wrap a kernel output as a :class:`Result` with its scenario, status and provenance.
 
     ``record_config=False`` skips writing the resolved configuration into ``meta`` (batch rows
@@ -480,7 +503,7 @@ def build_result(raw: RawRun, run: PreparedRun, sc: Scenario, *, record_config: 
     return Result.create(signals, units, sc, raw.status, raw.message, record_config=record_config)
 
 
-def simulate(sc: Scenario) -> Result:
+def simulate(sc: RunSpec) -> Result:
     """Simulate a scenario: its plant under its sampled controller (see the module docstring).
 
     With a variable-step ``sim.method`` (radau, bdf, lsoda) the same loop runs through
@@ -493,7 +516,7 @@ def simulate(sc: Scenario) -> Result:
     return build_result(run_prepared(run), run, sc)
 
 
-def simulate_reference(sc: Scenario, *, solver: str = "Radau", rtol: float = 1e-9, atol_scale: float = 1e-9,
+def simulate_reference(sc: RunSpec, *, solver: str = "Radau", rtol: float = 1e-9, atol_scale: float = 1e-9,
                        controller: Any = None) -> Result:
     """The same closed loop, driven from Python between controller samples, for verification.
 
@@ -580,6 +603,7 @@ __all__ = [
     "GRID_RTOL",
     "Lane",
     "PreparedRun",
+    "RunSpec",
     "SimConfig",
     "SimulationError",
     "build_result",
@@ -587,7 +611,6 @@ __all__ = [
     "lane_of",
     "lanes_supported",
     "max_stable_step",
-    "online_plan",
     "prepare",
     "run_lanes",
     "run_prepared",

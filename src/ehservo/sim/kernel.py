@@ -124,7 +124,7 @@ def generate_source(model: type[PlantModel], laws: tuple[type[Law], ...], tab: B
         "import numpy as np",
         "from ehservo._jit import jit, jit_inline",
         "from ehservo.sim.lanes import jit_lanes",
-        "from ehservo.analysis.online import accumulate as _judge",
+        "from ehservo.sim.judge import accumulate as _judge",
         "from ehservo.sensing.chain import acquire as _acquire",
         "from ehservo.sensing.chain import actuate as _actuate",
         "from ehservo.control.sensor import make_meas as _make_meas",

@@ -13,7 +13,7 @@ their initial state and limits) in one compiled call:
   and the log run per lane, scalar, on the lane's own state arrays, exactly as ``run``
   runs them;
 - judging a study row (``ACC`` with columns): each row ``log_row`` writes goes to one scratch
-  row per lane and to :func:`ehservo.analysis.online.accumulate` instead of a full log.
+  row per lane and to :func:`ehservo.sim.judge.accumulate` instead of a full log.
 
 What vectorises (checked on the AVX-512 machine of issue 18 with ``inspect_asm``): the whole
 ``rk_lanes`` loop body, the plant's friction included since its exp/tanh are
@@ -120,7 +120,7 @@ def lanes_source(n: int, n_par: int, n_laws: int, has_project: bool, aborted: in
         f"def run_lanes(Y0, PV, UMAX, sp, SS{law_args}, ref, f_ext, h, n_sub, n_samples, log_every, LIM, LOG,",
         "              SIG, abort, NLOG, FAIL, STATUS, YF, ACC, JCOLS, JK, JPLAN, JMV, LC):",
         "    # lane l: the run() of row l of every per-lane array (see ehservo.sim.lanes); with ACC (judge)",
-        "    # each logged row goes to the lane's one scratch row and ehservo.analysis.online.accumulate",
+        "    # each logged row goes to the lane's one scratch row and ehservo.sim.judge.accumulate",
         "    n_lanes = Y0.shape[0]",
         "    judge = ACC.shape[1] > 0",
         f"    n_blocks = (n_lanes + {B - 1}) // {B}",

@@ -39,11 +39,10 @@ from ehservo.config.time import GRID_RTOL
 from ehservo.errors import ConfigError, SimulationError
 from ehservo.plant.base import ParameterSet, PlantModel
 from ehservo.sim import integrators, kernel
-from ehservo.sim.engine import check_step, prepare, ticks_per_sample
+from ehservo.sim.engine import RunSpec, check_step, prepare, ticks_per_sample
 
 if TYPE_CHECKING:
     from ehservo.control.base import Law
-    from ehservo.scenario import Scenario
 
 __all__ = ["ClosedLoopStepper", "PlantStepper", "steps_in"]
 
@@ -141,7 +140,7 @@ class PlantStepper:
         self.reset()
 
     @classmethod
-    def from_scenario(cls, sc: Scenario) -> PlantStepper:
+    def from_scenario(cls, sc: RunSpec) -> PlantStepper:
         """The simulated plant of ``sc`` (``plant.*``, ``sim.h``, ``sim.method``, ``sim.x0``)."""
         return cls(sc.plant_model, sc.plant, h=sc.sim.h, method=sc.sim.method, x0=sc.sim.x0,
                    laws=tuple(s.law for s in sc.controller.laws))
@@ -216,7 +215,7 @@ class ClosedLoopStepper:
     [m] added to the reference position at each sample.
     """
 
-    def __init__(self, sc: Scenario) -> None:
+    def __init__(self, sc: RunSpec) -> None:
         run = prepare(sc)
         self.scenario = sc
         self.plant = PlantStepper.from_scenario(sc)

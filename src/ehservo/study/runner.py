@@ -73,7 +73,6 @@ from ehservo.sim.engine import (
     lane_of,
     lanes_supported,
     max_stable_step,
-    online_plan,
     prepare,
     run_lanes,
     run_prepared,
@@ -638,7 +637,7 @@ def _run_group(members: list[_Variant], options: RunOptions) -> dict[int, dict[s
             laned.append(v)
         else:
             rows[v.index] = lane
-    plan = online_plan(run) if os.environ.get(POST_HOC_ENV, "") in ("", "0") else None
+    plan = online.plan_of(run) if os.environ.get(POST_HOC_ENV, "") in ("", "0") else None
     if plan is None:
         for v, raw in zip(laned, run_lanes(run, lanes)):
             rows[v.index] = _guarded(v.sc, lambda v=v, raw=raw: _judged(raw, run, v.sc, v.notes, options))
