@@ -8,6 +8,12 @@ Linearises the scenario's plant (``ehservo.analysis.linearize``) and writes into
   dominating its mode;
 - ``bode.png`` and ``pole-zero.png``: valve + cylinder, u -> x and u -> v.
 
+With ``--closed-loop``: the sampled closed loop (plant + ZOH + the scenario's discrete
+controller, estimator and sensor stage) linearised at rest at ``--x-op``
+(``ehservo.analysis.linearize_loop``): ``loop.json`` (margins, closed-loop poles, the
+matrices), ``loop-bode.png`` (L, S, T), ``nyquist.png`` and ``step-check.png`` (a small
+reference step of the nonlinear loop against the linear model).
+
 Needs python-control: ``pip install 'ehservo[control]'``.
 """
 
@@ -29,8 +35,11 @@ operating point (one of):
   --at x=..,v=..,p_L=..,z=..,x_v=..,v_v=..[,u=..,F_ext=..]   an explicit state (every state)
   --at-time T       the state, u and F_ext of a run of the scenario at time T [s]
 
+closed loop (--closed-loop): at rest at --x-op (default sim.x0) with the reference held there
+
 examples:
   ehservo linearize paper-nominal --out lin
+  ehservo linearize paper-nominal --closed-loop --set controller.type=pid --out loop-pid
   ehservo linearize paper-nominal --at-time 0.1 --out lin-move
   ehservo linearize chirp-open-loop --set plant.m=48 --at v=0.05 --out lin-heavy
 
@@ -64,6 +73,13 @@ def register(subparsers: Any) -> None:
                     "steady sliding")
     p.add_argument("--rel-step", type=float, default=None, metavar="R",
                    help="relative finite-difference step (of each state's scale; default 1e-6)")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="linearise the sampled closed loop (plant + ZOH + controller) at rest instead: margins, "
+                   "S and T, Nyquist, and a small-step check against the nonlinear loop")
+    p.add_argument("--x-op", type=float, default=None, metavar="X",
+                   help="rest position of the closed loop [m] (default sim.x0); only with --closed-loop")
+    p.add_argument("--step", type=float, default=1e-6, metavar="M",
+                   help="reference step of the check [m] (default 1e-6); only with --closed-loop")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
     p.add_argument("--strict", action="store_true",
                    help=f"exit with status {codes.WARNINGS} if the point is on or near a non-smooth spot")
@@ -103,6 +119,10 @@ def run(args: argparse.Namespace) -> int:
     from ehservo.scenario import load_scenario
     from ehservo.study.execution import interrupts_deferred, output_directory
 
+    if args.closed_loop:
+        return run_closed_loop(args)
+    if args.x_op is not None:
+        raise ConfigError("--x-op", "is the rest position of --closed-loop; give --closed-loop, or --at for the plant")
     lin._control()  # a missing optional dependency is a one-line error before any work
     sc = load_scenario(args.scenario, args.set)
     at: Any = None
@@ -154,5 +174,62 @@ def run(args: argparse.Namespace) -> int:
         print(f"warning: {w}", file=sys.stderr)
     print(f"wrote {', '.join(sorted(files))} into {out}")
     if args.strict and J.warnings():
+        return codes.WARNINGS
+    return codes.OK
+
+
+#: duration of the small-step check [s]
+CHECK_DURATION = 0.1
+#: the step check fails (a warning) above this relative difference
+CHECK_TOL = 0.01
+
+
+def run_closed_loop(args: argparse.Namespace) -> int:
+    """``--closed-loop``: the linearised sampled loop, its margins and the step check."""
+    from ehservo.analysis import linearize_loop as ll
+    from ehservo.outputs import write_files_atomically
+    from ehservo.scenario import load_scenario
+    from ehservo.study.execution import interrupts_deferred, output_directory
+
+    if args.at is not None or args.at_time is not None:
+        raise ConfigError("--at", "the closed loop is linearised at rest: use --x-op, not --at/--at-time")
+    if not (math.isfinite(args.step) and 0.0 < abs(args.step) <= 1e-3):
+        raise ConfigError("--step", f"must be a non-zero step of at most 1e-3 m (small-signal), got {args.step:g}")
+    sc = load_scenario(args.scenario, args.set)
+    rel = 1e-6 if args.rel_step is None else args.rel_step
+    with output_directory(args.out, key="--out") as out:
+        model = ll.linearize_loop(sc, args.x_op, rel_step=rel)
+        check = ll.verify_step(sc, model, args.step, CHECK_DURATION)
+        mg = model.margins()
+        with interrupts_deferred():
+            from ehservo.figures.frequency import loop_pngs
+
+        laws = "+".join(s.law.name for s in sc.controller.laws)
+        title = f"{sc.name}: {laws}, sampled loop at rest at x = {model.x_op:g} m"
+        data = {"scenario": sc.name, "laws": laws, **model.to_jsonable(),
+                "step_check": {"amplitude": args.step, "duration": CHECK_DURATION,
+                               "relative_error": check["relative_error"]}}
+        files: dict[str, str | bytes] = {"loop.json": json.dumps(data, indent=2, default=float) + "\n",
+                                         **loop_pngs(model, check, title)}
+        write_files_atomically(out, files, key="--out")
+    print(f"sampled closed loop of {sc.name!r} ({laws}, Ts = {model.Ts:g} s) at rest at x = {model.x_op:g} m: "
+          f"{model.Phi.shape[0]} plant + {model.Ac.shape[0]} controller states")
+    print(f"  {'stable' if mg['stable'] else 'UNSTABLE'} (largest |z| {mg['spectral_radius']:.6g})")
+    gm_db = f" ({mg['gain_margin_db']:.3g} dB)" if mg["gain_margin_db"] is not None else ""
+    print(f"  gain margin {mg['gain_margin']:.4g}{gm_db}; phase margin {mg['phase_margin_deg']:.4g} deg at "
+          f"{mg['crossover_hz'] or float('nan'):.4g} Hz; delay margin {1e3 * mg['delay_margin_s']:.4g} ms "
+          f"({mg['delay_margin_samples']:.3g} samples)")
+    print(f"  peak |S| {mg['peak_S']:.4g} at {mg['peak_S_hz']:.4g} Hz; peak |T| {mg['peak_T']:.4g}; "
+          f"bandwidth of T {mg['bandwidth_T_hz'] or float('nan'):.4g} Hz")
+    print(f"  check: a {args.step:g} m reference step of the nonlinear loop differs from the linear model by "
+          f"{100 * check['relative_error']:.3g} % of its peak")
+    warnings = list(model.notes)
+    if check["relative_error"] > CHECK_TOL:
+        warnings.append(f"the nonlinear loop differs from the linear model by {100 * check['relative_error']:.3g} % "
+                        "(> 1 %): the step is not small-signal here (try a smaller --step) or the point is not smooth")
+    for w in warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"wrote {', '.join(sorted(files))} into {out}")
+    if args.strict and warnings:
         return codes.WARNINGS
     return codes.OK

@@ -1,4 +1,4 @@
-"""Bode and pole-zero figures of a linearised plant (``ehservo linearize``).
+"""Bode and pole-zero figures of a linearised plant, and the sampled loop's L, S, T, Nyquist and step check.
 
 Both take a named ``control.StateSpace`` (:func:`ehservo.analysis.linearize.linearize`)
 and pick channels by name, e.g. ``("u", "x")`` for valve voltage → piston position.
@@ -109,4 +109,107 @@ def frequency_pngs(sys: Any, units: dict[str, str], title: str, marks: dict[str,
     return {
         "bode.png": figure_png(bode_figure(sys, channels, units, title, marks), dpi=DPI),
         "pole-zero.png": figure_png(pole_zero_figure(sys, channels, title), dpi=DPI),
+    }
+
+
+# --------------------------------------------------------------------------------------
+# the sampled closed loop (ehservo linearize --closed-loop)
+# --------------------------------------------------------------------------------------
+def loop_figure(model: Any, title: str | None = None) -> Figure:
+    """|L|, ∠L, |S| and |T| against frequency up to Nyquist, margins marked (a ``LoopModel``)."""
+    from matplotlib.figure import Figure
+
+    sens = model.sensitivities()
+    mg = model.margins()
+    f, L, S, T = sens["f"], sens["L"], sens["S"], sens["T"]
+    fig = Figure(figsize=(7.5, 8.0), layout="constrained")
+    am, ap, ast = fig.subplots(3, 1, sharex=True, height_ratios=[2, 1.2, 2])
+    am.semilogx(f, 20 * np.log10(np.abs(L)), color="C0", label="|L| loop (broken at the valve input)")
+    am.axhline(0.0, color="0.5", lw=0.8)
+    ap.semilogx(f, np.degrees(np.unwrap(np.angle(L))), color="C1")
+    for deg in (-180.0, -540.0, 180.0):
+        ap.axhline(deg, color="0.5", lw=0.8, ls=":")
+    ast.semilogx(f, 20 * np.log10(np.abs(S)), color="C2", label=f"|S| = |1/(1+L)|, peak {mg['peak_S']:.3g}")
+    ast.semilogx(f, 20 * np.log10(np.abs(T)), color="C3", label=f"|T| = |L/(1+L)|, peak {mg['peak_T']:.3g}")
+    ast.axhline(20 * math.log10(2.0), color="0.5", lw=0.8, ls=":", label="|S| = 2 (6 dB)")
+    for fc in mg.get("crossovers_hz", []):
+        for ax in (am, ap):
+            ax.axvline(fc, color="0.6", lw=0.8, ls="--")
+    gm = mg["gain_margin"]
+    gm_text = f"GM {gm:.3g} ({mg['gain_margin_db']:.2f} dB)" if mg["gain_margin_db"] is not None else f"GM {gm:g}"
+    pm_text = (f"PM {mg['phase_margin_deg']:.3g} deg at {mg['crossover_hz']:.4g} Hz" if mg["crossover_hz"]
+               else "no crossover")
+    am.set_title(f"{gm_text}, {pm_text}, delay margin {1e3 * mg['delay_margin_s']:.3g} ms "
+                 f"({mg['delay_margin_samples']:.3g} samples)", fontsize=9)
+    am.set_ylabel("|L| [dB]")
+    ap.set_ylabel("phase of L [deg]")
+    ast.set_ylabel("[dB]")
+    ast.set_xlabel(f"frequency [Hz] (Nyquist {0.5 / model.Ts:g} Hz)")
+    for ax in (am, ap, ast):
+        ax.grid(True, which="both", alpha=0.3)
+    am.legend(loc="lower left", fontsize=8)
+    ast.legend(loc="lower left", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def nyquist_figure(model: Any, title: str | None = None) -> Figure:
+    """L(e^{jωTs}) for ω from 0 to Nyquist (and its mirror), the unit circle and −1; full and zoomed."""
+    from matplotlib.figure import Figure
+
+    sens = model.sensitivities()
+    L = sens["L"]
+    fig = Figure(figsize=(10, 4.6), layout="constrained")
+    full, zoom = fig.subplots(1, 2)
+    th = np.linspace(0, 2 * math.pi, 400)
+    for ax in (full, zoom):
+        ax.plot(L.real, L.imag, color="C0", label="L, 0.1 Hz .. Nyquist")
+        ax.plot(L.real, -L.imag, color="C0", ls=":", lw=0.8, label="mirror (negative frequencies)")
+        ax.plot(np.cos(th), np.sin(th), color="0.6", lw=0.8, label="|L| = 1")
+        ax.plot([-1], [0], "x", color="C3", ms=10, mew=2, label="-1")
+        ax.set_aspect("equal", adjustable="datalim" if ax is full else "box")
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("Re L")
+        ax.set_ylabel("Im L")
+    zoom.set_xlim(-3, 1)
+    zoom.set_ylim(-2, 2)
+    zoom.set_title("near -1", fontsize=9)
+    full.set_title("whole curve", fontsize=9)
+    zoom.legend(loc="upper right", fontsize=7)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def step_check_figure(check: dict[str, Any], title: str | None = None) -> Figure:
+    """δx of the nonlinear sampled loop and of the linear model for a small reference step."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.5, 4.2), layout="constrained")
+    ax, ae = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
+    t = 1e3 * check["t"]
+    a = check["amplitude"]
+    ax.plot(t, 1e6 * check["nonlinear"], color="C0", lw=2.2, label="nonlinear sampled loop (kernel)")
+    ax.plot(t, 1e6 * check["linear"], color="C1", ls="--", label="linear discrete model")
+    ax.set_ylabel("δx [µm]")
+    ax.set_title(f"reference step of {1e6 * a:.3g} µm: max difference {100 * check['relative_error']:.3g} % of the "
+                 "peak", fontsize=9)
+    ae.plot(t, 1e6 * (check["nonlinear"] - check["linear"]), color="C2")
+    ae.set_ylabel("difference [µm]")
+    ae.set_xlabel("time since the step [ms]")
+    for axx in (ax, ae):
+        axx.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def loop_pngs(model: Any, check: dict[str, Any], title: str) -> dict[str, bytes]:
+    """``loop-bode.png``, ``nyquist.png`` and ``step-check.png`` as bytes (for an atomic write)."""
+    return {
+        "loop-bode.png": figure_png(loop_figure(model, title), dpi=DPI),
+        "nyquist.png": figure_png(nyquist_figure(model, title), dpi=DPI),
+        "step-check.png": figure_png(step_check_figure(check, title), dpi=DPI),
     }
