@@ -12,9 +12,15 @@ voltage (a scenario with the ``open-loop`` law replaying it, ``signal = "csv"``,
   they are measured; all experiments are fitted at once. Per experiment the initial
   position is estimated (the first sample is noisy, and the spring, the volumes and the
   stops see the absolute position), and so are the initial chamber pressures when the
-  replay starts at the measured ones; these shifts enter through sensitivities computed
-  once at the start values and are profiled out by linear least squares, as are optional
-  constant sensor offsets (``offsets``).
+  replay starts at the measured ones; these shifts enter through sensitivities at a
+  linearisation point, profiled out by linear least squares (as are optional constant
+  sensor offsets, ``offsets``); the point is moved to each solution and the fit repeated
+  until it stays put (:func:`_fit_from`), so the result does not depend on the start.
+- **Starts**: ``starts`` > 1 (``--starts``) fits from spread start points too and keeps the
+  lowest χ²; a single fit failing the χ² test does so on its own (:func:`identify`).
+- **Misfit**: a χ² p-value and a Ljung–Box whiteness test of the residuals
+  (:func:`~ehservo.analysis.identify_result.misfit_tests`) warn when the model does not
+  explain the data to the noise level.
 - **Parameters** move on a log scale when they are positive by nature (their range has a
   lower bound >= 0 and they start > 0), else linearly in units of their start value, with
   coordinates 0 at the start; bounds come from the parameter ranges (``Params.field_info``),
