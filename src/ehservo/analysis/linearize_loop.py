@@ -61,6 +61,9 @@ SETTLE = 0.2
 CTRL_REL_STEP = 1e-6
 #: a controller state whose value is below this is differenced with this step [its unit]
 CTRL_MIN_SCALE = 1e-6
+#: the controller's step sensitivity compares steps × and / this factor, and warns above CTRL_SENSITIVITY_WARN
+CTRL_SENSITIVITY_FACTOR = 10.0
+CTRL_SENSITIVITY_WARN = 1e-3
 #: the loop's states must be constant at the rest point to this (relative to their scale) per sample
 REST_TOL = 1e-9
 #: frequency points of S, T and L (log-spaced up to the Nyquist frequency)
@@ -398,8 +401,12 @@ def _output_scales(J: Jacobians) -> np.ndarray:
 
 
 def _controller_jacobians(lp: _Loop, k: int, o0: np.ndarray, c0: np.ndarray, r0: np.ndarray,
-                          o_scale: np.ndarray, r_scale: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Central differences of (c, o, r) -> (c⁺, u) of the compiled controller at sample k."""
+                          o_scale: np.ndarray, r_scale: np.ndarray, rel: float = CTRL_REL_STEP,
+                          keep: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+    """Central differences of (c, o, r) -> (c⁺, u) of the compiled controller at sample k.
+
+    ``keep``: the controller states to keep (default: those that reach u, :func:`_influential`).
+    """
 
     def f(c: np.ndarray, o: np.ndarray, r: np.ndarray) -> np.ndarray:
         lp.set_c(c)
@@ -409,7 +416,7 @@ def _controller_jacobians(lp: _Loop, k: int, o0: np.ndarray, c0: np.ndarray, r0:
     def diff(which: int, x0: np.ndarray, scale: np.ndarray) -> np.ndarray:
         cols = []
         for j in range(x0.size):
-            d = CTRL_REL_STEP * max(abs(float(x0[j])), float(scale[j]))
+            d = rel * max(abs(float(x0[j])), float(scale[j]))
             args_p = [c0.copy(), o0.copy(), r0.copy()]
             args_m = [c0.copy(), o0.copy(), r0.copy()]
             args_p[which][j] += d
@@ -423,7 +430,7 @@ def _controller_jacobians(lp: _Loop, k: int, o0: np.ndarray, c0: np.ndarray, r0:
     lp.set_c(c0)
     nc = c0.size
     Ac, Bo, Br, Cc, Do, Dr = Mc[:nc], Mo[:nc], Mr[:nc], Mc[nc:], Mo[nc:], Mr[nc:]
-    keep = _influential(Ac, Cc)
+    keep = _influential(Ac, Cc) if keep is None else keep
     return Ac[np.ix_(keep, keep)], Bo[keep], Br[keep], Cc[:, keep], Do, Dr
 
 
@@ -466,9 +473,24 @@ def linearize_loop(scenario: Scenario, x_op: float | None = None, *, settle: flo
     o0 = lp.outputs(y0)
     r_scale = np.array([J.scales[J.states.index("x")] * 10.0 ** (-i) for i in range(r0.size)])
     r_scale = np.maximum(r_scale, CTRL_MIN_SCALE)
-    Ac, Bo, Br, Cc, Do, Dr = _controller_jacobians(lp, n_settle, o0, c0, r0, _output_scales(J), r_scale)
-    if not all(np.all(np.isfinite(M)) for M in (Ac, Bo, Br, Cc, Do, Dr)):
+    mats = _controller_jacobians(lp, n_settle, o0, c0, r0, _output_scales(J), r_scale)
+    Ac, Bo, Br, Cc, Do, Dr = mats
+    if not all(np.all(np.isfinite(M)) for M in mats):
         raise ConfigError("controller", "the controller's finite differences are not finite at the rest point")
+    # the controller's step sensitivity, as the plant's: a non-smooth spot (a sign, a clamp) at the point
+    # makes the matrices depend on the step, and the linear model means little there
+    keep = _influential(*_controller_jacobians(lp, n_settle, o0, c0, r0, _output_scales(J), r_scale,
+                                               keep=np.arange(c0.size))[0::3])
+    sens = 0.0
+    for f in (CTRL_SENSITIVITY_FACTOR, 1.0 / CTRL_SENSITIVITY_FACTOR):
+        other = _controller_jacobians(lp, n_settle, o0, c0, r0, _output_scales(J), r_scale,
+                                      rel=CTRL_REL_STEP * f, keep=keep)
+        for a, b in zip(mats, other):
+            if a.size:
+                sens = max(sens, float(np.max(np.abs(a - b))) / max(float(np.max(np.abs(a))), 1e-300))
+    if sens > CTRL_SENSITIVITY_WARN:
+        notes.append(f"the controller's matrices change by {sens:.3g} (relative) with the difference step: a "
+                     "non-smooth spot of the controller (estimator) is at the point, and the linear model is doubtful")
     return LoopModel(Ts=Ts, Phi=np.asarray(Phi), Gamma=np.asarray(Gamma), Cp=J.C, Ac=Ac, Bo=Bo, Br=Br, Cc=Cc,
                      Do=Do, Dr=Dr, states=J.states, outputs=J.outputs, x_op=x_op, plant=J, notes=tuple(notes))
 
