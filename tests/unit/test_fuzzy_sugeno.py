@@ -158,3 +158,17 @@ def test_the_fuzzy_pi_law_runs_a_sugeno_system() -> None:
                                          "sim.t_end=0.05"])
     res = sc.run()
     assert res.ok and np.any(res["u_fb"] != 0.0)
+
+
+def test_fuzzy_commands_show_and_convert_sugeno(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from ehservo import cli
+
+    assert cli.main(["fuzzy", "show", str(DATA / "sugeno_linear.fis")]) == 0
+    text = capsys.readouterr().out
+    assert "Sugeno of order 1" in text and "IF e is NOT Z OR de is P THEN u is D" in text
+    assert "linear         -0.2 + 1.5·e + 0.4·de" in text
+    named = read_fis(DATA / "sugeno_linear.fis", "fis")
+    out = tmp_path / "s.toml"
+    assert cli.main(["fuzzy", "convert", str(DATA / "sugeno_linear.fis"), str(out)]) == 0
+    back = cli.main(["fuzzy", "convert", str(out), str(tmp_path / "s.fis")])
+    assert back == 0 and read_fis(tmp_path / "s.fis", "fis").sha256 == named.sha256
