@@ -90,7 +90,7 @@ def register(subparsers: Any) -> None:
                    "chi2 (default 1; a fit that fails the chi2 test tries 4 more on its own)")
     p.add_argument("--add-noise", action="store_true",
                    help="add Gaussian noise of the --noise levels to the data first (synthetic round trips)")
-    p.add_argument("--seed", type=int, default=0, help="seed of --add-noise (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of --add-noise and of the spread --starts (default 0)")
     p.add_argument("--strict", action="store_true",
                    help=f"exit with status {codes.WARNINGS} if the fit has warnings (e.g. not identifiable)")
     p.set_defaults(func=run)
