@@ -240,7 +240,7 @@ class ControllerSpec:
         """
         ctx = CompileContext(design=design, Ts=self.Ts, n_samples=n_samples)
         for s in self.laws:  # a user's law is checked before its first run: a bad write is silent in compiled code
-            check_on_first_use(s.law, s.config, design)
+            check_on_first_use(s.law, s.config, design, self.Ts)
         sensing = SensingConfig() if sensing is None else sensing
         sp, ss = compile_stage(self.estimator, sensing, design, self.Ts, n_samples, output_names, P_s, alpha)
         return CompiledController(

@@ -167,7 +167,7 @@ def _signal_names_check(law: type[Law]) -> tuple[bool, str]:
 
 def check_law_protocol(
     law_cls: type, config: Any = None, design: Any = None, *, n: int = N_SAMPLES, seed: int = 0,
-    engine: Callable[[type, Any], tuple[bool, str]] | None = None, compile_errors: bool = False,
+    engine: Callable[[type, Any], tuple[bool, str]] | None = None, compile_errors: bool = False, Ts: float = TS,
 ) -> ConformanceReport:
     """Check a control law class against the protocol (see :mod:`ehservo.analysis.conformance`).
 
@@ -186,6 +186,8 @@ def check_law_protocol(
         A function ``(law_cls, config) -> (passed, detail)`` run as the "zero-order hold"
         check (:func:`ehservo.analysis.conformance.check_law` passes its simulation in the
         engine, which sits above this layer), or None.
+    Ts:
+        The sample time [s] the law is compiled and driven at (the scenario's, on first use).
     compile_errors:
         Raise numba's error when the step does not compile, instead of reporting it as
         the failed property "runs" (:func:`check_on_first_use`: the CLI names the user's
@@ -198,13 +200,13 @@ def check_law_protocol(
     config = law_cls.Config() if config is None else config
     design = _default_design() if design is None else design
     rng = np.random.default_rng(seed)
-    meas = random_meas(rng, n)
-    ctx = CompileContext(design=design, Ts=TS, n_samples=n + EXCURSION_SAMPLES)
+    meas = random_meas(rng, n, Ts)
+    ctx = CompileContext(design=design, Ts=Ts, n_samples=n + EXCURSION_SAMPLES)
     try:
         params = law_cls.compile(config, ctx)
         init = np.asarray(law_cls.initial_state(config), float)
         phi = law_cls.boundary_layer(config)
-        law_cls.check(config, TS, f"controller.{law_cls.name}")
+        law_cls.check(config, Ts, f"controller.{law_cls.name}")
     except Exception as exc:
         checks["compile"] = (False, f"raised {type(exc).__name__}: {exc}")
         return ConformanceReport(f"law {name}", checks)
@@ -222,7 +224,7 @@ def check_law_protocol(
     try:
         first = _drive(law_cls, params, config, meas)
         second = _drive(law_cls, params, config, meas)
-        excursion = _drive(law_cls, params, config, _excursion(EXCURSION_SAMPLES))
+        excursion = _drive(law_cls, params, config, _excursion(EXCURSION_SAMPLES, Ts))
         after_excursion = _drive(law_cls, params, config, meas)
     except Exception as exc:
         if compile_errors and type(exc).__module__.startswith("numba"):
@@ -277,7 +279,7 @@ def first_use_checked() -> Iterator[None]:
         _SUSPENDED.reset(token)
 
 
-def check_on_first_use(law: type[Law], config: Any, design: Any) -> None:
+def check_on_first_use(law: type[Law], config: Any, design: Any, Ts: float = TS) -> None:
     """Check a law from outside the package the first time this process compiles it (with that config and design).
 
     Raises :class:`ConformanceError` (one line listing each failed property, e.g. a step
@@ -290,6 +292,6 @@ def check_on_first_use(law: type[Law], config: Any, design: Any) -> None:
         return
     if law in _CHECKED or _SUSPENDED.get():
         return
-    check_law_protocol(law, config, design, compile_errors=True).raise_on_failure()
+    check_law_protocol(law, config, design, compile_errors=True, Ts=Ts).raise_on_failure()
     with _CHECKED_LOCK:
         _CHECKED.add(law)
