@@ -83,6 +83,15 @@ def test_frequency_response_and_phase_margin_agree_with_python_control(case) -> 
         assert model.margins()["phase_margin_deg"] == pytest.approx(pm, rel=1e-6)
 
 
+def test_python_control_step_response_is_the_model(case) -> None:  # type: ignore[no-untyped-def]
+    control = pytest.importorskip("control")
+    _, _, model = case
+    sys = model.state_space("closed")
+    n = 60
+    _, y = control.step_response(sys, T=np.arange(n) * model.Ts)
+    np.testing.assert_allclose(np.ravel(y)[:n] * 1e-6, model.step_response(n, 1e-6), rtol=1e-9, atol=1e-18)
+
+
 def test_zoh_plant_is_the_matrix_exponential(case) -> None:  # type: ignore[no-untyped-def]
     from scipy.linalg import expm
 

@@ -120,6 +120,19 @@ class LoopModel:
         C[0, :n] = self.Cp[self.outputs.index("x")]
         return A, B, C
 
+    def state_space(self, which: str = "closed") -> Any:
+        """A discrete ``control.StateSpace`` (dt = Ts; needs python-control): ``"closed"`` (δr → δx) or
+        ``"loop"`` (L, plant input → −u)."""
+        from ehservo.analysis.linearize import _control
+
+        ct = _control()
+        if which == "closed":
+            A, B, C = self.closed_loop()
+            return ct.ss(A, B, C, np.zeros((1, 1)), dt=self.Ts, inputs=["r"], outputs=["x"], name="closed loop")
+        if which == "loop":
+            return ct.ss(*self.loop(), dt=self.Ts, inputs=["u_in"], outputs=["minus_u"], name="L")
+        raise ConfigError("which", f"must be 'closed' or 'loop', got {which!r}")
+
     def poles(self) -> np.ndarray:
         """Eigenvalues z of the closed loop (stable: |z| < 1)."""
         return np.linalg.eigvals(self.closed_loop()[0])
