@@ -11,7 +11,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ehservo.figures.common import RUN_COLORS, WIDE, plot_signals
+from ehservo.figures.common import (
+    LEGEND_COLUMNS,
+    RUN_COLORS,
+    WIDE,
+    check_results,
+    finish,
+    mark_onset,
+    run_styles,
+    time_axis,
+)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -19,16 +28,40 @@ if TYPE_CHECKING:
     from ehservo.sim.result import Result
     from ehservo.study.table import BatchTable
 
-__all__ = ["plot_convergence", "plot_pass_rates", "plot_responses"]
+__all__ = ["ERROR_FLOOR", "plot_convergence", "plot_pass_rates", "plot_responses"]
+
+#: lower end of the logarithmic error axis [m]: below a nanometre an error is rounding, not tracking
+ERROR_FLOOR = 1e-9
+M_TO_UM = 1e6
 
 
 def plot_responses(results: Sequence[Result], labels: Sequence[str], title: str) -> Figure:
-    """Position (with the reference), e1 and u of several laws on one scenario, overlaid."""
-    fig = plot_signals(results, ["x", "e1", "u"], labels, title=title)
-    ax = fig.axes[0]
-    r0 = results[0]
-    ax.plot(r0.t, np.asarray(r0["x_ref"]) * 1e3, linestyle=":", color="black", linewidth=1.2, label="reference $x_d$")
-    ax.legend(loc="best", fontsize=8)
+    """The true tracking error |x − x_ref| [µm] of several laws on one scenario (log axis), and their u [V].
+
+    Why not x over the reference: ten laws tracking a 50 mm move to within micrometres are
+    one line on a millimetre axis. The error spans orders of magnitude between laws, so it is
+    drawn on a logarithmic axis (floored at :data:`ERROR_FLOOR`); the legend sits below the
+    panels (never over a curve). The error is the plant's true one (x − x_ref), not the
+    ``e1`` a law logs from its measurements or estimates.
+    """
+    from matplotlib.figure import Figure
+
+    runs = check_results(results, ("x", "x_ref", "u"))
+    styles = run_styles(runs, labels)
+    fig = Figure(figsize=(WIDE[0], WIDE[1] + 0.25 * (len(runs) // LEGEND_COLUMNS)), layout="constrained")
+    ax_e, ax_u = fig.subplots(2, 1, sharex=True)
+    for r, style in zip(runs, styles):
+        err = np.abs(np.asarray(r["x"], float) - np.asarray(r["x_ref"], float))
+        ax_e.semilogy(r.t, np.maximum(err, ERROR_FLOOR) * M_TO_UM, **style)
+        ax_u.plot(r.t, np.asarray(r["u"], float), **(style | {"label": None}))
+    ax_e.set_ylim(bottom=ERROR_FLOOR * M_TO_UM)
+    ax_e.set_ylabel(f"$|x - x_d|$ [µm] (log, floor {ERROR_FLOOR * M_TO_UM:g} µm)")
+    ax_u.set_ylabel("control $u$ [V]")
+    ax_u.set_xlabel("time $t$ [s]")
+    for k, ax in enumerate((ax_e, ax_u)):
+        mark_onset(ax, runs, label=k == 0)
+        time_axis(ax, runs)
+    finish(fig, ax_e, title)
     return fig
 
 
