@@ -26,12 +26,20 @@ from typing import NamedTuple
 import numpy as np
 import pytest
 
-from ehservo._jit import jit
-from ehservo.config.fields import param, validate
-from ehservo.control.base import LAWS, CompileContext, Law, Meas
 from ehservo.control.smc import sign_of
-from ehservo.plant.base import Signal
-from ehservo.plant.design import DesignVector, control_gain, f_hat
+from ehservo.extend import (
+    LAWS,
+    CompileContext,
+    DesignVector,
+    Law,
+    Meas,
+    Signal,
+    control_gain,
+    f_hat,
+    jit,
+    param,
+    validate,
+)
 from ehservo.scenario import load_scenario
 
 HERE = Path(__file__).resolve().parent
@@ -115,9 +123,7 @@ LAW_TEMPLATE = '''
 import dataclasses
 from typing import NamedTuple
 import numpy as np
-from ehservo._jit import jit
-from ehservo.config.fields import param, validate
-from ehservo.control.base import Law
+from ehservo.extend import Law, jit, param, validate
 
 @dataclasses.dataclass(frozen=True)
 class Cfg:

@@ -13,10 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ehservo._jit import jit_inline
-from ehservo.analysis.context import OperatingLimits
-from ehservo.plant.base import PLANTS, ParameterSet, PlantModel, Signal, StateInfo
-from ehservo.plant.design import DesignModel
+from ehservo.extend import PLANTS, DesignModel, OperatingLimits, ParameterSet, PlantModel, Signal, StateInfo, jit_inline
 from ehservo.plant.symmetric import Symmetric, SymmetricParams
 from ehservo.plant.valve import signed_sqrt
 from ehservo.scenario import load_scenario
