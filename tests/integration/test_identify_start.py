@@ -21,14 +21,15 @@ from ehservo.scenario import load_scenario
 
 H = 5e-5  # s: data generated and replayed at the same step
 TRUE = {"k_v": 4.5e-5, "omega_v": 1300.0, "beta_e": 1.2e9, "F_c": 170.0, "F_s": 240.0, "C_tp": 3e-12}
-#: starts ×2–10 off the truth in both directions. Not every such start can be replayed: β_e ×10 needs
-#: h <= 1.7e-5 s (refused by the step check), k_v ×5 with F_c ×0.1, F_s ×0.5 makes the LuGre
-#: bristle state diverge; both are one-line errors at the start, not a fit
+#: starts ×2–10 off the truth in both directions. β_e ×10 needs h <= 1.7e-5 s: such replays run at a
+#: reduced step (identify_problem.replay). Not every start can be replayed: k_v ×5 with F_c ×0.1,
+#: F_s ×0.5 makes the LuGre bristle state diverge at the start, a one-line error, not a fit
 
 BAD_STARTS = (
     {"k_v": 3.0, "omega_v": 1 / 3, "beta_e": 0.2, "F_c": 0.4, "F_s": 2.0, "C_tp": 0.2},
     {"k_v": 0.1, "omega_v": 3.0, "beta_e": 0.5, "F_c": 5.0, "F_s": 6.0, "C_tp": 10.0},
     {"k_v": 0.2, "omega_v": 2.0, "beta_e": 0.3, "F_c": 3.0, "F_s": 4.0, "C_tp": 5.0},
+    {"k_v": 2.0, "omega_v": 0.5, "beta_e": 10.0, "F_c": 0.4, "F_s": 2.0, "C_tp": 0.2},
 )
 #: estimates from different starts agree to this (issue 23: <= 0.1 %)
 SAME = 1e-3
@@ -76,6 +77,13 @@ def test_same_estimate_and_intervals_from_a_bad_start(rig: list[ident.Experiment
         assert e.lo95 == pytest.approx(d.lo95, rel=SAME) and e.hi95 == pytest.approx(d.hi95, rel=SAME)
     assert res.settings["relinearisations"] >= 2  # the first linearisation point was moved
     assert res.s2 == pytest.approx(default_fit.s2, rel=1e-6)
+
+
+def test_a_start_the_model_cannot_replay_is_one_line(rig: list[ident.Experiment]) -> None:
+    start = {"k_v": 5 * TRUE["k_v"], "F_c": 0.1 * TRUE["F_c"], "F_s": 0.5 * TRUE["F_s"]}
+    with pytest.raises(ConfigError, match=r"the replay of plant model 'symmetric' fails at the start values") as exc:
+        ident.identify(ident.Problem("symmetric", rig, list(TRUE), sets=start, h=H))
+    assert "\n" not in str(exc.value)
 
 
 def test_spread_starts_reach_one_minimum(rig: list[ident.Experiment], default_fit: ident.FitResult) -> None:

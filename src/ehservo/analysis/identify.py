@@ -188,7 +188,10 @@ def identify(problem: Problem, *, max_nfev: int | None = None, diff_step: float 
                     raise
                 runs.append({"start": label, "skipped": exc.message})  # a diverging start: said in the report
                 return
-            r = problem.residuals(theta)
+            r, ok = problem.evaluate(theta)
+            if not ok:  # ended where the replay fails (a penalised point): no estimate
+                runs.append({"start": label, "skipped": "the fit ended where the replay fails"})
+                return
             runs.append({"start": label, "theta": theta, "sol": sol, "rounds": rounds, "nfev": nfev,
                          "failed": problem.n_failed - failed0,
                          "chi2": float(r @ r),
@@ -205,6 +208,9 @@ def identify(problem: Problem, *, max_nfev: int | None = None, diff_step: float 
         for i, th in enumerate(extra, 1):
             run(th, f"spread {i}")
         done = [u for u in runs if "theta" in u]
+        if not done:
+            raise ConfigError("--fit", f"no fit of plant model {problem.model_name!r} (--model) ended where its replay "
+                              "works: " + "; ".join(f"{u['start']}: {u['skipped']}" for u in runs))
         best = min(done, key=lambda u: u["chi2"])
         theta, sol = best["theta"], best["sol"]
         problem.restore(theta, best["shift"])  # the best run's linearisation point

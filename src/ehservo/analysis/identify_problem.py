@@ -14,9 +14,10 @@ from typing import Any
 import numpy as np
 
 from ehservo.analysis.identify_data import DEFAULT_NOISE, SIGNAL_UNITS, Experiment, unique_names
+from ehservo.analysis.identify_params import ORDERED_PAIRS, FitParameter, fit_parameter  # noqa: F401 - re-exported
 from ehservo.config.fields import closest
 from ehservo.errors import ConfigError, EhservoError
-from ehservo.plant.base import PLANTS, ParameterSet, PlantModel, plant_model
+from ehservo.plant.base import PLANTS, PlantModel, plant_model
 
 #: integration steps of one replay of all experiments: every optimiser evaluation replays
 #: them (and the sensitivities more), so more than this is hours of work (data in ms read
@@ -24,6 +25,8 @@ from ehservo.plant.base import PLANTS, ParameterSet, PlantModel, plant_model
 MAX_REPLAY_STEPS = 20_000_000
 #: residual of each sample of a failed evaluation (in noise units)
 PENALTY = 1e3
+#: the smallest step a replay is reduced to for parameters that need it [s] (below: refused, penalised)
+MIN_REPLAY_STEP = 1e-7
 #: default upper bound on the integration step of the replay [s]
 DEFAULT_MAX_STEP = 1e-5
 #: shifts of the initial position [m] and chamber pressures [Pa] for their (linearised) sensitivities
@@ -36,112 +39,33 @@ FINAL_DIFF_STEP = 1e-5
 
 
 
-#: (lower, upper) pairs a model requires in this order (lower <= upper), e.g. Coulomb below static friction
-ORDERED_PAIRS = (("F_c", "F_s"), ("p_vap", "p_T"), ("p_T", "P_s"))
-
-
-@dataclasses.dataclass(frozen=True)
-class FitParameter:
-    """One fitted parameter and its coordinate θ, 0 at the start value.
-
-    θ = ln(value/start) (``log``), (value − start)/scale (linear, scale = |start|), or, for
-    the upper member of an ordered pair whose lower member is fitted too (``above``, e.g.
-    F_s above F_c), θ = ln(gap/gap_0) with gap = value − lower. Starting at θ = 0 makes the
-    optimiser's first trust region one unit: a factor e, or 100 % of the start value.
-    """
-
-    symbol: str
-    unit: str
-    start: float
-    log: bool
-    scale: float
-    lo: float
-    hi: float
-    above: str | None = None
-    gap0: float = 0.0
-
-    @property
-    def kind(self) -> str:
-        if self.above is not None:
-            return f"log({self.symbol} - {self.above})"
-        return "log" if self.log else "linear"
-
-    def theta(self, value: float, lower: float = 0.0) -> float:
-        if self.above is not None:
-            return math.log((value - lower) / self.gap0)
-        return math.log(value / self.start) if self.log else (value - self.start) / self.scale
-
-    def value(self, theta: float, lower: float = 0.0) -> float:
-        if self.above is not None:
-            return lower + self.gap0 * math.exp(theta)
-        return self.start * math.exp(theta) if self.log else self.start + theta * self.scale
-
-    def theta_bounds(self) -> tuple[float, float]:
-        if self.above is not None:
-            return -np.inf, np.inf
-        if self.log:
-            lo = math.log(self.lo / self.start) if self.lo > 0.0 else -np.inf
-            hi = math.log(self.hi / self.start) if math.isfinite(self.hi) else np.inf
-            return lo, hi
-        return (self.lo - self.start) / self.scale, (self.hi - self.start) / self.scale
-
-
-def fit_parameter(params: ParameterSet, symbol: str, bounds: tuple[float, float] | None = None,
-                  fitted: Sequence[str] = ()) -> FitParameter:
-    """How ``symbol`` is fitted: scale, start, bounds (from its range, narrowed by ``bounds`` and ordered pairs)."""
-    info = type(params).field_info(symbol)
-    if info.kind is not float:
-        raise ConfigError("--fit", f"plant.{symbol} is not a number ({info.range_text()}); only numbers can be fitted")
-    unused = getattr(params, "unused", None)
-    if unused is not None and symbol in unused():
-        raise ConfigError("--fit", f"plant.{symbol} has no effect with this parameter set's choices "
-                          f"(e.g. valve_data = {params['valve_data']!r}, friction_model = "
-                          f"{params['friction_model']!r}); fit the parameters that are in use")
-    start = float(params[symbol])
-    lo = -np.inf if info.lo is None else float(info.lo)
-    hi = np.inf if info.hi is None else float(info.hi)
-    if bounds is not None:
-        b_lo, b_hi = bounds
-        if not (b_lo < b_hi) or b_lo < lo or b_hi > hi:
-            raise ConfigError("--bounds", f"plant.{symbol}: {b_lo:g}:{b_hi:g} must be an interval within its range "
-                              f"{info.range_text()}")
-        lo, hi = b_lo, b_hi
-    symbols = set(type(params).symbols())
-    above = None
-    for low, high in ORDERED_PAIRS:
-        if not {low, high} <= symbols:
-            continue
-        if symbol == low and high not in fitted:
-            hi = min(hi, float(params[high]))
-        elif symbol == high and low not in fitted:
-            lo = max(lo, float(params[low]))
-        elif symbol == high:
-            above = low
-    if not (lo <= start <= hi):
-        raise ConfigError("--bounds", f"plant.{symbol}: the start value {start:g} lies outside {lo:g}:{hi:g}")
-    info_lo_ok = info.lo is not None and info.lo >= 0.0
-    log = info_lo_ok and start > 0.0
-    if above is not None:
-        gap = start - float(params[above])
-        if not gap > 0.0:
-            raise ConfigError("--fit", f"plant.{symbol} is fitted as plant.{above} + a positive gap, but its start "
-                              f"value {start:g} is not above plant.{above} = {params[above]:g}; set a larger start")
-        return FitParameter(symbol=symbol, unit=info.unit, start=start, log=True, scale=1.0, lo=lo, hi=hi,
-                            above=above, gap0=gap)
-    if not log and start == 0.0:
-        raise ConfigError("--fit", f"plant.{symbol} starts at 0 and is fitted on a linear scale in units of its start "
-                          f"value: give a typical magnitude with --set plant.{symbol}=...")
-    if log and start <= lo:
-        raise ConfigError("--fit", f"plant.{symbol}: the start value {start:g} must lie above its lower bound {lo:g}")
-    return FitParameter(symbol=symbol, unit=info.unit, start=start, log=log, scale=1.0 if log else abs(start),
-                        lo=lo, hi=hi)
-
-
 def _has_symbol(model: str, symbol: str) -> bool:
     try:
         return symbol in plant_model(model, "--model").Params.symbols()
     except EhservoError:  # a registered model that does not load: not a suggestion
         return False
+
+
+def replay(sc: Any, Ts: float) -> Any:
+    """:func:`ehservo.sim.engine.simulate`, with the step reduced where the parameters need it.
+
+    Parameters the fit tries on its way (β_e ×15, k_v ×3) can make the replay's step
+    unstable for the integrator (the orifice pressure mode). Refusing them left a plateau
+    of penalty residuals the optimiser stopped on (zero gradient); the model is the same
+    at a smaller step, so such a replay runs at 0.9 × the largest stable step (a divisor of
+    the sample time) instead.
+    """
+    from ehservo.sim.engine import max_stable_step, simulate
+
+    try:
+        return simulate(sc)
+    except ConfigError as exc:
+        if exc.key != "sim.h":
+            raise
+        h_ok, _ = max_stable_step(sc.plant_model, sc.plant.vector(), sc.sim.tableau)
+        if not MIN_REPLAY_STEP <= 0.9 * h_ok < sc.sim.h:
+            raise
+        return simulate(sc.with_overrides({"sim.h": _step(Ts, 0.9 * h_ok)}))
 
 
 @contextmanager
@@ -345,15 +269,23 @@ class Problem:
     def session(self) -> Iterator[Problem]:
         """Within it the replay files exist and the base scenarios are built (checked once)."""
         from ehservo.scenario import Scenario
-        from ehservo.sim.engine import check_step
+        from ehservo.sim.engine import check_step, max_stable_step
 
         with _replay_files(self.experiments) as paths:
             self._replay = paths
             try:
-                self._scenarios = [Scenario.from_table(self._table(e, p), source="<identify>")
-                                   for e, p in zip(self.experiments, paths)]
-                for sc in self._scenarios:  # a step the integrator cannot take is the user's to fix, not a penalty
-                    check_step(sc.plant_model, sc.plant.vector(), sc.sim.h, sc.sim.tableau)
+                try:  # a step the integrator cannot take is the user's to fix (--h), not a penalty
+                    self._scenarios = [Scenario.from_table(self._table(e, p), source="<identify>")
+                                       for e, p in zip(self.experiments, paths)]
+                    for sc in self._scenarios:  # at the start values; a replay reduces its step if it can
+                        h_ok, _ = max_stable_step(sc.plant_model, sc.plant.vector(), sc.sim.tableau)
+                        if 0.9 * h_ok < MIN_REPLAY_STEP:
+                            check_step(sc.plant_model, sc.plant.vector(), sc.sim.h, sc.sim.tableau)
+                except ConfigError as exc:
+                    if exc.key != "sim.h":
+                        raise
+                    raise ConfigError("--h", f"at the start values of plant model {self.model_name!r}: "
+                                      + exc.message.replace("sim.h <=", "--h <=")) from None
                 self._initial = [{key: (sc.sim.x0 if key == "sim.x0" else float(sc.plant[key.split(".")[1]]))
                                   for _, key, _ in self._initial_state_nuisance(k)}
                                  for k, sc in enumerate(self._scenarios)]
@@ -373,7 +305,7 @@ class Problem:
             msg = f"plant model {self.model_name!r} (--model {self.model_name}) has no parameter {symbol!r}"
             if others:
                 msg += f"; plant model {others[0]!r} has it: --model {others[0]}"
-            if hint:
+            if hint and not others:
                 msg += f"; did you mean {hint!r}?"
             elif not others:
                 msg += f"; its parameters: {', '.join(self.model.Params.symbols())}"
@@ -448,7 +380,6 @@ class Problem:
 
     def simulate(self, values: Mapping[str, float]) -> list[Any]:
         """Results of every experiment with ``values`` (None for a refused or diverged run)."""
-        from ehservo.sim.engine import simulate
 
         if not self._scenarios:
             raise RuntimeError("Problem.simulate needs an open session()")
@@ -456,7 +387,7 @@ class Problem:
         overrides = {f"plant.{k}": v for k, v in values.items()}
         for k, sc in enumerate(self._scenarios):
             try:
-                r = simulate(sc.with_overrides({**overrides, **self._state_overrides(k)}))
+                r = replay(sc.with_overrides({**overrides, **self._state_overrides(k)}), self.experiments[k].Ts)
             except EhservoError:
                 out.append(None)
                 continue
@@ -481,21 +412,20 @@ class Problem:
     def _sensitivities(self, theta: np.ndarray) -> list[dict[str, dict[str, np.ndarray]]]:
         """Per experiment, ∂(fitted signal)/∂(initial-state shift) at θ and the absorbed shifts (forward
         differences)."""
-        from ehservo.sim.engine import simulate
 
         overrides = {f"plant.{k}": v for k, v in self.values(theta).items()}
         out = []
         for k, (e, sc) in enumerate(zip(self.experiments, self._scenarios)):
             base = sc.with_overrides({**overrides, **self._state_overrides(k)})
             sens: dict[str, dict[str, np.ndarray]] = {}
-            r0 = simulate(base)
+            r0 = replay(base, e.Ts)
             for name, key, step in self._initial_state_nuisance(k):
                 section, sym = key.split(".")
                 now = base.sim.x0 if section == "sim" else float(base.plant[sym])
-                r1 = simulate(base.with_overrides({key: now + step}))
+                r1 = replay(base.with_overrides({key: now + step}), e.Ts)
                 if r0.ok and not r1.ok:  # e.g. x0 + step beyond a stop: the backward difference
                     step = -step
-                    r1 = simulate(base.with_overrides({key: now + step}))
+                    r1 = replay(base.with_overrides({key: now + step}), e.Ts)
                 if not (r0.ok and r1.ok):
                     raise ConfigError("--fit", f"experiment {e.name!r}: the replay of plant model {self.model_name!r} "
                                       "fails at the start values; check --model, the --set values and the data")
