@@ -20,16 +20,9 @@ from ehservo.cli import codes, main
 from ehservo.errors import ConfigError
 from ehservo.study.summary import wilson_interval
 from ehservo.study.table import BatchTable
-from ehservo.study.tune import (
-    Evaluation,
-    TuneConfig,
-    _Cache,
-    failure_profile,
-    front_picks,
-    load_front,
-    pareto_indices,
-    rms_column,
-)
+from ehservo.study.tune import Evaluation, TuneConfig, _Cache, pareto_indices, rms_column
+from ehservo.study.tune_front import front_picks, load_front
+from ehservo.study.tune_results import failure_profile
 
 NAN = math.nan
 

@@ -42,28 +42,26 @@ from ehservo.study.execution import (
 from ehservo.study.montecarlo import PAPER_UNCERTAINTY
 from ehservo.study.runner import MAX_ROWS, parse_count, summary_json
 from ehservo.study.tune import (
-    DEFAULT_FRONT_DRAWS,
-    DEFAULT_FRONT_POINTS,
     DEFAULT_TUNE_SENSING,
     DEFAULT_VALIDATION_DRAWS,
-    PARETO,
     VALIDATION_SEED_OFFSET,
     TuneConfig,
-    Validation,
     check_config,
-    check_fronts_comparable,
     check_resume,
+    tune,
+)
+from ehservo.study.tune_front import (
+    DEFAULT_FRONT_DRAWS,
+    DEFAULT_FRONT_POINTS,
+    PARETO,
+    check_fronts_comparable,
     front_points,
-    gains_toml,
     load_front,
     pareto_csv,
-    parse_gain,
-    parse_weights,
-    tune,
-    tuned_sensing,
-    validate,
     validate_front,
 )
+from ehservo.study.tune_results import Validation, gains_toml, tuned_sensing, validate
+from ehservo.study.tune_space import parse_gain, parse_weights
 
 NAME = "tune"
 
@@ -265,7 +263,7 @@ def _tune(args: argparse.Namespace, config: TuneConfig, choice: Any, others: lis
         from ehservo.figures.compare import plot_convergence
         from ehservo.figures.pareto import plot_pareto
         from ehservo.figures.study import plot_failure_vs_inputs, png_bytes
-    from ehservo.study.tune import factor_names
+    from ehservo.study.tune_results import factor_names
 
     title = f"ehservo tune {choice.name}: Pareto front ({', '.join(config.scenarios)}; ±{100 * config.uncertainty:g} %)"
     fronts = [{"label": choice.name, "points": rows}, *others]

@@ -10,7 +10,8 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from ehservo.figures.common import RUN_COLORS, WIDE
-from ehservo.study.tune import GOAL_PASS_RATE, RMS_REFERENCE
+from ehservo.study.tune import GOAL_PASS_RATE
+from ehservo.study.tune_space import RMS_REFERENCE
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -33,7 +34,7 @@ def plot_pareto(
 ) -> Figure:
     """Front per law: training staircase (hollow), fresh-draw validated points with 95 % Wilson bars (filled).
 
-    ``fronts``: ``{"label", "points"}`` with points as :func:`ehservo.study.tune.front_points`
+    ``fronts``: ``{"label", "points"}`` with points as :func:`ehservo.study.tune_front.front_points`
     makes them (``rms_e1`` [m], ``train_pass_rate``, ``validation``, ``tuned``). ``cloud``:
     (mean nominal RMS e1 [m], training pass rate) of every evaluated candidate, drawn in grey
     (one law's run). The goal region (pass rate >= 95 %, RMS <= 40 µm) is shaded.

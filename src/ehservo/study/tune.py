@@ -19,7 +19,7 @@ states), placed there as :meth:`Scenario.under_sensing` does
 (:func:`ehservo.study.compare.sensing_overrides`): the controller keeps its estimator
 (the scenario's, or ``--set controller.estimator.*``) when it provides what the laws need
 under the profile, else it runs the laws' default estimator or the first fallback
-observer. ``tuned.toml`` (:func:`gains_toml`) is the first training scenario with the
+observer. ``tuned.toml`` (:func:`~ehservo.study.tune_results.gains_toml`) is the first training scenario with the
 tuned gains, its ``[sensing]`` table and the estimator that ran, so it loads and reruns
 under the same sensing.
 
@@ -44,11 +44,11 @@ uninterrupted run (tested), also with a larger ``maxiter`` than the interrupted 
 
 Validation: the tuned gains on *fresh* draws (another seed, default
 :data:`DEFAULT_VALIDATION_DRAWS`), with the 95 % Wilson interval of the pass rate: the
-number that counts, never the training draws. :func:`failure_profile` says what the
+number that counts, never the training draws. :func:`~ehservo.study.tune_results.failure_profile` says what the
 failing validation draws have in common (claims broken, diagnostics, factor ranges).
 
 Pareto front: of every evaluated candidate, the non-dominated ones in (mean nominal RMS
-e1, training failure rate) (:func:`pareto_indices`); :func:`validate_front` runs a few of
+e1, training failure rate) (:func:`pareto_indices`); :func:`~ehservo.study.tune_front.validate_front` runs a few of
 them, spread along the front, on the same fresh draws (docs/compare-and-tune.md, "Pareto
 front").
 """
@@ -61,7 +61,6 @@ import hashlib
 import io
 import json
 import math
-import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -69,66 +68,39 @@ from typing import Any
 import numpy as np
 
 from ehservo import __version__
-from ehservo.analysis.diagnostics import DIAGNOSTIC_COLUMNS
-from ehservo.config.fields import fields_of
-from ehservo.control.base import law_class
 from ehservo.errors import ConfigError
 from ehservo.outputs import write_files_atomically
 from ehservo.scenario import Scenario
 from ehservo.study.compare import LawChoice, check_profile, law_under_sensing, parse_law, sensing_sets
 from ehservo.study.execution import directory_names
-from ehservo.study.montecarlo import MAX_SEED, PAPER_UNCERTAINTY, CoefficientFactors, MonteCarloConfig
-from ehservo.study.runner import FLAG_COLUMNS, STATUS_COMPLETED, RunOptions, run_batch
+from ehservo.study.montecarlo import MAX_SEED, PAPER_UNCERTAINTY, MonteCarloConfig
+from ehservo.study.runner import STATUS_COMPLETED, RunOptions, run_batch
 from ehservo.study.summary import failed_mask, wilson_interval
-from ehservo.study.table import BatchTable
+from ehservo.study.tune_space import (
+    Gain,
+    Weights,
+    default_gains,
+)
 
 __all__ = [
-    "DEFAULT_FRONT_DRAWS",
-    "DEFAULT_FRONT_POINTS",
     "DEFAULT_TUNE_SENSING",
     "DEFAULT_VALIDATION_DRAWS",
     "GOAL_PASS_RATE",
-    "PARETO",
-    "RMS_REFERENCE",
-    "U_REFERENCE",
     "Evaluation",
-    "Gain",
     "TuneConfig",
     "TuneResult",
-    "Validation",
-    "Weights",
     "check_config",
-    "check_fronts_comparable",
     "check_resume",
-    "default_gains",
-    "failure_profile",
-    "front_picks",
-    "front_points",
-    "gains_toml",
-    "load_front",
-    "pareto_csv",
     "pareto_front",
     "pareto_indices",
-    "parse_gain",
-    "parse_weights",
     "tune",
-    "tuned_scenario",
-    "tuned_sensing",
-    "validate",
-    "validate_front",
 ]
 
 #: The sensing profile of a tuning unless told otherwise: a typical industrial rig (issue 17).
 DEFAULT_TUNE_SENSING = "rig"
-#: Normalisation of the nominal RMS e1 [m]: the paper's SMC+FB on paper-nominal (39.9 µm).
-RMS_REFERENCE = 40e-6
 #: The robustness goal of issue 10: every claim kept in at least this share of the ±50 % draws,
 #: with a nominal RMS e1 no worse than :data:`RMS_REFERENCE`.
 GOAL_PASS_RATE = 0.95
-#: Normalisation of u_rms [V]: u_max.
-U_REFERENCE = 10.0
-#: RMS term of a candidate whose nominal run did not complete (or is not finite).
-NOMINAL_PENALTY = 1e3
 DEFAULT_VALIDATION_DRAWS = 10_000
 #: The validation seed, unless given: the training seed plus this (different draws).
 VALIDATION_SEED_OFFSET = 1_000_003
@@ -137,114 +109,16 @@ _MAGIC = "# ehservo-tune"
 
 
 # ----------------------------------------------------------------------------- gains
-@dataclasses.dataclass(frozen=True)
-class Gain:
-    """A tuned key (``controller.<law>.<key>``), its bounds, and whether it is searched in log scale."""
-
-    key: str
-    lo: float
-    hi: float
-    log: bool = False
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.lo) and math.isfinite(self.hi) and self.lo < self.hi):
-            raise ConfigError(self.key, f"bounds must be finite with LO < HI, got {self.lo:g}:{self.hi:g}")
-        if self.log and self.lo <= 0:
-            raise ConfigError(self.key, f"a log-scaled gain needs LO > 0, got {self.lo:g}")
-
-    def bounds(self) -> tuple[float, float]:
-        return (math.log10(self.lo), math.log10(self.hi)) if self.log else (self.lo, self.hi)
-
-    def value(self, u: float) -> float:
-        """The gain for the optimiser's coordinate ``u`` (clipped into the bounds)."""
-        v = 10.0 ** float(u) if self.log else float(u)
-        return min(max(v, self.lo), self.hi)
-
-    def text(self) -> str:
-        return f"{self.key}={self.lo!r}:{self.hi!r}" + (":log" if self.log else "")
 
 
-def _resolve_key(key: str, choice: LawChoice) -> str:
-    """``K`` / ``smc.K`` / ``controller.smc.K`` → ``controller.smc.K`` (checked against the laws' configs)."""
-    parts = key.split(".")
-    if parts[0] == "controller":
-        parts = parts[1:]
-    tables = choice.tables()
-    keys_of = {t: {i.key for i in fields_of(law_class(ref, "--gain").Config)} for t, ref in zip(tables, choice.laws)}
-    if len(parts) == 1:
-        owners = [t for t in tables if parts[0] in keys_of[t]]
-        if len(owners) != 1:
-            what = "no law" if not owners else f"several laws ({', '.join(owners)})"
-            raise ConfigError("--gain", f"{key!r}: {what} of {choice.name!r} has this key; write LAW.KEY")
-        return f"controller.{owners[0]}.{parts[0]}"
-    if len(parts) == 2 and parts[0] in keys_of:
-        if parts[1] not in keys_of[parts[0]]:
-            raise ConfigError("--gain", f"{key!r}: law {parts[0]!r} has no key {parts[1]!r}; "
-                              f"it has {', '.join(sorted(keys_of[parts[0]]))}")
-        return f"controller.{parts[0]}.{parts[1]}"
-    raise ConfigError("--gain", f"{key!r} is not a key of the laws of {choice.name!r} ({', '.join(tables)})")
 
 
-def parse_gain(text: str, choice: LawChoice) -> Gain:
-    """``KEY=LO:HI[:log]`` → :class:`Gain` (KEY as ``K``, ``smc.K`` or ``controller.smc.K``)."""
-    key, sep, rest = str(text).partition("=")
-    parts = rest.split(":")
-    if not sep or len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] not in ("log", "lin")):
-        raise ConfigError("--gain", f"{text!r}: must look like KEY=LO:HI or KEY=LO:HI:log")
-    try:
-        lo, hi = float(parts[0]), float(parts[1])
-    except ValueError:
-        raise ConfigError("--gain", f"{text!r}: LO and HI must be numbers") from None
-    return Gain(_resolve_key(key.strip(), choice), lo, hi, len(parts) == 3 and parts[2] == "log")
 
 
-def default_gains(choice: LawChoice) -> tuple[Gain, ...]:
-    """The gains each law declares tunable (``Law.tunable = {key: (lo, hi, log)}``)."""
-    out = []
-    for table, ref in zip(choice.tables(), choice.laws):
-        for key, (lo, hi, log) in law_class(ref, "--gain").tunable.items():
-            out.append(Gain(f"controller.{table}.{key}", float(lo), float(hi), bool(log)))
-    if not out:
-        raise ConfigError("--gain", f"the laws of {choice.name!r} declare no tunable gains; name them with --gain")
-    return tuple(out)
 
 
-@dataclasses.dataclass(frozen=True)
-class Weights:
-    """Weights of the objective's terms (module docstring)."""
-
-    failure: float = 1.0
-    rms: float = 0.1
-    effort: float = 0.0
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise ConfigError("--weights", f"{f.name} must be a finite number >= 0, got {v!r}")
-
-    def objective(self, failure_rate: float, rms_e1: float, u_rms: float) -> float:
-        rms_term = rms_e1 / RMS_REFERENCE if math.isfinite(rms_e1) else NOMINAL_PENALTY
-        effort_term = u_rms / U_REFERENCE if math.isfinite(u_rms) else NOMINAL_PENALTY
-        return self.failure * failure_rate + self.rms * rms_term + self.effort * effort_term
 
 
-def parse_weights(text: str | None) -> Weights:
-    """``failure=1,rms=0.1,effort=0`` (any subset; the rest keep their defaults)."""
-    if not text:
-        return Weights()
-    names = {f.name for f in dataclasses.fields(Weights)}
-    values: dict[str, float] = {}
-    for item in text.split(","):
-        k, sep, v = item.partition("=")
-        k = k.strip()
-        if not sep or k not in names:
-            raise ConfigError("--weights", f"{item!r}: expected NAME=VALUE with NAME one of {', '.join(sorted(names))}")
-        try:
-            values[k] = float(v)
-        except ValueError:
-            raise ConfigError("--weights", f"{item!r}: {v!r} is not a number") from None
-    return Weights(**values)
 
 
 # ----------------------------------------------------------------------------- configuration
@@ -596,202 +470,31 @@ def tune(
                       tuple(history), len(cache.items), computed, str(res.message), tuple(cache.items.values()))
 
 
-@dataclasses.dataclass(frozen=True)
-class Validation:
-    """The tuned gains on fresh draws: pass rate with its 95 % Wilson interval (all scenarios pooled)."""
-
-    seed: int
-    draws: int
-    n_runs: int
-    n_pass: int
-    per_scenario: Mapping[str, Mapping[str, Any]]
-    tables: Mapping[str, BatchTable] = dataclasses.field(default_factory=dict, compare=False, repr=False)
-
-    @property
-    def pass_rate(self) -> float:
-        return self.n_pass / self.n_runs
-
-    def summary(self) -> dict[str, Any]:
-        return {"seed": self.seed, "draws_per_scenario": self.draws, "runs": self.n_runs, "pass": self.n_pass,
-                "pass_rate": self.pass_rate, "pass_rate_ci95": wilson_interval(self.n_pass, self.n_runs),
-                "per_scenario": dict(self.per_scenario)}
 
 
-def validate(
-    config: TuneConfig, gains: Mapping[str, float], *, draws: int, seed: int, out_dir: str | Path | None = None,
-    workers: int | None = None, dask: Any = None, chunk_size: int | None = None, progress: bool = False,
-    work: str = "validation",
-) -> Validation:
-    """Run ``gains`` on ``draws`` fresh draws (seed ``seed``) of every training scenario; chunks resume.
-
-    Chunks go to ``out_dir/<work>/<scenario>``. Each scenario's table (with the drawn
-    factors f_a1..f_b as input columns) is kept in ``tables``, and ``per_scenario`` holds
-    its :func:`failure_profile` under ``"limits"``.
-    """
-    if draws < 1:
-        raise ConfigError("--validate", f"needs at least 1 draw, got {draws}")
-    if seed == config.seed:
-        raise ConfigError("--validation-seed", "must differ from the training seed: fresh draws, not the same")
-    per: dict[str, dict[str, Any]] = {}
-    tables: dict[str, BatchTable] = {}
-    n_pass = n_runs = 0
-    for scenario in config.scenarios:
-        mc = MonteCarloConfig(scenario=scenario, n=draws, seed=seed, sets=config.sets, uncertainty=config.uncertainty)
-        base = mc.base()
-        head = config.head(base)
-        variants: list[dict[str, Any]] = []
-        inputs: dict[str, list[Any]] = {}
-        for i in range(draws):
-            row_in, ov = mc.draw(i, base)
-            variants.append({**head, **dict(gains), **ov})
-            for k_in, v_in in row_in.items():
-                inputs.setdefault(k_in, []).append(v_in)
-        where = None if out_dir is None else Path(out_dir) / work / directory_names(config.scenarios)[scenario]
-        table: BatchTable = run_batch(base, variants, inputs=inputs, options=RunOptions(auto_step=True),
-                                      workers=workers, dask=dask, chunk_size=chunk_size, out_dir=where,
-                                      progress=progress, meta={"tune": config.to_config(), "gains": dict(gains)})
-        k = int(len(table) - np.sum(failed_mask(table)))
-        per[scenario] = {"runs": len(table), "pass": k, "pass_rate": k / len(table),
-                         "pass_rate_ci95": wilson_interval(k, len(table)),
-                         "limits": failure_profile(table, config.uncertainty)}
-        tables[scenario] = table
-        n_pass += k
-        n_runs += len(table)
-    return Validation(seed, draws, n_runs, n_pass, per, tables)
 
 
-#: Bins of each coefficient factor's range in :func:`failure_profile` (quarters).
-FACTOR_BINS = 4
 
 
-def failure_profile(table: BatchTable, uncertainty: float = PAPER_UNCERTAINTY) -> dict[str, Any]:
-    """What the failing draws of a validation table have in common (the limits of a design).
-
-    ``claims_failed``: per claim flag, the draws where it is 0 (a draw may break several;
-    a draw that did not complete counts for every applicable one). ``diagnostics``: per
-    diagnostic column, the draws where it fired, among the failed and the passed ones.
-    ``by_factor``: per coefficient factor f_a1..f_b, its range [1 − δ, 1 + δ] cut into
-    :data:`FACTOR_BINS` equal bins with the runs and failures of each — a failure rate that
-    falls from the low bin to the high one is a design limited by that coefficient being small.
-    """
-    failed = failed_mask(table)
-    out: dict[str, Any] = {
-        "failed": int(np.sum(failed)),
-        "not_completed": int(np.sum(table["status"] != STATUS_COMPLETED)),
-        "claims_failed": {c.name: int(np.sum(table[c.name] == 0.0)) for c in FLAG_COLUMNS[:-1]},
-    }
-    diags: dict[str, dict[str, int]] = {}
-    for name, _, _ in DIAGNOSTIC_COLUMNS:
-        fired = np.nan_to_num(np.asarray(table[name], dtype=float), nan=0.0) > 0.0
-        diags[name] = {"failed": int(np.sum(fired & failed)), "passed": int(np.sum(fired & ~failed))}
-    out["diagnostics"] = diags
-    edges = np.linspace(1.0 - uncertainty, 1.0 + uncertainty, FACTOR_BINS + 1)
-    by: dict[str, list[dict[str, float]]] = {}
-    for name in factor_names():
-        if name not in table:
-            continue
-        which = np.clip(np.digitize(np.asarray(table[name], dtype=float), edges) - 1, 0, FACTOR_BINS - 1)
-        by[name] = [{"lo": float(edges[b]), "hi": float(edges[b + 1]), "runs": int(np.sum(which == b)),
-                     "failed": int(np.sum(failed & (which == b)))} for b in range(FACTOR_BINS)]
-    out["by_factor"] = by
-    return out
 
 
-def factor_names() -> tuple[str, ...]:
-    """The drawn coefficient factors' column names (``f_a1``, ``f_a2``, ``f_a3``, ``f_b``)."""
-    return tuple(f.name for f in dataclasses.fields(CoefficientFactors))
 
 
-_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 
 
-def _toml_value(value: Any) -> str:
-    """A TOML value (tables inline) of what a scenario table holds: bool, int, float, str, list, table."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        text = repr(value)
-        return text if text in ("inf", "-inf", "nan") or any(c in text for c in ".eE") else text + ".0"
-    if isinstance(value, str):
-        return json.dumps(value)  # a JSON string with the usual escapes is a TOML basic string
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, Mapping):
-        return "{" + ", ".join(f"{json.dumps(str(k))} = {_toml_value(v)}" for k, v in value.items()) + "}"
-    raise ConfigError("tuned.toml", f"cannot write a value of type {type(value).__name__}")
 
 
-def tuned_sensing(config: TuneConfig) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The ``[sensing]`` table and the resolved ``[controller.estimator]`` table the tuning ran with.
-
-    Those of its first scenario (with ``--set``): the estimator is the one
-    :func:`~ehservo.study.compare.sensing_overrides` chose for the laws under the profile,
-    with every key filled in, so a rerun of ``tuned.toml`` estimates exactly as the tuning did.
-    """
-    from ehservo.scenario import load_scenario
-
-    base = load_scenario(config.scenarios[0], list(config.sets))
-    head = config.head(base)
-    return dict(head["sensing"]), base.with_overrides(head).controller.estimator.to_config()
 
 
-def _toml_key(key: str) -> str:
-    return key if _BARE_KEY.fullmatch(key) else json.dumps(key)
 
 
-def _toml_table(table: Mapping[str, Any], name: str) -> list[str]:
-    """``[name]`` with its values, then each sub-table as ``[name.sub]`` (arrays of tables inline)."""
-    lines = [f"[{name}]"]
-    lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in table.items() if not isinstance(v, Mapping)]
-    for k, v in table.items():
-        if isinstance(v, Mapping):
-            lines += ["", *_toml_table(v, f"{name}.{_toml_key(k)}")]
-    return lines
 
 
-def tuned_scenario(config: TuneConfig, gains: Mapping[str, float]) -> Scenario:
-    """The first training scenario (with ``--set``) under the tuning's sensing and estimator, with ``gains``.
-
-    Its nominal run is the run the objective scored on that scenario (tested).
-    """
-    from ehservo.scenario import load_scenario
-
-    base = load_scenario(config.scenarios[0], list(config.sets))
-    return base.with_overrides({**config.head(base), **dict(gains)})
 
 
-def gains_toml(config: TuneConfig, gains: Mapping[str, float], comment: str = "") -> str:
-    """The tuned design as a complete scenario file: :func:`tuned_scenario`, every value resolved.
-
-    Tables ``[scenario]``, ``[sim]``, ``[plant]``, ``[design]``, ``[sensing]`` (the
-    tuning's profile, every key), ``[controller]`` with ``laws``, ``[controller.estimator]``
-    (the estimator the tuning ran, every key) and one ``[controller.<law>]`` table per law
-    (the tuned gains), ``[reference]``, ``[disturbance]``. ``load_scenario(path).run()``
-    is the tuning's nominal run of its first scenario, under the same sensing (tested);
-    the ``[controller]`` tables can be pasted into another scenario, and each gain also
-    works as ``--set controller.<law>.<key>=<value>`` (with ``--set sensing.profile=...``
-    and ``--set controller.estimator.type=...``).
-    """
-    sc = tuned_scenario(config, gains)
-    cfg = sc.resolved_config()
-    cfg["scenario"] = {"name": sc.name, "description": f"{sc.name} with the gains of ehservo tune {config.choice.name} "
-                       f"(sensing {sc.sensing.profile}, estimator {sc.controller.estimator.ref})"}
-    lines = [f"# {line}" for line in comment.splitlines()] if comment else []
-    for name, table in cfg.items():
-        lines += [*_toml_table(table, name), ""]
-    return "\n".join(lines)
 
 
 # ----------------------------------------------------------------------------- Pareto front
-#: Front points validated on fresh draws (spread along the front), unless told otherwise.
-DEFAULT_FRONT_POINTS = 4
-#: Fresh draws per scenario for each validated front point, unless told otherwise.
-DEFAULT_FRONT_DRAWS = 1000
-PARETO = "pareto.csv"
-#: Largest tune.json read back by :func:`load_front` (a front of a few hundred points is < 1 MiB).
-MAX_SUMMARY_BYTES = 8 * 2**20
 
 
 def pareto_indices(rms: Sequence[float], failure: Sequence[float]) -> list[int]:
@@ -822,173 +525,19 @@ def pareto_front(evaluations: Iterable[Evaluation]) -> list[Evaluation]:
     return [items[i] for i in idx]
 
 
-def front_picks(n: int, k: int) -> list[int]:
-    """``k`` indices spread evenly over a front of ``n`` points, both ends included (all of them if k >= n)."""
-    if k <= 0 or n <= 0:
-        return []
-    if k >= n:
-        return list(range(n))
-    if k == 1:
-        return [n - 1]  # the most robust end
-    return sorted({math.floor(j * (n - 1) / (k - 1) + 0.5) for j in range(k)})
 
 
-def _validation_entry(v: Validation) -> dict[str, Any]:
-    return {"seed": v.seed, "draws_per_scenario": v.draws, "runs": v.n_runs, "pass": v.n_pass,
-            "pass_rate": v.pass_rate, "pass_rate_ci95": list(wilson_interval(v.n_pass, v.n_runs))}
 
 
-def front_points(
-    result: TuneResult, validations: Mapping[int, Validation] | None = None,
-) -> list[dict[str, Any]]:
-    """The front of ``result`` as JSON-ready rows (what ``tune.json["pareto"]`` and ``pareto.csv`` hold).
-
-    Each row: ``law``, ``tuned`` (the candidate DE returned), ``rms_e1`` (mean nominal RMS
-    e1 over the scenarios [m]) and ``rms_e1_by_scenario``, ``u_rms`` [V], the training
-    ``train_runs``, ``train_pass``, ``train_pass_rate``, ``train_pass_ci95`` (95 % Wilson),
-    ``validation`` (None, or the fresh-draw pass rate with its interval; ``validations``
-    maps a front index to it) and ``gains``.
-    """
-    config = result.config
-    keys = [g.key for g in config.gains]
-    tuned_gains = tuple(result.gains[k] for k in keys)
-    rows = []
-    for i, e in enumerate(result.front):
-        k = e.n_runs - e.n_fail
-        v = (validations or {}).get(i)
-        rows.append({
-            "law": config.choice.name, "tuned": e.gains == tuned_gains, "rms_e1": e.rms_e1,
-            "rms_e1_by_scenario": dict(zip(config.scenarios, e.rms_each)), "u_rms": e.u_rms,
-            "train_runs": e.n_runs, "train_pass": k, "train_pass_rate": k / e.n_runs,
-            "train_pass_ci95": list(wilson_interval(k, e.n_runs)),
-            "validation": None if v is None else _validation_entry(v),
-            "gains": dict(zip(keys, e.gains)),
-        })
-    return rows
 
 
-def validate_front(
-    result: TuneResult, *, points: int, draws: int, seed: int, tuned: Validation | None = None,
-    out_dir: str | Path | None = None, workers: int | None = None, dask: Any = None,
-    chunk_size: int | None = None, progress: bool = False,
-) -> dict[int, Validation]:
-    """Validate ``points`` front points (:func:`front_picks`) on ``draws`` fresh draws per scenario.
-
-    All points see the same draws (seed ``seed``, the tuned gains' validation seed: common
-    random numbers along the front). The tuned candidate, when on the front, is given its
-    own validation ``tuned`` (more draws) instead of being run again. Chunks go to
-    ``out_dir/front/<candidate hash>/<scenario>``, so an interrupted run resumes.
-    """
-    front = result.front
-    keys = [g.key for g in result.config.gains]
-    tuned_gains = tuple(result.gains[k] for k in keys)
-    out: dict[int, Validation] = {}
-    for i in front_picks(len(front), points):
-        e = front[i]
-        if e.gains == tuned_gains and tuned is not None:
-            continue
-        work = "front/" + _digest([repr(g) for g in e.gains])[:16]
-        out[i] = validate(result.config, dict(zip(keys, e.gains)), draws=draws, seed=seed, out_dir=out_dir,
-                          workers=workers, dask=dask, chunk_size=chunk_size, progress=progress, work=work)
-    if tuned is not None:
-        for i, e in enumerate(front):
-            if e.gains == tuned_gains:
-                out[i] = tuned
-    return dict(sorted(out.items()))
 
 
-def pareto_csv(rows: Sequence[Mapping[str, Any]]) -> str:
-    """The front rows (:func:`front_points`, possibly of several laws) as CSV, SI units, exact floats.
-
-    Columns: ``law``, ``tuned`` (1/0), ``rms_e1`` [m], one ``rms_e1@<scenario>`` [m] per
-    scenario, ``u_rms`` [V], ``train_runs``, ``train_pass``, ``train_pass_rate``,
-    ``train_pass_lo``/``_hi``, ``val_runs``, ``val_pass``, ``val_pass_rate``,
-    ``val_pass_lo``/``_hi`` (empty where not validated), then the gains (``controller.<law>.<key>``;
-    empty for a law that does not have it).
-    """
-    scen = list(dict.fromkeys(s for r in rows for s in r["rms_e1_by_scenario"]))
-    gain_keys = list(dict.fromkeys(k for r in rows for k in r["gains"]))
-    head = ["law", "tuned", "rms_e1", *(rms_column(s) for s in scen), "u_rms", "train_runs", "train_pass",
-            "train_pass_rate", "train_pass_lo", "train_pass_hi", "val_runs", "val_pass", "val_pass_rate",
-            "val_pass_lo", "val_pass_hi", *gain_keys]
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(head)
-    for r in rows:
-        v = r["validation"]
-        val = ["", "", "", "", ""] if v is None else [
-            v["runs"], v["pass"], repr(float(v["pass_rate"])), *(repr(float(x)) for x in v["pass_rate_ci95"])]
-        w.writerow([r["law"], int(bool(r["tuned"])), repr(float(r["rms_e1"])),
-                    *(repr(float(r["rms_e1_by_scenario"][s])) if s in r["rms_e1_by_scenario"] else "" for s in scen),
-                    repr(float(r["u_rms"])), r["train_runs"], r["train_pass"], repr(float(r["train_pass_rate"])),
-                    *(repr(float(x)) for x in r["train_pass_ci95"]), *val,
-                    *(repr(float(r["gains"][k])) if k in r["gains"] else "" for k in gain_keys)])
-    return buf.getvalue()
 
 
-def _num(x: Any) -> float:
-    return math.nan if x is None else float(x)  # JSON null is how a NaN was saved
 
 
-def _front_point(p: Mapping[str, Any]) -> dict[str, Any]:
-    """One saved front row, type-checked (a KeyError/TypeError/ValueError if malformed)."""
-    v = p["validation"]
-    return {
-        "law": str(p["law"]), "tuned": bool(p["tuned"]), "rms_e1": _num(p["rms_e1"]),
-        "rms_e1_by_scenario": {str(s): _num(x) for s, x in dict(p["rms_e1_by_scenario"]).items()},
-        "u_rms": _num(p["u_rms"]), "train_runs": int(p["train_runs"]), "train_pass": int(p["train_pass"]),
-        "train_pass_rate": float(p["train_pass_rate"]),
-        "train_pass_ci95": [float(x) for x in p["train_pass_ci95"]],
-        "validation": None if v is None else {
-            "seed": int(v["seed"]), "draws_per_scenario": int(v["draws_per_scenario"]), "runs": int(v["runs"]),
-            "pass": int(v["pass"]), "pass_rate": float(v["pass_rate"]),
-            "pass_rate_ci95": [float(x) for x in v["pass_rate_ci95"]]},
-        "gains": {str(k): float(x) for k, x in dict(p["gains"]).items()},
-    }
 
 
-def load_front(directory: str | Path, key: str = "--front-of") -> dict[str, Any]:
-    """The front saved by an earlier ``ehservo tune --out DIR`` (its ``tune.json``).
-
-    Returns ``{"label", "law", "directory", "scenarios", "uncertainty", "sensing", "configuration",
-    "validation_seed", "points"}`` (``sensing``: the profile it was tuned under; ``ideal`` for a
-    tuning written before tune had one) (points as :func:`front_points` makes them); a directory
-    without a front is one :class:`ConfigError` naming ``key``.
-    """
-    from ehservo.config.files import read_text
-
-    path = Path(directory) / "tune.json"
-    if not path.exists():
-        raise ConfigError(key, f"{directory}: no tune.json; give the --out directory of an 'ehservo tune' run")
-    try:
-        record = json.loads(read_text(path, key, what="tune summary", max_bytes=MAX_SUMMARY_BYTES))
-    except json.JSONDecodeError as exc:
-        raise ConfigError(key, f"{path} is not valid JSON (line {exc.lineno})") from None
-    pareto = record.get("pareto") if isinstance(record, dict) else None
-    cfg = record.get("configuration") if isinstance(record, dict) else None
-    if not isinstance(pareto, dict) or not isinstance(pareto.get("points"), list) or not isinstance(cfg, dict):
-        raise ConfigError(key, f"{path} holds no Pareto front (written by an older ehservo tune); "
-                          "run that tuning again")
-    try:
-        points = [_front_point(p) for p in pareto["points"]]
-        law, scenarios = str(cfg["law"]), [str(s) for s in cfg["scenarios"]]
-        uncertainty = float(cfg["uncertainty"])
-        sensing = str(cfg.get("sensing", "ideal"))
-    except (KeyError, TypeError, ValueError):
-        raise ConfigError(key, f"{path}: its Pareto front is incomplete or malformed") from None
-    return {"label": law, "law": law, "directory": str(directory), "scenarios": scenarios,
-            "uncertainty": uncertainty, "sensing": sensing, "configuration": cfg,
-            "validation_seed": pareto.get("validation_seed"), "points": points}
 
 
-def check_fronts_comparable(fronts: Sequence[Mapping[str, Any]], key: str = "--front-of") -> None:
-    """Refuse to put fronts of other scenarios, uncertainty or sensing on one figure (their pass rates differ).
-
-    A front without ``sensing`` (a tuning before tune had one) counts as ``ideal``.
-    """
-    for f in fronts[1:]:
-        for what in ("scenarios", "uncertainty", "sensing"):
-            if f.get(what, "ideal") != fronts[0].get(what, "ideal"):
-                raise ConfigError(key, f"{f['directory']} was tuned with {what} {f.get(what, 'ideal')!r}, "
-                                  f"{fronts[0]['directory']} with {fronts[0].get(what, 'ideal')!r}: their pass rates "
-                                  "are not comparable")
