@@ -24,17 +24,12 @@ from ehservo.scenario import Scenario, load_scenario
 from ehservo.sim import integrators
 from ehservo.sim.engine import max_stable_step
 from ehservo.study import runner
+from ehservo.study.distributions import Choice, LogNormal, Normal, Uniform, parse_distribution, parse_vary
 from ehservo.study.execution import ChunkStore, ChunkTask
 from ehservo.study.montecarlo import (
     COEFFICIENTS,
-    Choice,
     CoefficientFactors,
-    LogNormal,
     MonteCarloConfig,
-    Normal,
-    Uniform,
-    parse_distribution,
-    parse_vary,
     realise_coefficients,
     replay,
     run_montecarlo,

@@ -26,6 +26,7 @@ from ehservo._signals import interrupts_deferred
 from ehservo.cli import codes
 from ehservo.errors import ConfigError
 from ehservo.scenario import check_unused_keys
+from ehservo.study.distributions import DISTRIBUTION_FORMS, parse_vary
 from ehservo.study.execution import (
     add_execution_arguments,
     check_chunk_size,
@@ -37,11 +38,9 @@ from ehservo.study.execution import (
     warm_up,
 )
 from ehservo.study.montecarlo import (
-    DISTRIBUTION_FORMS,
     PAPER_UNCERTAINTY,
     MonteCarloConfig,
     load_config,
-    parse_vary,
     replay_index,
     run_montecarlo,
     write_results,

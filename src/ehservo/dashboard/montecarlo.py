@@ -15,8 +15,9 @@ from ehservo.dashboard.security import DEFAULT_LIMITS
 from ehservo.dashboard.settings import Settings, shell_quote
 from ehservo.errors import ConfigError, EhservoError
 from ehservo.scenario import Scenario
+from ehservo.study.distributions import DISTRIBUTION_FORMS, parse_vary
 from ehservo.study.execution import Progress
-from ehservo.study.montecarlo import DISTRIBUTION_FORMS, MAX_SEED, MonteCarloConfig, input_units, parse_vary
+from ehservo.study.montecarlo import MAX_SEED, MonteCarloConfig, input_units
 from ehservo.study.runner import MAX_ROWS, run_batch
 from ehservo.study.summary import failed_mask, pass_rates, status_counts, wilson_interval
 from ehservo.study.table import BatchTable
