@@ -88,8 +88,8 @@ def test_a_start_the_model_cannot_replay_is_one_line(rig: list[ident.Experiment]
 
 def test_spread_starts_reach_one_minimum(rig: list[ident.Experiment], default_fit: ident.FitResult) -> None:
     """Starts spread over ×10 of the start values: the lowest chi2 is the default start's minimum, and the report
-    says how many starts reached it (a start may end in a far local minimum, chi2 ×1e3: measured 2 of 9 over 10
-    spread starts, 2 more skipped because their replay diverges; see the slow test)."""
+    says how many starts reached it (a start may end in a far local minimum, chi2 ×1e3: measured 2 of 10 fits over
+    10 spread starts, 1 more skipped because it ended where the replay fails; see the slow test)."""
     res = ident.identify(ident.Problem("symmetric", rig, list(TRUE), h=H), starts=3)
     info = res.settings["starts"]
     assert len(info["runs"]) == 3 and info["n_at_best"] >= 2 and info["spread"] <= SAME, info
@@ -104,7 +104,7 @@ def test_ten_spread_starts(rig: list[ident.Experiment], default_fit: ident.FitRe
     """Issue 23's goal: 10 starts spread over the ranges give the same estimate (<= 0.1 %). ~2 min."""
     res = ident.identify(ident.Problem("symmetric", rig, list(TRUE), h=H), starts=11)
     info = res.settings["starts"]
-    assert info["n_at_best"] >= 6 and info["spread"] <= SAME, info  # measured 7 of 9 fitted, spread 1e-8
+    assert info["n_at_best"] >= 6 and info["spread"] <= SAME, info  # measured 8 of 10 fitted, spread 1e-8
     _check_truth(res)
     for e, d in zip(res.estimates, default_fit.estimates):
         assert e.value == pytest.approx(d.value, rel=SAME)
