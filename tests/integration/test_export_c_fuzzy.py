@@ -23,7 +23,7 @@ pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="needs the sy
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "fis"
 #: every file with NOT, OR rules or a Sugeno output (all four features are covered)
-FILES = ("prod_weights_not.fis", "sugeno_linear.fis", "sugeno_constant.fis")
+FILES = ("prod_weights_not.fis", "probor_or_not.fis", "sugeno_linear.fis", "sugeno_constant.fis")
 #: the two the fuzzy-pi law accepts (input universes around 0)
 LOOP_FILES = ("prod_weights_not.fis", "sugeno_linear.fis")
 

@@ -18,7 +18,8 @@ does), so the inputs are drawn inside the ranges. Where no rule fires Octave ret
 NaN (0/0) and ehservo the range midpoint; every point below fires a rule (asserted).
 
 NOT (a negative index in a rule) is ``1 − μ`` in both (``prod_weights_not.fis``, compared
-like the other Mamdani files). Sugeno systems (``sugeno_*.fis``: constant and linear
+like the other Mamdani files; ``probor_or_not.fis`` adds a Mamdani OR rule with NOT evaluated
+with ``probor``). Sugeno systems (``sugeno_*.fis``: constant and linear
 outputs, NOT and OR rules, ``wtaver`` and ``wtsum``) involve no sampling, so the two agree
 to rounding: <= 1e-12 × output range (observed ~1e-15). The toolkit calls MATLAB's
 ``probor`` ``algebraic_sum`` (the same fold a + b − ab), so the script renames it.
@@ -40,7 +41,8 @@ from ehservo.fuzzy import NamedSystem, paper_system, read_fis
 pytestmark = pytest.mark.octave
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "fis"
-FILES = ("paper.fis", "servo_3x3.fis", "smooth_inputs.fis", "one_input.fis", "prod_weights_not.fis")
+FILES = ("paper.fis", "servo_3x3.fis", "smooth_inputs.fis", "one_input.fis", "prod_weights_not.fis",
+         "probor_or_not.fis")
 SUGENO_FILES = ("sugeno_linear.fis", "sugeno_constant.fis")
 SUGENO_DEFUZZ = ("wtaver", "wtsum")
 TOL_SUGENO = 1e-12  # × output range: no sampling on either side

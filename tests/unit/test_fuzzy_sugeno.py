@@ -20,7 +20,7 @@ from ehservo.fuzzy.toml_form import loads
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "fis"
 SUGENO = ("sugeno_linear.fis", "sugeno_constant.fis")
-ALL = (*SUGENO, "prod_weights_not.fis")
+ALL = (*SUGENO, "prod_weights_not.fis", "probor_or_not.fis")
 
 
 def _strength(system: SugenoSystem, rule, x: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
