@@ -34,20 +34,12 @@ from ehservo.study.montecarlo import (
     replay,
     run_montecarlo,
 )
-from ehservo.study.runner import (
-    MAX_ROWS,
-    BaseSpec,
-    RunOptions,
-    check_keys,
-    metric_row,
-    output_columns,
-    replay_variant,
-    run_batch,
-    run_variant,
-)
+from ehservo.study.rows import MAX_ROWS, RunOptions, output_columns
+from ehservo.study.runner import BaseSpec, check_keys, run_batch
 from ehservo.study.summary import summarise, wilson_interval
 from ehservo.study.sweep import GridAxis, parse_grid, run_sweep
 from ehservo.study.table import BatchTable
+from ehservo.study.variants import metric_row, replay_variant, run_variant
 
 # A short version of the paper's disturbance scenario keeps every run ~5 ms: the step
 # load at 0.7 s and a rest window after it are still inside 1.2 s.

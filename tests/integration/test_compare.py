@@ -24,9 +24,9 @@ from ehservo.study.compare import (
     run_compare,
     sensing_overrides,
 )
-from ehservo.study.runner import metric_row
 from ehservo.study.summary import wilson_interval
 from ehservo.study.table import BatchTable
+from ehservo.study.variants import metric_row
 
 
 def test_law_choice_syntax() -> None:

@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 
 from ehservo.scenario import Scenario, load_scenario
-from ehservo.study.execution import Progress
+from ehservo.study.progress import Progress
 from ehservo.study.runner import run_batch
 
 distributed = pytest.importorskip("distributed")

@@ -24,7 +24,8 @@ from pathlib import Path
 import pytest
 
 from ehservo.errors import ConfigError
-from ehservo.study.execution import CONNECT_TIMEOUT_S, parse_dask_address, probe_scheduler
+from ehservo.study.dask import parse_dask_address, probe_scheduler
+from ehservo.study.execution import CONNECT_TIMEOUT_S
 
 pytest.importorskip("distributed")
 

@@ -13,11 +13,11 @@ from ehservo.cli import main
 from ehservo.errors import ConfigError
 from ehservo.scenario import load_scenario
 from ehservo.study.compare import parse_law
-from ehservo.study.runner import metric_row
 from ehservo.study.tune import Execution, TuneConfig, TuneResult, evaluate_many, tune
 from ehservo.study.tune_front import check_fronts_comparable
 from ehservo.study.tune_results import gains_toml, validate
 from ehservo.study.tune_space import Gain, parse_gain, parse_weights
+from ehservo.study.variants import metric_row
 
 # a small budget: PID (2 tunable gains) x popsize 2 = 4 candidates per generation, 2 draws + nominal each
 CONFIG = TuneConfig(law="pid", scenarios=("paper-nominal",), draws=2, seed=5, maxiter=3, popsize=2, tol=0.0)

@@ -49,11 +49,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 
 #: Import cycles not removed yet: each found cycle must lie inside one of these (module sets).
-ALLOWED_CYCLES: dict[frozenset[str], str] = {
-    # execution's worker entry imports runner.run_variants lazily, runner imports execution:
-    # the owner of study/execution.py removes it
-    frozenset({"ehservo.study.execution", "ehservo.study.runner"}): "owner of study/execution.py",
-}
+ALLOWED_CYCLES: dict[frozenset[str], str] = {}
 
 #: Imports of a higher layer not removed yet: (importer, imported) -> who removes it.
 ALLOWED_UPWARD: dict[tuple[str, str], str] = {}

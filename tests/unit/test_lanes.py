@@ -1,7 +1,7 @@
 """The lanes path: many variants in one compiled call, equal to single runs bit for bit.
 
 ``engine.run_lanes`` runs variants that differ only in plant values on one prepared run;
-``runner.run_variants`` groups a chunk's variants into such lanes. Both must give exactly
+``variants.run_variants`` groups a chunk's variants into such lanes. Both must give exactly
 what one run per variant gives (the issue: <= 1e-12 relative; here: identical), whatever
 the grouping, with bad or diverging variants in between.
 """
@@ -17,9 +17,11 @@ import pytest
 from ehservo.scenario import Scenario, load_scenario
 from ehservo.sim import engine
 from ehservo.sim.engine import lane_of, prepare, run_lanes, run_prepared
-from ehservo.study import runner
+from ehservo.study import variants as variants_module
 from ehservo.study.montecarlo import MonteCarloConfig
-from ehservo.study.runner import RunOptions, run_batch, run_variant, run_variants
+from ehservo.study.rows import RunOptions
+from ehservo.study.runner import run_batch
+from ehservo.study.variants import run_variant, run_variants
 
 SHORT = ["sim.t_end=1.0", "disturbance.t0=0.7"]  # the paper's disturbance at 0.7 s, a shorter run
 
@@ -97,17 +99,17 @@ def test_batch_rows_equal_single_variant_rows_whatever_the_grouping(base: Scenar
 
 def test_a_batch_uses_lanes_and_gives_the_per_variant_table(base: Scenario, monkeypatch: pytest.MonkeyPatch) -> None:
     calls: list[int] = []
-    real = runner.run_lanes
+    real = variants_module.run_lanes
 
     def counting(run: Any, lanes: Any, *judge: Any) -> Any:  # judge: the in-kernel plan and limits
         calls.append(len(lanes))
         return real(run, lanes, *judge)
 
-    monkeypatch.setattr(runner, "run_lanes", counting)
+    monkeypatch.setattr(variants_module, "run_lanes", counting)
     variants = _draws(base, 6, seed=5)
     laned = run_batch(base, variants, workers=1, chunk_size=3)
     assert calls == [3, 3]
-    monkeypatch.setenv(runner.NO_LANES_ENV, "1")
+    monkeypatch.setenv(variants_module.NO_LANES_ENV, "1")
     alone = run_batch(base, variants, workers=1, chunk_size=3)
     assert calls == [3, 3]  # no lanes this time
     for name in laned.columns:

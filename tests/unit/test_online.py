@@ -10,7 +10,8 @@ import pytest
 from ehservo.analysis import online
 from ehservo.scenario import load_scenario
 from ehservo.study.montecarlo import MonteCarloConfig
-from ehservo.study.runner import POST_HOC_ENV, RunOptions, metric_row, replay_variant, run_variants
+from ehservo.study.rows import RunOptions
+from ehservo.study.variants import POST_HOC_ENV, metric_row, replay_variant, run_variants
 
 
 def _same(a: Any, b: Any) -> bool:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 
-from ehservo.study.execution import PROGRESS_LOG_INTERVAL, Progress
+from ehservo.study.progress import PROGRESS_LOG_INTERVAL, Progress
 
 
 class _Terminal(io.StringIO):

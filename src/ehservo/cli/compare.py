@@ -28,19 +28,17 @@ from ehservo.study.compare import (
     parse_sensing,
     run_compare,
 )
+from ehservo.study.dask import dask_client, parse_dask_address
+from ehservo.study.directories import directory_names, output_directory
 from ehservo.study.execution import (
     add_execution_arguments,
     check_chunk_size,
     check_workers,
-    dask_client,
-    directory_names,
     interrupts_deferred,
-    output_directory,
-    parse_dask_address,
     warm_up,
 )
 from ehservo.study.montecarlo import PAPER_UNCERTAINTY
-from ehservo.study.runner import MAX_ROWS, parse_count, summary_json
+from ehservo.study.rows import MAX_ROWS, parse_count, summary_json
 
 NAME = "compare"
 

@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     from ehservo.export import c as cexport
     from ehservo.outputs import write_files_atomically
     from ehservo.scenario import load_scenario
-    from ehservo.study.execution import output_directory
+    from ehservo.study.directories import output_directory
 
     sc = load_scenario(args.scenario, args.set)
     prefix = args.prefix if args.prefix is not None else cexport.DEFAULT_PREFIX
@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
 def run_fmu(args: argparse.Namespace) -> int:
     from ehservo.export import fmu, fmu_interface, fmu_native_xml
     from ehservo.scenario import load_scenario
-    from ehservo.study.execution import output_directory
+    from ehservo.study.directories import output_directory
 
     sc = load_scenario(args.scenario, args.set)
     python = bool(getattr(args, "python", False))

@@ -80,7 +80,7 @@ def check_target(out: str) -> Path:
 def run(args: argparse.Namespace) -> int:
     from ehservo.errors import ConfigError
     from ehservo.outputs import atomic_write_bytes
-    from ehservo.study.execution import output_directory
+    from ehservo.study.directories import output_directory
 
     n = args.n
     if not MIN_N <= n <= MAX_N:

@@ -155,7 +155,8 @@ def safe_name(name: str) -> str:
 def run(args: argparse.Namespace) -> int:
     from ehservo.analysis import identify as ident
     from ehservo.outputs import write_files_atomically
-    from ehservo.study.execution import interrupts_deferred, output_directory
+    from ehservo.study.directories import output_directory
+    from ehservo.study.execution import interrupts_deferred
 
     fit = _list(args.fit)
     noise = {k: _number(v, "--noise", k) for k, v in _pairs([args.noise], "--noise").items()}

@@ -117,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
     from ehservo.analysis import linearize as lin
     from ehservo.outputs import write_files_atomically
     from ehservo.scenario import load_scenario
-    from ehservo.study.execution import interrupts_deferred, output_directory
+    from ehservo.study.directories import output_directory
+    from ehservo.study.execution import interrupts_deferred
 
     if args.closed_loop:
         return run_closed_loop(args)
@@ -189,7 +190,8 @@ def run_closed_loop(args: argparse.Namespace) -> int:
     from ehservo.analysis import linearize_loop as ll
     from ehservo.outputs import write_files_atomically
     from ehservo.scenario import load_scenario
-    from ehservo.study.execution import interrupts_deferred, output_directory
+    from ehservo.study.directories import output_directory
+    from ehservo.study.execution import interrupts_deferred
 
     if args.at is not None or args.at_time is not None:
         raise ConfigError("--at", "the closed loop is linearised at rest: use --x-op, not --at/--at-time")

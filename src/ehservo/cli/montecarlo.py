@@ -26,17 +26,10 @@ from ehservo._signals import interrupts_deferred
 from ehservo.cli import codes
 from ehservo.errors import ConfigError
 from ehservo.scenario import check_unused_keys
+from ehservo.study.dask import dask_client, parse_dask_address
+from ehservo.study.directories import output_directory
 from ehservo.study.distributions import DISTRIBUTION_FORMS, parse_vary
-from ehservo.study.execution import (
-    add_execution_arguments,
-    check_chunk_size,
-    check_workers,
-    cpu_count,
-    dask_client,
-    output_directory,
-    parse_dask_address,
-    warm_up,
-)
+from ehservo.study.execution import add_execution_arguments, check_chunk_size, check_workers, cpu_count, warm_up
 from ehservo.study.montecarlo import (
     PAPER_UNCERTAINTY,
     MonteCarloConfig,
@@ -45,8 +38,9 @@ from ehservo.study.montecarlo import (
     run_montecarlo,
     write_results,
 )
-from ehservo.study.runner import MAX_ROWS, RunOptions, metric_row, parse_count
+from ehservo.study.rows import MAX_ROWS, RunOptions, parse_count
 from ehservo.study.table import BatchTable
+from ehservo.study.variants import metric_row
 
 NAME = "montecarlo"
 DEFAULT_N = 100

@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     from ehservo.outputs import write_files_atomically
     from ehservo.scenario import load_scenario
     from ehservo.sim.engine import build_result, prepare, run_prepared, simulate
-    from ehservo.study.execution import output_directory
+    from ehservo.study.directories import output_directory
 
     # the scenario and its combination with the numerics are validated first (cheap: a bad
     # --set creates nothing), the output directory next, before any simulation (a bad

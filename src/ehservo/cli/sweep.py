@@ -17,16 +17,11 @@ from ehservo._signals import interrupts_deferred
 from ehservo.cli import codes
 from ehservo.errors import ConfigError
 from ehservo.scenario import check_unused_keys, load_scenario
-from ehservo.study.execution import (
-    add_execution_arguments,
-    check_chunk_size,
-    check_workers,
-    dask_client,
-    output_directory,
-    parse_dask_address,
-    warm_up,
-)
-from ehservo.study.runner import MAX_ROWS, RunOptions, check_base
+from ehservo.study.dask import dask_client, parse_dask_address
+from ehservo.study.directories import output_directory
+from ehservo.study.execution import add_execution_arguments, check_chunk_size, check_workers, warm_up
+from ehservo.study.rows import MAX_ROWS, RunOptions
+from ehservo.study.runner import check_base
 from ehservo.study.sweep import (
     GRID_FORM,
     MAX_AXES_PLOTTED,

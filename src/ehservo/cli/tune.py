@@ -30,17 +30,11 @@ from ehservo.cli import codes
 from ehservo.errors import ConfigError
 from ehservo.outputs import write_files_atomically
 from ehservo.study.compare import check_profile, parse_law
-from ehservo.study.execution import (
-    add_execution_arguments,
-    check_chunk_size,
-    check_workers,
-    dask_client,
-    interrupts_deferred,
-    output_directory,
-    parse_dask_address,
-)
+from ehservo.study.dask import dask_client, parse_dask_address
+from ehservo.study.directories import output_directory
+from ehservo.study.execution import add_execution_arguments, check_chunk_size, check_workers, interrupts_deferred
 from ehservo.study.montecarlo import PAPER_UNCERTAINTY
-from ehservo.study.runner import MAX_ROWS, parse_count, summary_json
+from ehservo.study.rows import MAX_ROWS, parse_count, summary_json
 from ehservo.study.tune import (
     DEFAULT_TUNE_SENSING,
     DEFAULT_VALIDATION_DRAWS,

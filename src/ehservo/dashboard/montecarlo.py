@@ -16,9 +16,10 @@ from ehservo.dashboard.settings import Settings, shell_quote
 from ehservo.errors import ConfigError, EhservoError
 from ehservo.scenario import Scenario
 from ehservo.study.distributions import DISTRIBUTION_FORMS, parse_vary
-from ehservo.study.execution import Progress
 from ehservo.study.montecarlo import MAX_SEED, MonteCarloConfig, input_units
-from ehservo.study.runner import MAX_ROWS, run_batch
+from ehservo.study.progress import Progress
+from ehservo.study.rows import MAX_ROWS
+from ehservo.study.runner import run_batch
 from ehservo.study.summary import failed_mask, pass_rates, status_counts, wilson_interval
 from ehservo.study.table import BatchTable
 

@@ -15,7 +15,7 @@ import numpy as np
 from ehservo.errors import ConfigError
 from ehservo.figures.common import figure_png
 from ehservo.study.montecarlo import sampled_inputs
-from ehservo.study.runner import FLAG_COLUMNS
+from ehservo.study.rows import FLAG_COLUMNS
 from ehservo.study.summary import failed_mask, summarise, wilson_interval
 from ehservo.study.sweep import MAX_AXES_PLOTTED, GridAxis, fmt, metric_grid
 from ehservo.study.table import BatchTable

@@ -19,23 +19,16 @@ and :mod:`ehservo.cli.sweep`. Nothing here imports matplotlib.
 
 from __future__ import annotations
 
-from ehservo.study.execution import DaskExecutor, LocalExecutor, Progress
+from ehservo.study.dask import DaskExecutor
+from ehservo.study.execution import LocalExecutor
 from ehservo.study.montecarlo import MonteCarloConfig, realise_coefficients, replay, run_montecarlo
-from ehservo.study.runner import (
-    MAX_ROWS,
-    STATUSES,
-    BaseSpec,
-    PassCriteria,
-    RunOptions,
-    metric_row,
-    output_columns,
-    replay_variant,
-    run_batch,
-    run_variant,
-)
+from ehservo.study.progress import Progress
+from ehservo.study.rows import MAX_ROWS, STATUSES, RunOptions, output_columns
+from ehservo.study.runner import BaseSpec, PassCriteria, run_batch
 from ehservo.study.summary import status_counts, summarise, wilson_interval
 from ehservo.study.sweep import GridAxis, parse_grid, run_sweep
 from ehservo.study.table import BatchTable, Column
+from ehservo.study.variants import metric_row, replay_variant, run_variant
 
 __all__ = [
     "MAX_ROWS",

@@ -59,9 +59,11 @@ from ehservo.display import duration, length
 from ehservo.errors import ConfigError
 from ehservo.scenario import Scenario, load_scenario
 from ehservo.sensing.chain import SensingConfig, profile_names
-from ehservo.study.execution import Progress, directory_names
+from ehservo.study.directories import directory_names
 from ehservo.study.montecarlo import PAPER_UNCERTAINTY, MonteCarloConfig
-from ehservo.study.runner import STATUS_COMPLETED, STATUS_DIVERGED, RunOptions, run_batch
+from ehservo.study.progress import Progress
+from ehservo.study.rows import STATUS_COMPLETED, STATUS_DIVERGED, RunOptions
+from ehservo.study.runner import run_batch
 from ehservo.study.summary import failed_mask, wilson_interval
 from ehservo.study.table import KIND_FLOAT, KIND_INT, KIND_STR, BatchTable, as_column
 

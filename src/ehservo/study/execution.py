@@ -15,15 +15,16 @@ study resumes where it stopped.
   thread polling ``os.getppid()``) and exits when the parent is gone, so a SIGKILLed
   study leaves no workers running; a worker that dies is reported as
   :class:`WorkerDied` (its signal and chunk), not as ``BrokenProcessPool``.
-- :class:`DaskExecutor` maps chunks on a ``distributed`` cluster; a worker lost
-  mid-chunk has its chunk rescheduled elsewhere. :func:`dask_client` connects first
-  (an endpoint that is not a Dask scheduler fails within :data:`CONNECT_TIMEOUT_S`,
-  before anything is written) or starts a ``LocalCluster`` for ``local[:N]``.
+- :class:`~ehservo.study.dask.DaskExecutor` maps chunks on a ``distributed`` cluster; a
+  worker lost mid-chunk has its chunk rescheduled elsewhere.
+  :func:`~ehservo.study.dask.dask_client` connects first (an endpoint that is not a Dask
+  scheduler fails within :data:`CONNECT_TIMEOUT_S`, before anything is written) or starts
+  a ``LocalCluster`` for ``local[:N]``.
 
-:class:`StudyLock` keeps two studies from writing into one output directory at once
-(``fcntl.flock`` on ``OUT/.ehservo.lock``, which names the holder's pid); the lock goes
-with its process, however it ends. Stored chunks carry a SHA-256 of their contents, so
-a hand-edited value is recomputed, never reused.
+:class:`~ehservo.study.directories.StudyLock` keeps two studies from writing into one
+output directory at once (``fcntl.flock`` on ``OUT/.ehservo.lock``, which names the
+holder's pid); the lock goes with its process, however it ends. Stored chunks carry a
+SHA-256 of their contents, so a hand-edited value is recomputed, never reused.
 
 numba compiles a kernel once per process and caches it on disk: :func:`warm_up` runs a
 very short version of the base scenario first, so the cache exists before workers start
@@ -37,7 +38,6 @@ import concurrent.futures
 import concurrent.futures.process
 import contextlib
 import dataclasses
-import functools
 import hashlib
 import json
 import math
@@ -45,14 +45,11 @@ import multiprocessing
 import os
 import re
 import signal
-import socket
-import struct
-import sys
 import threading
 import time
 from collections.abc import Callable, Generator, Iterator, Sequence
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from ehservo._signals import interrupts_deferred, sigterm_as_interrupt
 from ehservo.config.registry import loaded_plugins
@@ -71,24 +68,16 @@ __all__ = [
     "ChunkOutput",
     "ChunkStore",
     "ChunkTask",
-    "DaskExecutor",
     "Executor",
     "LocalExecutor",
-    "Progress",
-    "StudyLock",
     "WorkerDied",
     "add_execution_arguments",
     "check_chunk_size",
     "check_workers",
     "compile_error",
-    "dask_client",
     "default_chunk_size",
-    "directory_names",
     "interrupts_deferred",
     "max_workers",
-    "output_directory",
-    "parse_dask_address",
-    "probe_scheduler",
     "sigterm_as_interrupt",
     "single_threaded_blas",
     "warm_up",
@@ -102,24 +91,14 @@ TARGET_CHUNKS = 32
 MAX_DEFAULT_CHUNK = 50
 #: warm-up run: this many controller samples are enough to compile/load every kernel
 WARM_SAMPLES = 4
-#: progress bar: redraw at most this often [s] on a terminal, print a line this often otherwise
-PROGRESS_TTY_INTERVAL = 0.2
-PROGRESS_LOG_INTERVAL = 10.0
 #: v3: the header carries a SHA-256 of the chunk's contents (v2 chunks are recomputed)
 CHUNK_MAGIC = "# ehservo-chunk v3"
 #: a wrong --dask address fails after this [s], not after Dask's default 30 s (or never)
 CONNECT_TIMEOUT_S = 10.0
-CONNECT_TIMEOUT = f"{CONNECT_TIMEOUT_S:g}s"
-#: a Dask scheduler greets with a handshake of ~60 bytes; a first message announcing more
-#: than this is not from a scheduler (read blindly, a random length is an EiB allocation)
-MAX_HANDSHAKE_BYTES = 64 * 1024
-MAX_HANDSHAKE_FRAMES = 16
 #: a pool worker checks this often [s] whether its parent is still there
 PARENT_POLL_S = 0.2
 #: exit status of a worker whose parent is gone
 ORPHAN_EXIT = 70
-#: the lock file of a study's output directory
-LOCK_NAME = ".ehservo.lock"
 #: more local workers than this many per CPU only thrash (each run is CPU-bound); more
 #: is almost certainly a typo (``--workers 400``) and would exhaust memory and file handles
 MAX_WORKERS_PER_CPU = 4
@@ -190,7 +169,7 @@ def warm_up(scenario: Scenario) -> None:
             short.run()
             # a study runs its plant variants as lanes (a second compiled loop, and the in-kernel
             # judging): two identical variants compile or load those too, under the same hold
-            from ehservo.study.runner import run_variants
+            from ehservo.study.variants import run_variants
 
             key, value = next(((k, v) for k, v in short.plant.items() if isinstance(v, float)), (None, None))
             if key is not None:
@@ -561,400 +540,34 @@ def _dead_worker(processes: dict[int, Any], slots: Any) -> WorkerDied:
     return WorkerDied(code, chunk if chunk >= 0 else None)
 
 
-@dataclasses.dataclass
-class DaskExecutor:
-    """Chunks on a Dask ``distributed`` cluster: ``client.map`` over chunks, results as they complete.
-
-    ``address`` is a scheduler address (``tcp://host:port``, ``local[:N]``) or an existing
-    ``Client`` (see :func:`dask_client`, which connects before anything is written).
-    The scheduler reschedules the chunk of a worker that dies; a chunk is only lost if
-    it kills workers repeatedly (Dask's ``allowed-failures``, default 3): then
-    :class:`WorkerDied`.
-    """
-
-    address: Any
-
-    def map_chunks(self, fn: ChunkFn, tasks: Sequence[ChunkTask]) -> Generator[ChunkOutput, None, None]:
-        with dask_client(self.address) as client:
-            yield from _dask_map(client, fn, tasks)
 
 
-def _dask_map(client: Any, fn: ChunkFn, tasks: Sequence[ChunkTask]) -> Generator[ChunkOutput, None, None]:
-    from distributed import as_completed
-
-    futures: list[Any] = []
-    if not tasks:
-        return
-    try:
-        # keys from the task hash: unique per chunk content, so retries and repeated
-        # submissions of identical work are recognised by the scheduler
-        keys = [f"ehservo-chunk-{t.chunk:05d}-{t.digest[:16]}" for t in tasks]
-        chunk_of = dict(zip(keys, (t.chunk for t in tasks)))
-        plugins = loaded_plugins()
-        run = functools.partial(_with_plugins, plugins, fn) if plugins else fn
-        futures = client.map(run, list(tasks), key=keys, pure=False)
-        for fut in as_completed(futures):
-            try:
-                result = fut.result()
-            except Exception as exc:
-                raise _dask_failure(exc, chunk_of.get(str(fut.key)), client) from None
-            fut.release()
-            yield result
-    except BaseException:
-        with contextlib.suppress(Exception):
-            client.cancel(futures)
-        raise
 
 
-def _dask_failure(exc: Exception, chunk: int | None, client: Any) -> Exception:
-    """What a chunk that failed on Dask means for the user (one line), or ``exc`` itself if it is a bug."""
-    name = type(exc).__name__
-    if name == "KilledWorker":
-        return WorkerDied(None, chunk, what="a Dask worker (repeatedly)")
-    if name in ("CommClosedError", "CancelledError", "FutureCancelledError") or isinstance(exc, OSError | TimeoutError):
-        address = getattr(getattr(client, "scheduler", None), "address", "?")
-        where = f"chunk {chunk}" if chunk is not None else "a chunk"
-        return SimulationError(f"lost the Dask scheduler at {address} while running {where} ({name})")
-    return exc
 
 
 # ----------------------------------------------------------------------------- Dask connection
-def parse_dask_address(text: str) -> tuple[str, int | None]:
-    """``("local", N)`` for ``local`` / ``local:N``, else ``(address, None)`` (checked for form)."""
-    if not isinstance(text, str) or not text.strip():
-        raise ConfigError("--dask", f"must be a scheduler address (tcp://host:port) or local[:N], got {text!r}")
-    text = text.strip()
-    if text == "local" or text.startswith("local:"):
-        if text == "local":
-            return "local", None
-        raw = text[len("local:"):]
-        try:
-            n = int(raw)
-        except ValueError:
-            raise ConfigError("--dask", f"local:N needs a worker count N, got {raw!r}") from None
-        if not 1 <= n <= max_workers():
-            raise ConfigError("--dask", f"local:N needs 1 <= N <= {max_workers()} ({MAX_WORKERS_PER_CPU} per CPU), "
-                              f"got {n}")
-        return "local", n
-    return text, None
 
 
-def _host_port(address: str) -> tuple[str, int] | None:
-    """(host, port) of a TCP scheduler address, or None for other protocols (tls://, inproc://, ...)."""
-    scheme, sep, rest = address.partition("://")
-    if not sep:
-        scheme, rest = "tcp", address
-    if scheme != "tcp":
-        return None
-    host, _, port = rest.rpartition(":")
-    host = host.strip("[]")
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ConfigError("--dask", f"a TCP scheduler address looks like tcp://host:port, got {address!r}")
-    return host, int(port)
 
 
-def _recv_exactly(sock: socket.socket, n: int, deadline: float) -> bytes:
-    buf = bytearray()
-    while len(buf) < n:
-        remaining = deadline - time.monotonic()
-        if remaining <= 0:
-            raise TimeoutError
-        sock.settimeout(remaining)
-        chunk = sock.recv(min(n - len(buf), 65536))
-        if not chunk:
-            raise ConnectionResetError("the connection was closed")
-        buf += chunk
-    return bytes(buf)
 
 
-def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
-    """Check that a TCP endpoint greets like a Dask scheduler, within ``timeout`` seconds.
-
-    A scheduler sends its handshake as soon as a connection is accepted: an 8-byte
-    length, then that many bytes of frames (a frame count and the frames' lengths first).
-    Reading it here, with a deadline and a size limit, turns an endpoint that accepts and
-    says nothing (Dask would wait forever) and one that sends anything else (Dask would
-    allocate whatever length its first 8 bytes say) into one line. Other protocols
-    (``tls://``, ...) are left to Dask.
-
-    Why not only ``Client(address, timeout=...)``, the supported route: measured with
-    distributed 2026.11.0, its timeout does not cover the handshake. Against an endpoint
-    that accepts and stays silent, ``Client(..., timeout="3s")`` returned only when the
-    peer closed the connection 60 s later (never, if it does not); against an HTTP server
-    it raised ``MemoryError: Unable to allocate 3.07 EiB``. The client still gets its
-    timeout (:data:`CONNECT_TIMEOUT`) for everything after the probe.
-
-    Raises
-    ------
-    ConfigError
-        Keyed ``--dask``: cannot connect, no handshake in time, or not a Dask handshake.
-    """
-    hp = _host_port(address)
-    if hp is None:
-        return
-    deadline = time.monotonic() + timeout
-    try:
-        sock = socket.create_connection(hp, timeout=timeout)
-    except OSError as exc:
-        raise ConfigError("--dask", f"cannot connect to the scheduler at {address}: {exc.strerror or exc}") from None
-    try:
-        try:
-            (total,) = struct.unpack("<Q", _recv_exactly(sock, 8, deadline))
-            if not 16 <= total <= MAX_HANDSHAKE_BYTES:
-                raise ValueError(f"its first message announces {total:,} bytes")
-            body = _recv_exactly(sock, total, deadline)
-            (n_frames,) = struct.unpack_from("<Q", body)
-            if not 1 <= n_frames <= MAX_HANDSHAKE_FRAMES or 8 * (n_frames + 1) > total:
-                raise ValueError(f"its first message has {n_frames:,} frames")
-            lengths = struct.unpack_from(f"<{n_frames}Q", body, 8)
-            if sum(lengths) != total - 8 * (n_frames + 1):
-                raise ValueError("its first message is not a framed Dask message")
-        except TimeoutError:
-            raise ConfigError(
-                "--dask", f"{address} accepted the connection but sent no Dask handshake within {timeout:g} s: "
-                "is it a Dask scheduler (not a worker, dashboard or other service)?"
-            ) from None
-        except ValueError as exc:
-            raise ConfigError("--dask", f"{address} is not a Dask scheduler: {exc}") from None
-        except OSError as exc:
-            raise ConfigError("--dask", f"{address} is not a Dask scheduler: {exc.strerror or exc} during the "
-                              "handshake") from None
-    finally:
-        sock.close()
 
 
-@contextlib.contextmanager
-def dask_client(address: Any) -> Iterator[Any]:
-    """A connected ``distributed.Client`` for ``address``, closed afterwards (a Client given is used as is).
-
-    ``local`` or ``local:N`` starts a ``LocalCluster`` of N worker processes (default: the
-    CPU count), one thread each, on the loopback interface, and closes it afterwards.
-    Anything else is a scheduler address: :func:`probe_scheduler` checks it first, then
-    the client connects with a :data:`CONNECT_TIMEOUT_S` timeout. Every failure to get a
-    working client is a :class:`ConfigError` keyed ``--dask``.
-    """
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise ConfigError("--dask", "needs the distributed package: pip install 'ehservo[dask]'") from None
-    if isinstance(address, Client):
-        yield address
-        return
-    target, n_local = parse_dask_address(address)
-    cluster = None
-    try:
-        if target == "local":
-            n = n_local or cpu_count()
-            try:
-                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       dashboard_address=None)
-                client = Client(cluster, timeout=CONNECT_TIMEOUT)
-            except (OSError, RuntimeError, TimeoutError, ValueError) as exc:
-                raise ConfigError("--dask", f"cannot start a local Dask cluster of {n} workers: {exc}") from None
-        else:
-            probe_scheduler(target)
-            try:
-                client = Client(target, timeout=CONNECT_TIMEOUT)
-            except Exception as exc:  # anything Dask raises here is a failure to connect
-                raise ConfigError("--dask", f"cannot connect to the scheduler at {target}: "
-                                  f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from None
-        try:
-            yield client
-        finally:
-            with contextlib.suppress(Exception):
-                client.close()
-    finally:
-        if cluster is not None:
-            with contextlib.suppress(Exception):
-                cluster.close()
 
 
 # ----------------------------------------------------------------------------- locking
-class StudyLock:
-    """An exclusive lock on a study's output directory (``OUT/.ehservo.lock``), held while writing.
-
-    ``fcntl.flock`` on the lock file: the kernel releases it when the holder exits, however
-    (a SIGKILL included), so a lock is never stale; the file holds the holder's pid for the
-    message. Re-entrant within a process (the CLI locks OUT around the study and its
-    outputs, :func:`~ehservo.study.runner.run_batch` locks it again). Where ``fcntl`` is
-    missing (Windows) no lock is taken.
-    """
-
-    _held: ClassVar[dict[str, tuple[int, int]]] = {}  # realpath -> (fd, depth)
-    _guard: ClassVar[threading.Lock] = threading.Lock()
-
-    def __init__(self, directory: str | Path, key: str = "--out") -> None:
-        self.directory = Path(directory)
-        self.key = key
-        self._real = ""
-        self.created_file = False  # this lock made OUT/.ehservo.lock (an error exit may remove it again)
-
-    def __enter__(self) -> StudyLock:
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - Windows
-            return self
-        self._real = os.path.realpath(self.directory)
-        with self._guard:
-            held = self._held.get(self._real)
-            if held is not None:
-                self._held[self._real] = (held[0], held[1] + 1)
-                return self
-            path = self.directory / LOCK_NAME
-            try:
-                existed = os.path.lexists(path)
-                fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
-                self.created_file = not existed
-            except OSError as exc:
-                raise ConfigError(self.key, f"cannot create the lock file {path}: {exc.strerror}") from None
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                holder = os.read(fd, 64).decode("ascii", "replace").strip() or "?"
-                os.close(fd)
-                raise ConfigError(
-                    self.key, f"{self.directory} is in use by another ehservo study (pid {holder}); wait for it to "
-                    "finish or give another --out"
-                ) from None
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
-            self._held[self._real] = (fd, 1)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if not self._real:
-            return
-        with self._guard:
-            fd, depth = self._held[self._real]
-            if depth > 1:
-                self._held[self._real] = (fd, depth - 1)
-                return
-            del self._held[self._real]
-            os.close(fd)  # releases the flock; the file stays (unlinking it would race a waiting process)
 
 
 # ----------------------------------------------------------------------------- output directory
-@contextlib.contextmanager
-def output_directory(path: str | os.PathLike[str], key: str = "--out", *, lock: bool = False) -> Iterator[Path]:
-    """:func:`~ehservo.outputs.check_output_dir`, undone if the block fails before writing anything.
-
-    ``check_output_dir`` creates the directory (the only complete test that it can be
-    created); if the block then raises (bad input found late, a full disk, Ctrl-C), the
-    directories it created are removed again while they are empty, so a failed command
-    leaves the file system as it found it. Directories with contents (a study's finished
-    chunks, kept for resuming) are never removed.
-
-    With ``lock`` the directory is a study's: :class:`StudyLock` is held for the block
-    (every command that writes a study takes this one lock on its ``--out``). On failure
-    a lock file this call created is removed again, while still held, so an error exit
-    leaves ``--out`` as it was (not a directory holding only ``.ehservo.lock``).
-    """
-    from ehservo.outputs import check_output_dir
-
-    created: list[Path] = []
-    with contextlib.suppress(OSError, ValueError):
-        candidate = Path(os.fspath(path)).absolute() if os.fspath(path) else None
-        while candidate is not None and not os.path.lexists(candidate):
-            created.append(candidate)
-            candidate = candidate.parent if candidate.parent != candidate else None
-    out = check_output_dir(path, key=key)
-    try:
-        study = StudyLock(out, key) if lock else None
-        with study if study is not None else contextlib.nullcontext():
-            try:
-                yield out
-            except BaseException:
-                # still held, so nobody else can have taken it: an error exit writes nothing, no lock file either
-                if study is not None and study.created_file:
-                    with contextlib.suppress(OSError):
-                        os.unlink(out / LOCK_NAME)
-                raise
-    except BaseException:
-        for directory in created:  # deepest first
-            try:
-                os.rmdir(directory)
-            except OSError:
-                break
-        raise
 
 
-_UNSAFE_NAME = re.compile(r"[^A-Za-z0-9._+-]+")
 
 
-def directory_names(scenarios: Sequence[str]) -> dict[str, str]:
-    """A distinct, safe directory (and file) name under ``--out`` for each scenario name or file.
-
-    A file is named by its stem, a built-in scenario by its name; characters outside
-    ``[A-Za-z0-9._+-]`` become ``_`` and leading dots are dropped (a scenario given as
-    ``../../s.txt`` once put its chunks outside ``--out``), and a name that repeats
-    (``a/s.toml`` and ``b/s.toml``) gets ``-2``, ``-3``, ... so that two scenarios never
-    share (and delete each other's) chunks.
-    """
-    out: dict[str, str] = {}
-    used: set[str] = set()
-    for scenario in scenarios:
-        if scenario in out:
-            continue
-        looks_like_file = scenario.endswith(".toml") or "/" in scenario or os.sep in scenario
-        stem = Path(scenario).stem if looks_like_file else scenario
-        name = _UNSAFE_NAME.sub("_", stem).lstrip(".") or "scenario"
-        candidate, k = name, 1
-        while candidate in used:
-            k += 1
-            candidate = f"{name}-{k}"
-        used.add(candidate)
-        out[scenario] = candidate
-    return out
 
 
 # ----------------------------------------------------------------------------- progress
-class Progress:
-    """Progress of a study: a tqdm bar on a terminal or in a notebook, a line every few seconds in a log.
-
-    On a terminal or in Jupyter (a widget, via ``tqdm.auto``) the bar is tqdm's: rate, ETA,
-    resizing. Written to a file or a pipe (a batch system's log) a redrawn bar would be one
-    endless line of carriage returns, so there it prints a plain line every
-    :data:`PROGRESS_LOG_INTERVAL` seconds and at the end.
-    """
-
-    def __init__(self, total: int, label: str, stream: IO[str] | None = None, enabled: bool = True) -> None:
-        self.total = total
-        self.label = label
-        self.stream = stream or sys.stderr
-        self.enabled = enabled
-        self.done = 0
-        self.t0 = time.perf_counter()
-        self._last = -math.inf
-        self._tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        notebook = "ipykernel" in sys.modules and self.stream in (sys.stderr, sys.stdout)
-        self._bar: Any = None
-        if enabled and (self._tty or notebook):
-            from tqdm.auto import tqdm
-
-            self._bar = tqdm(total=total, desc=label, unit="run", file=self.stream,
-                             mininterval=PROGRESS_TTY_INTERVAL, dynamic_ncols=True)
-
-    def update(self, n: int) -> None:
-        self.done += n
-        if self._bar is not None:
-            self._bar.update(n)
-            return
-        if self.done == 0:
-            return  # a log line saying "0 done" says nothing
-        now = time.perf_counter()
-        if self.enabled and (now - self._last >= PROGRESS_LOG_INTERVAL or self.done >= self.total):
-            self._last = now
-            elapsed = now - self.t0
-            rate = self.done / elapsed if elapsed > 0 else 0.0
-            eta = (self.total - self.done) / rate if rate > 0 else math.inf
-            eta_text = f"{eta:.0f} s" if math.isfinite(eta) else "?"
-            self.stream.write(f"{self.label}: {self.done}/{self.total} runs, {rate:.1f} runs/s, ETA {eta_text}\n")
-            self.stream.flush()
-
-    def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
-            self._bar = None
 
 
 # ----------------------------------------------------------------------------- CLI

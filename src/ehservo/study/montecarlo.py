@@ -54,18 +54,12 @@ from ehservo.plant.base import PLANTS, ParameterSet, PlantModel
 from ehservo.scenario import Scenario, load_scenario
 from ehservo.sim.result import Result
 from ehservo.study.distributions import Distribution, parse_distribution
-from ehservo.study.execution import Progress
-from ehservo.study.runner import (
-    RunOptions,
-    check_base,
-    check_keys,
-    check_rows,
-    replay_variant,
-    run_batch,
-    summary_json,
-)
+from ehservo.study.progress import Progress
+from ehservo.study.rows import RunOptions, check_rows, summary_json
+from ehservo.study.runner import check_base, check_keys, run_batch
 from ehservo.study.summary import summarise
 from ehservo.study.table import BatchTable, parquet_available
+from ehservo.study.variants import replay_variant
 
 __all__ = [
     "COEFFICIENTS",

@@ -13,14 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ehservo.study.runner import (
-    FLAG_COLUMNS,
-    STATUS_COMPLETED,
-    STATUS_ERROR,
-    STATUS_EXCEPTION,
-    STATUSES,
-    metric_columns,
-)
+from ehservo.study.rows import FLAG_COLUMNS, STATUS_COMPLETED, STATUS_ERROR, STATUS_EXCEPTION, STATUSES, metric_columns
 from ehservo.study.table import BatchTable
 
 __all__ = [

@@ -34,17 +34,9 @@ from ehservo import __version__
 from ehservo.errors import ConfigError
 from ehservo.outputs import write_files_atomically
 from ehservo.scenario import Scenario
-from ehservo.study.execution import Progress
-from ehservo.study.runner import (
-    DIAG_COLUMNS,
-    FLAG_COLUMNS,
-    RunOptions,
-    check_keys,
-    check_rows,
-    metric_columns,
-    run_batch,
-    summary_json,
-)
+from ehservo.study.progress import Progress
+from ehservo.study.rows import DIAG_COLUMNS, FLAG_COLUMNS, RunOptions, check_rows, metric_columns, summary_json
+from ehservo.study.runner import check_keys, run_batch
 from ehservo.study.summary import status_counts
 from ehservo.study.table import BatchTable, parquet_available
 

@@ -72,9 +72,10 @@ from ehservo.errors import ConfigError
 from ehservo.outputs import write_files_atomically
 from ehservo.scenario import Scenario
 from ehservo.study.compare import LawChoice, check_profile, law_under_sensing, parse_law, sensing_sets
-from ehservo.study.execution import directory_names
+from ehservo.study.directories import directory_names
 from ehservo.study.montecarlo import MAX_SEED, PAPER_UNCERTAINTY, MonteCarloConfig
-from ehservo.study.runner import STATUS_COMPLETED, RunOptions, run_batch
+from ehservo.study.rows import STATUS_COMPLETED, RunOptions
+from ehservo.study.runner import run_batch
 from ehservo.study.summary import failed_mask, wilson_interval
 from ehservo.study.tune_space import (
     Gain,

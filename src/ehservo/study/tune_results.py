@@ -21,9 +21,10 @@ import numpy as np
 from ehservo.analysis.diagnostics import DIAGNOSTIC_COLUMNS
 from ehservo.errors import ConfigError
 from ehservo.scenario import Scenario
-from ehservo.study.execution import directory_names
+from ehservo.study.directories import directory_names
 from ehservo.study.montecarlo import PAPER_UNCERTAINTY, CoefficientFactors, MonteCarloConfig
-from ehservo.study.runner import FLAG_COLUMNS, STATUS_COMPLETED, RunOptions, run_batch
+from ehservo.study.rows import FLAG_COLUMNS, STATUS_COMPLETED, RunOptions
+from ehservo.study.runner import run_batch
 from ehservo.study.summary import failed_mask, wilson_interval
 from ehservo.study.table import BatchTable
 from ehservo.study.tune import TuneConfig
