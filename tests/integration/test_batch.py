@@ -22,7 +22,7 @@ from ehservo.errors import ConfigError
 from ehservo.plant.symmetric import Symmetric, SymmetricParams
 from ehservo.scenario import Scenario, load_scenario
 from ehservo.sim import integrators
-from ehservo.sim.engine import max_stable_step
+from ehservo.sim.stability import max_stable_step
 from ehservo.study import runner
 from ehservo.study.distributions import Choice, LogNormal, Normal, Uniform, parse_distribution, parse_vary
 from ehservo.study.execution import ChunkStore, ChunkTask

@@ -11,17 +11,10 @@ from ehservo.errors import ConfigError
 from ehservo.plant.symmetric import Symmetric, SymmetricParams
 from ehservo.scenario import scenario
 from ehservo.sim import integrators
-from ehservo.sim.engine import (
-    check_step,
-    divergence_message,
-    max_stable_step,
-    prepare,
-    run_prepared,
-    simulate,
-    ticks_per_sample,
-)
+from ehservo.sim.engine import divergence_message, prepare, run_prepared, simulate, ticks_per_sample
 from ehservo.sim.integrators import INTEGRATORS
 from ehservo.sim.result import Status
+from ehservo.sim.stability import check_step, max_stable_step
 
 STEP = {"type": "open-loop", "Ts": 1e-3, "open-loop": {"signal": "step", "bias": 0.0, "amp": 1.0, "t0": 0.0}}
 

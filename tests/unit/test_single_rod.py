@@ -30,7 +30,7 @@ from ehservo.plant.friction import steady_state_friction
 from ehservo.plant.symmetric import Symmetric, SymmetricParams
 from ehservo.scenario import load_scenario
 from ehservo.sim import integrators
-from ehservo.sim.engine import check_step, max_stable_step
+from ehservo.sim.stability import check_step, max_stable_step
 
 P_T = 1e5  # Pa: tank pressure of the matching set (the symmetric plant's pressures are above tank)
 

@@ -55,7 +55,8 @@ def replay(sc: Any, Ts: float) -> Any:
     at a smaller step, so such a replay runs at 0.9 × the largest stable step (a divisor of
     the sample time) instead.
     """
-    from ehservo.sim.engine import max_stable_step, simulate
+    from ehservo.sim.engine import simulate
+    from ehservo.sim.stability import max_stable_step
 
     try:
         return simulate(sc)
@@ -269,7 +270,7 @@ class Problem:
     def session(self) -> Iterator[Problem]:
         """Within it the replay files exist and the base scenarios are built (checked once)."""
         from ehservo.scenario import Scenario
-        from ehservo.sim.engine import check_step, max_stable_step
+        from ehservo.sim.stability import check_step, max_stable_step
 
         with _replay_files(self.experiments) as paths:
             self._replay = paths

@@ -117,7 +117,7 @@ def generate(sc: Scenario, *, closed_loop: bool = False, cc: str | None = None) 
     Everything is validated first, as ``ehservo run`` validates it (the step check on the plant's
     modes, the controller's compilation and its C); bad input raises :class:`ConfigError` naming the key.
     """
-    from ehservo.sim.engine import check_step
+    from ehservo.sim.stability import check_step
 
     check_step(sc.plant_model, sc.plant.vector(), sc.sim.h, sc.sim.tableau)
     kinds = [PLANT, CLOSED_LOOP] if closed_loop else [PLANT]

@@ -39,7 +39,8 @@ from ehservo.config.time import GRID_RTOL
 from ehservo.errors import ConfigError, SimulationError
 from ehservo.plant.base import ParameterSet, PlantModel
 from ehservo.sim import integrators, kernel
-from ehservo.sim.engine import RunSpec, check_step, prepare, ticks_per_sample
+from ehservo.sim.engine import RunSpec, prepare, ticks_per_sample
+from ehservo.sim.stability import check_step
 
 if TYPE_CHECKING:
     from ehservo.control.base import Law

@@ -57,10 +57,7 @@ from ehservo.control.base import law_class
 from ehservo.control.composite import SamplingConfig
 from ehservo.errors import ConfigError
 from ehservo.scenario import Scenario, load_scenario
-from ehservo.sim.engine import (
-    SimConfig,
-    prepare,
-)
+from ehservo.sim.engine import SimConfig, prepare
 from ehservo.study.dask import DaskExecutor, dask_client
 from ehservo.study.directories import StudyLock
 from ehservo.study.execution import (

@@ -32,14 +32,13 @@ from ehservo.sim.engine import (
     build_result,
     lane_of,
     lanes_supported,
-    max_stable_step,
     prepare,
     run_lanes,
     run_prepared,
     ticks_per_sample,
-    unstable_mode,
 )
 from ehservo.sim.result import Result, Status
+from ehservo.sim.stability import max_stable_step, unstable_mode
 from ehservo.study.rows import (
     DIAG_COLUMNS,
     FLAG_COLUMNS,
