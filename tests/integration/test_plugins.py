@@ -26,6 +26,7 @@ from typing import NamedTuple
 import numpy as np
 import pytest
 
+from ehservo.errors import ConfigError
 from ehservo.extend import Law, Signal, jit, param, signal_slots, validate
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -456,3 +457,42 @@ def test_the_documented_recipes_run_as_plugins(tmp_path: Path) -> None:
     assert "u_peak" in (tmp_path / "run" / "run.json").read_text()
     out = _ehservo(*plugins, "hello", cwd=tmp_path)
     assert out.returncode == 0 and out.stdout.strip() == "hello", out.stderr
+
+
+USER_PARAMS = """
+import dataclasses
+from ehservo.extend import ParameterSet, make_vector, param, validate
+
+
+@dataclasses.dataclass(frozen=True)
+class Springs:
+    k: float = param(1.0, unit="N/m", lo=0.0, doc="stiffness")
+
+    def __post_init__(self):
+        validate(self, "plant")
+
+
+class MyParams(ParameterSet):
+    GROUPS = {"springs": Springs}
+    Vector = make_vector("MyVector", GROUPS, __name__)
+    DEFAULT_FILE = "my_defaults.toml"
+
+
+MyVector = MyParams.Vector
+"""
+
+
+def test_a_user_plant_ships_its_own_default_parameter_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "myparams_mod.py").write_text(USER_PARAMS)
+    (tmp_path / "my_defaults.toml").write_text("[springs]\nk = 2500.0\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import importlib
+
+    mod = importlib.import_module("myparams_mod")
+    try:
+        assert mod.MyParams.default()["k"] == 2500.0
+        (tmp_path / "my_defaults.toml").write_text("[springs]\nk = -1.0\n")
+        with pytest.raises(ConfigError, match=r"plant\.k"):
+            mod.MyParams.default()
+    finally:
+        sys.modules.pop("myparams_mod", None)

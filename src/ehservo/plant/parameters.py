@@ -11,6 +11,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+import sys
 from collections.abc import Iterator, Mapping
 from importlib import resources
 from pathlib import Path
@@ -108,8 +109,9 @@ class ParameterSet:
 
     Subclasses set :attr:`GROUPS` (group name → parameter dataclass), :attr:`Vector`
     (from :func:`make_vector`) and optionally :attr:`DEFAULT_FILE` (a TOML file in
-    ``ehservo/data``). Symbols are unique across groups, so ``params["k_v"]`` and the
-    override ``plant.k_v = 4e-5`` need no group.
+    ``ehservo/data``, or, for a user's plant, beside the module that defines the set).
+    Symbols are unique across groups, so ``params["k_v"]`` and the override
+    ``plant.k_v = 4e-5`` need no group.
     """
 
     GROUPS: ClassVar[dict[str, type]] = {}
@@ -150,9 +152,19 @@ class ParameterSet:
     # -- construction -------------------------------------------------------------
     @classmethod
     def default(cls) -> ParameterSet:
-        """The model's default set (its data file if it has one, else the field defaults)."""
+        """The model's default set (its data file if it has one, else the field defaults).
+
+        ``DEFAULT_FILE`` names a file in ``ehservo/data`` for the package's plants; a user's
+        plant ships its own, relative to the directory of the module that defines the set.
+        """
         if cls.DEFAULT_FILE is None:
             return cls()
+        if cls.__module__.split(".")[0] != "ehservo":
+            module_file = getattr(sys.modules.get(cls.__module__), "__file__", None)
+            if module_file is None:
+                raise ConfigError(f"{cls.__qualname__}.DEFAULT_FILE", f"{cls.DEFAULT_FILE!r} is relative to the "
+                                  f"module defining the parameter set, and module {cls.__module__!r} has no file")
+            return cls.from_toml(Path(module_file).parent / cls.DEFAULT_FILE, key=f"{cls.__qualname__}.DEFAULT_FILE")
         text = resources.files("ehservo").joinpath(f"data/{cls.DEFAULT_FILE}").read_text(encoding="utf-8")
         return cls.from_toml_text(text, origin=cls.DEFAULT_FILE)
 
