@@ -109,7 +109,7 @@ def test_registry_holds_every_metric_with_unit_and_doc() -> None:
 def scratch_metric() -> Iterator[str]:
     name = "test_peak_u"
     yield name
-    M.METRICS.pop(name, None)
+    M.METRICS.discard(name)
 
 
 def test_adding_a_metric_is_one_decorated_function(scratch_metric: str) -> None:

@@ -46,6 +46,7 @@ from ehservo.analysis.windows import (
     seq_trapezoid,
     settled_span,
 )
+from ehservo.config.registry import Registry
 
 if TYPE_CHECKING:  # annotations only: analysis reads signals by name and never builds a Result
     from ehservo.sim.result import Result
@@ -149,8 +150,10 @@ class Metric:
         return float(self.func(r, ctx))
 
 
-#: Every registered metric by name, in registration order (the order of batch columns).
-METRICS: dict[str, Metric] = {}
+#: Every registered metric by name, in registration order (the order of batch columns): the one
+#: :class:`~ehservo.config.registry.Registry` mechanism, so a plugin's metrics (``--plugin``,
+#: ``EHSERVO_PLUGINS``, entry points) are loaded before the first lookup, as for every other part.
+METRICS: Registry[Metric] = Registry("metric", ("ehservo.analysis.metrics",))
 
 
 def metric(name: str, unit: str, doc: str, applies: Applies | None = None,
@@ -177,9 +180,7 @@ def metric(name: str, unit: str, doc: str, applies: Applies | None = None,
     """
 
     def register(func: MetricFunc) -> MetricFunc:
-        if name in METRICS:
-            raise ValueError(f"metric {name!r} is already registered")
-        METRICS[name] = Metric(name, unit, doc, func, applies, tracking)
+        METRICS.add(name, Metric(name, unit, doc, func, applies, tracking))
         return func
 
     return register

@@ -189,6 +189,27 @@ class Registry(Generic[T]):
 
         return deco
 
+    def add(self, name: str, obj: T) -> T:
+        """Register ``obj`` (an object, e.g. a metric record) as ``name``; a name registered before is an error.
+
+        For parts that are objects rather than classes, where :meth:`register`'s "the same
+        definition re-imported" test (module and qualified name) cannot tell two apart.
+        Loads nothing: a module can add its own parts while it is being imported.
+        """
+        if name in self._items:
+            raise ValueError(f"{self.kind} {name!r} is already registered")
+        self._items[name] = obj
+        return obj
+
+    def discard(self, name: str) -> None:
+        """Forget ``name`` if registered (a test's scratch part; a session that unloads a plugin)."""
+        self._items.pop(name, None)
+
+    def values(self) -> list[T]:
+        """The registered parts, in registration order."""
+        self._load_builtins()
+        return list(self._items.values())
+
     def _load_builtins(self) -> None:
         if not self._loaded:
             self._loaded = True
