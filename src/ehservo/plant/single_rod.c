@@ -125,13 +125,13 @@ static void PLANT_output(const double *y, double F_ext, const PLANT_params *p, d
     o[6] = F_f;
 }
 
-/* single_rod.project: chamber pressures >= p_vap (one explicit step may cross it), spool velocity within its
-   rate limit */
+/* single_rod.project: chamber pressures >= p_vap (one explicit step may cross it), the spool within its rate
+   limit and travel stop (valve.spool_project) */
 static void PLANT_project(double *y, const PLANT_params *p)
 {
+    PLANT_spool_project(&y[5], &y[6], p);
     y[2] = ehs_max2(y[2], p->p_vap);
     y[3] = ehs_max2(y[3], p->p_vap);
-    y[6] = ehs_min2(ehs_max2(y[6], -p->xv_rate_max), p->xv_rate_max);
 }
 
 /* SingleRodParams.vector: with valve_data = 'datasheet' w and omega_v follow from the data sheet

@@ -56,7 +56,7 @@ from ehservo.plant.cylinder import acceleration
 from ehservo.plant.design import DesignModel
 from ehservo.plant.friction import STATIC, FrictionParams, friction
 from ehservo.plant.parameters import OperatingLimits
-from ehservo.plant.valve import ValveParams, signed_sqrt, spool_derivatives, spool_opening
+from ehservo.plant.valve import ValveParams, signed_sqrt, spool_derivatives, spool_opening, spool_project
 
 MERRITT = "Merritt 1967, Hydraulic Control Systems"
 JK = "Jelali & Kroll 2003, Hydraulic Servo-systems"
@@ -370,15 +370,19 @@ def output(y: tuple, F_ext: float, p: PlantVector) -> tuple:
 
 @jit_inline
 def project(y: tuple, p: PlantVector) -> tuple:
-    """Hard bounds after each step: chamber pressures >= p_vap, spool velocity within its rate limit.
+    """Hard bounds after each step: chamber pressures >= p_vap, the spool within its rate limit and travel stop.
 
     The pressure hold is what makes a cavitating chamber physical at any step: the ODE
     (with the smooth bulk modulus) only approaches p_vap, but one explicit step may cross
     it. Volume that leaves a chamber held at p_vap is not tracked (the void it would form
     refills instantly when flow returns, except for the smooth band's own compliance).
+    The spool: velocity clipped to the rate limit, position to the hard stop ±xv_max of
+    eq. (1) with an outward velocity there removed, so no state winds up beyond the
+    travel (``valve.spool_project``).
     """
     x, v, p_A, p_B, z, x_v, v_v = y
-    return (x, v, max(p_A, p.p_vap), max(p_B, p.p_vap), z, x_v, min(max(v_v, -p.xv_rate_max), p.xv_rate_max))
+    xs, vs = spool_project(x_v, v_v, p)
+    return (x, v, max(p_A, p.p_vap), max(p_B, p.p_vap), z, xs, vs)
 
 
 # --------------------------------------------------------------------------------------

@@ -51,10 +51,11 @@ static void PLANT_output(const double *y, double F_ext, const PLANT_params *p, d
     o[4] = F_f;
 }
 
-/* symmetric.project: hold the spool velocity state at the rate limit after each integration step */
+/* symmetric.project: hold the spool state within its rate limit and travel stop after each integration step
+   (valve.spool_project) */
 static void PLANT_project(double *y, const PLANT_params *p)
 {
-    y[5] = ehs_min2(ehs_max2(y[5], -p->xv_rate_max), p->xv_rate_max);
+    PLANT_spool_project(&y[4], &y[5], p);
 }
 
 /* the parameters as the equations use them (SymmetricParams.vector: as given) */

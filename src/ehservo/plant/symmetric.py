@@ -31,7 +31,7 @@ from ehservo.plant.cylinder import CylinderParams, acceleration, pressure_rate
 from ehservo.plant.design import DesignModel
 from ehservo.plant.friction import STATIC, FrictionParams, friction
 from ehservo.plant.parameters import OperatingLimits
-from ehservo.plant.valve import SupplyParams, ValveParams, load_flow, spool_derivatives
+from ehservo.plant.valve import SupplyParams, ValveParams, load_flow, spool_derivatives, spool_project
 
 #: divergence: a state beyond this multiple of its physical range means the run blew up
 DIVERGENCE_MULTIPLE = 100.0
@@ -87,15 +87,18 @@ def output(y: tuple, F_ext: float, p: PlantVector) -> tuple:
 
 @jit_inline
 def project(y: tuple, p: PlantVector) -> tuple:
-    """Hold the spool velocity state at the rate limit after each step.
+    """Hold the spool state within its rate limit and its travel stop after each step.
 
-    The ODE stops accelerating the spool at the limit (``spool_derivatives``), but one
-    integration step can still carry the velocity state past it; without this the state
-    would stay above the limit until the spool force reverses, and the spool would keep
-    moving at the full rate for that long after the command asks it to slow down.
+    The ODE stops accelerating the spool at either limit (``spool_derivatives``), but one
+    integration step can still carry the state past it: a velocity left above the rate
+    limit would keep the spool moving at the full rate after the command asks it to slow
+    down, and a position left beyond the stop (eq. (1)'s hard travel limit) would have to
+    travel back before the port could close, a wind-up a real spool does not have
+    (``valve.spool_project``).
     """
     x, v, P_L, z, x_v, v_v = y
-    return (x, v, P_L, z, x_v, min(max(v_v, -p.xv_rate_max), p.xv_rate_max))
+    xs, vs = spool_project(x_v, v_v, p)
+    return (x, v, P_L, z, xs, vs)
 
 
 @PLANTS.register("symmetric")

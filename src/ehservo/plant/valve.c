@@ -12,17 +12,45 @@ static inline double PLANT_saturate(double u, double limit)
 }
 
 /* valve.spool_derivatives: d(x_v)/dt [m/s] and d(v_v)/dt [m/s^2], eq. (1) in the time domain, with the rate
-   limit (the velocity state stops growing at the limit; the plant's project holds it there after each step) */
+   limit (the velocity state stops growing at the limit; the plant's project holds it there after each step)
+   and the hard travel stop of (1) at +-xv_max (in contact and not moving away, the spool stands still
+   outward and the stop takes an outward force: no state beyond the travel, no wind-up; an inward force
+   releases it at once) */
 static inline void PLANT_spool_derivatives(double x_v, double v_v, double u, const PLANT_params *p,
                                            double *dxv, double *dvv)
 {
     const double x_cmd = p->k_v * PLANT_saturate(u, p->u_max);
     double acc = p->omega_v * p->omega_v * (x_cmd - x_v) - 2.0 * p->xi_v * p->omega_v * v_v;
+    double dx;
+    int at_top, at_bottom;
     if ((v_v >= p->xv_rate_max && acc > 0.0) || (v_v <= -p->xv_rate_max && acc < 0.0)) {
         acc = 0.0;
     }
-    *dxv = PLANT_saturate(v_v, p->xv_rate_max);
+    dx = PLANT_saturate(v_v, p->xv_rate_max);
+    at_top = x_v >= p->xv_max && v_v >= 0.0;
+    at_bottom = x_v <= -p->xv_max && v_v <= 0.0;
+    if ((at_top && acc > 0.0) || (at_bottom && acc < 0.0)) {
+        acc = 0.0;
+    }
+    if (at_top || at_bottom) {
+        dx = 0.0;
+    }
+    *dxv = dx;
     *dvv = acc;
+}
+
+/* valve.spool_project: the spool state after an integration step, velocity clipped to the rate limit,
+   position to the travel stop +-xv_max of eq. (1) with an outward velocity there set to 0 (a hard stop:
+   no state beyond the travel, no wind-up) */
+static inline void PLANT_spool_project(double *x_v, double *v_v, const PLANT_params *p)
+{
+    double v = PLANT_saturate(*v_v, p->xv_rate_max);
+    const double x = PLANT_saturate(*x_v, p->xv_max);
+    if ((x >= p->xv_max && v > 0.0) || (x <= -p->xv_max && v < 0.0)) {
+        v = 0.0;
+    }
+    *x_v = x;
+    *v_v = v;
 }
 
 /* valve.spool_opening [m]: the spool position limited to the travel +-xv_max */

@@ -81,20 +81,59 @@ def spool_derivatives(x_v: float, v_v: float, u: float, p: PlantVector) -> tuple
     ẍ_v = ω_v²·(k_v·sat(u) − x_v) − 2ξ_v·ω_v·ẋ_v, with two limits the paper lists:
     - rate limit: the spool moves no faster than ``xv_rate_max``; the velocity state
       stops growing at the limit, and the plant model projects it back onto the limit
-      after every integration step (``symmetric.project``), so there is no wind-up and
+      after every integration step (:func:`spool_project`), so there is no wind-up and
       the limit releases as soon as the spool force reverses;
-    - travel limit: see :func:`spool_opening` (the port cannot open further).
+    - travel limit: a hard mechanical stop at ±``xv_max`` on the spool *state* (eq. (1)
+      describes the free spool; a real spool that meets its stop stays there). At the
+      stop and not moving away from it (x_v ≥ xv_max with v_v ≥ 0, or the mirror
+      image), the spool does not move outward (dx_v/dt = 0) and the stop's reaction
+      cancels an outward acceleration, so no state runs past the travel and there is
+      no wind-up: the spool leaves the stop as soon as the force of (1) points inward,
+      without first "coming back" from beyond it. :func:`spool_project` clamps the
+      position and removes an outward velocity after every integration step (an
+      inelastic contact: one explicit step may still carry the state past the stop).
     """
     x_cmd = p.k_v * saturate(u, p.u_max)
     acc = p.omega_v * p.omega_v * (x_cmd - x_v) - 2.0 * p.xi_v * p.omega_v * v_v
     if (v_v >= p.xv_rate_max and acc > 0.0) or (v_v <= -p.xv_rate_max and acc < 0.0):
         acc = 0.0
-    return saturate(v_v, p.xv_rate_max), acc
+    dxv = saturate(v_v, p.xv_rate_max)
+    # the travel stop of (1): in contact (at or past the stop, not moving away) the spool stands still
+    # outward and the stop takes any outward force; an inward force releases it at once
+    at_top = x_v >= p.xv_max and v_v >= 0.0
+    at_bottom = x_v <= -p.xv_max and v_v <= 0.0
+    if (at_top and acc > 0.0) or (at_bottom and acc < 0.0):
+        acc = 0.0
+    if at_top or at_bottom:
+        dxv = 0.0
+    return dxv, acc
+
+
+@jit
+def spool_project(x_v: float, v_v: float, p: PlantVector) -> tuple[float, float]:
+    """The spool state (x_v [m], v_v [m/s]) held within its limits after an integration step.
+
+    Rate limit: the velocity state clipped to ±``xv_rate_max`` (the ODE stops accelerating
+    at the limit, but one step can still carry the state past it; left there, the spool
+    would keep moving at the full rate until the force reversed). Travel stop of eq. (1):
+    the position clipped to ±``xv_max`` and an outward velocity at the stop set to 0 (the
+    spool hits a hard stop and stays; a state beyond it would have to travel back before
+    the port could close, the wind-up a real spool does not have).
+    """
+    v = saturate(v_v, p.xv_rate_max)
+    x = saturate(x_v, p.xv_max)
+    if (x >= p.xv_max and v > 0.0) or (x <= -p.xv_max and v < 0.0):
+        v = 0.0
+    return x, v
 
 
 @jit
 def spool_opening(x_v: float, p: PlantVector) -> float:
-    """Effective port opening [m]: the spool position limited to the travel ±xv_max."""
+    """Effective port opening [m]: the spool position limited to the travel ±xv_max.
+
+    The state itself stays within the travel after every step (:func:`spool_project`);
+    this bound is for the Runge-Kutta stages in between, which may overshoot the stop.
+    """
     return saturate(x_v, p.xv_max)
 
 
