@@ -69,11 +69,12 @@ SEVERITIES = (INFO, WARNING)
 # -- thresholds -------------------------------------------------------------------------
 #: Input saturation is reported above this fraction of samples [-]: a few saturated
 #: samples (a kick at a move's start, one noisy sample) are harmless, while 1 % of a run
-#: is tangible time in which the loop runs open (the SMC's guarantees assume |u| < u_max).
+#: is tangible time in which the loop runs open (the SMC's guarantees assume ``|u|`` < u_max).
 SAT_REPORT_FRACTION = 0.01
-#: Relative tolerance [-] of "the spool is at its travel / rate limit": the spool
-#: approaches k_v·u_max (= xv_max with the defaults) exponentially and the rate state
-#: creeps up to its clip, so within 1 % the limit governs the flow for all practical purposes.
+#: Relative tolerance [-] of "the spool is at its travel / rate limit": with a saturated
+#: command k_v·u_max equal to xv_max (the defaults) the spool approaches its stop
+#: exponentially (it sits on it exactly only when the command is beyond it), and the rate
+#: state creeps up to its clip, so within 1 % the limit governs the flow for all practical purposes.
 VALVE_RTOL = 0.01
 #: Limit cycle: an e1 oscillation [m] at rest matters from one fine encoder count
 #: (1 µm, as metrics.RECOVERY_FLOOR): below that a real rig could not even see it.
@@ -99,7 +100,7 @@ LC_MIN_SAMPLES = 16
 #: Relative singular-value cutoff of the sinusoid fit [-]: near the Nyquist frequency
 #: sin(2πf·t) vanishes on the samples, and its coefficient would fit rounding noise.
 LSTSQ_RCOND = 1e-6
-#: A reference starts at the initial state if |x_ref(0) − x0| <= this [m]: 1 nm is the
+#: A reference starts at the initial state if ``|x_ref(0) − x0|`` <= this [m]: 1 nm is the
 #: claims' overshoot tolerance, far above float rounding of positions (~1e-17 m) and CSV
 #: round trips (10 significant digits), far below anything a controller would notice.
 #: v_ref(0) and a_ref(0) must be zero within metrics.REST_TOL, the same "at rest" the
