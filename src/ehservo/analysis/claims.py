@@ -52,14 +52,14 @@ __all__ = [
 
 #: Claim 1: "steady state error was reduced by factor bigger than 4" (paper §6).
 FACTOR_MIN = 4.0
-#: Steady-state |e1| of SMC alone on the paper plant: φ·atanh(5.10·F_f/K)/λ² ≈ 0.13 mm at the
+#: Steady-state ``|e1|`` of SMC alone on the paper plant: φ·atanh(5.10·F_f/K)/λ² ≈ 0.13 mm at the
 #: Coulomb level (docs/design-notes.md §5; ehservo measures 0.153 mm). A single run "keeps
 #: claim 1" when its steady-state error is below this divided by FACTOR_MIN.
 SMC_STEADY_STATE = 0.13e-3  # m
 #: Claim 1 for one run [m].
 SS_LIMIT = SMC_STEADY_STATE / FACTOR_MIN
 #: Claim 2: an overshoot below 1 nm counts as none: above the step-size sensitivity of x in
-#: the nominal runs (max |Δx| < 1e-10 m between h = 1e-4 s and 5e-5 s) and three decades
+#: the nominal runs (max ``|Δx|`` < 1e-10 m between h = 1e-4 s and 5e-5 s) and three decades
 #: below a fine encoder count (1 µm); the SMC+FB overshoots are 0.3-1.1 µm.
 OVERSHOOT_TOL = 1e-9  # m
 #: Claim 4a: "SMC cannot fulfill the given task": the error must reach at least 10 mm (20 %
@@ -79,9 +79,9 @@ class PassCriteria:
     Attributes
     ----------
     ss_limit:
-        Claim 1 [m]: the worst steady-state |e1| must be below this.
+        Claim 1 [m]: the worst steady-state ``|e1|`` must be below this.
     recovery_limit:
-        Claim 4 [s]: the disturbance is removed (|e1| back below its pre-step level for
+        Claim 4 [s]: the disturbance is removed (``|e1|`` back below its pre-step level for
         good, the run settled before the step) within this time.
     """
 
@@ -224,7 +224,7 @@ def claim_2(smc: Result, fb: Result) -> dict[str, Any]:
 
 
 def claim_3(smc: Result, fb: Result) -> dict[str, Any]:
-    """Claim 3: both runs stay inside the boundary layer |S| <= φ."""
+    """Claim 3: both runs stay inside the boundary layer ``|S|`` <= φ."""
     phi, phi_fb = _phi(smc), _phi(fb)
     st_smc = sliding_surface_stats(smc, phi)
     st_fb = sliding_surface_stats(fb, phi_fb)
@@ -249,7 +249,7 @@ def claim_3(smc: Result, fb: Result) -> dict[str, Any]:
 
 
 def claim_4a(smc_d: Result) -> dict[str, Any]:
-    """Claim 4a: under the step load the SMC alone loses the reference (|e1| >= :data:`SMC_FAIL_ERROR`)."""
+    """Claim 4a: under the step load the SMC alone loses the reference (``|e1|`` >= :data:`SMC_FAIL_ERROR`)."""
     rec = recovery_time(smc_d)
     onset = rec["onset"] if rec is not None else None
     peak = float(rec["peak_abs_e1_after_onset"]) if rec is not None else math.nan

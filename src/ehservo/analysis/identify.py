@@ -32,7 +32,7 @@ voltage (a scenario with the ``open-loop`` law replaying it, ``signal = "csv"``,
   for a log-scale parameter value·exp(±1.96·σ_θ), asymmetric in the value).
   A parameter is flagged **not identifiable** when its column of J is zero (no effect on
   the measured signals), when its 95 % interval spans more than ±100 % (a factor 2 for
-  log-scale parameters), or when J is near-singular; pairs with |correlation| > 0.99 are
+  log-scale parameters), or when J is near-singular; pairs with ``|correlation|`` > 0.99 are
   reported.
 
 A parameter combination the model refuses (a range or cross-field check, an integration

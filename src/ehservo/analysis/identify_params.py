@@ -19,7 +19,7 @@ ORDERED_PAIRS = (("F_c", "F_s"), ("p_vap", "p_T"), ("p_T", "P_s"))
 class FitParameter:
     """One fitted parameter and its coordinate θ, 0 at the start value.
 
-    θ = ln(value/start) (``log``), (value − start)/scale (linear, scale = |start|), or, for
+    θ = ln(value/start) (``log``), (value − start)/scale (linear, scale = ``|start|``), or, for
     the upper member of an ordered pair whose lower member is fitted too (``above``, e.g.
     F_s above F_c), θ = ln(gap/gap_0) with gap = value − lower. Starting at θ = 0 makes the
     optimiser's first trust region one unit: a factor e, or 100 % of the start value.

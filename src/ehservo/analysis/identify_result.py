@@ -15,7 +15,7 @@ from ehservo.plant.base import ParameterSet
 
 #: two-sided 95 % quantile of the normal distribution
 Z95 = 1.959963984540054
-#: |correlation| above which a pair of estimates is reported as not separable
+#: ``|correlation|`` above which a pair of estimates is reported as not separable
 CORRELATION_LIMIT = 0.99
 #: a 95 % interval wider than this fraction of the estimate (a factor 1 + this on log scale) is "not identifiable"
 RELATIVE_WIDTH_LIMIT = 1.0

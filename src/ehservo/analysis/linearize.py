@@ -23,7 +23,7 @@ Operating point (``at``):
 - an :class:`OperatingPoint`.
 
 Non-smooth spots. The plant is not differentiable everywhere: the orifice flow switches
-with sgn(x_v) at a closed spool, LuGre friction has |v| at v = 0 (at rest the bristles act
+with sgn(x_v) at a closed spool, LuGre friction has ``|v|`` at v = 0 (at rest the bristles act
 as a stiff spring: presliding), the valve voltage saturates at ±u_max and the spool
 velocity has a rate limit. A Jacobian across such a spot depends on the step and means
 little; steady sliding at a small velocity is smooth in every state (the spool is a little
@@ -33,7 +33,7 @@ largest relative change of any entry when the steps are multiplied and divided b
 :data:`SENSITIVITY_FACTOR` (a spot *near* the point), and its **asymmetry**
 (:attr:`Jacobians.asymmetry`): forward against backward differences, O(step) where the
 plant is smooth but O(1) on a kink *at* the point, which central differences alone would
-hide (they average the two slopes of |v| or sgn(x_v) whatever the step).
+hide (they average the two slopes of ``|v|`` or sgn(x_v) whatever the step).
 :meth:`Jacobians.warnings` turns both into messages.
 
 Steps. State i is perturbed by ±``rel_step``·scale_i, where scale_i is the state's
@@ -394,7 +394,7 @@ def _sensitivity(pl: _Plant, op: OperatingPoint, rel: float, base: tuple[np.ndar
 
 
 def _asymmetry(pl: _Plant, op: OperatingPoint, rel: float) -> float:
-    """Forward vs backward differences: O(step) where smooth, O(1) on a kink (sgn, |v|, a limit) at the point."""
+    """Forward vs backward differences: O(step) where smooth, O(1) on a kink (sgn, ``|v|``, a limit) at the point."""
     return _relative_change(pl, _fd(pl, op, rel, "forward"), _fd(pl, op, rel, "backward"))
 
 

@@ -134,7 +134,7 @@ class LoopModel:
         raise ConfigError("which", f"must be 'closed' or 'loop', got {which!r}")
 
     def poles(self) -> np.ndarray:
-        """Eigenvalues z of the closed loop (stable: |z| < 1)."""
+        """Eigenvalues z of the closed loop (stable: ``|z|`` < 1)."""
         return np.linalg.eigvals(self.closed_loop()[0])
 
     def loop(self, gain: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -164,8 +164,8 @@ class LoopModel:
         """Gain, phase and delay margins of L and the peaks of S and T (module docstring).
 
         GM is found as the factor k on the plant input at which a closed-loop pole reaches
-        |z| = 1 (bisection on the spectral radius, exact for the linear model); the
-        crossover and PM from |L| = 1 on the frequency grid, refined by bisection.
+        ``|z|`` = 1 (bisection on the spectral radius, exact for the linear model); the
+        crossover and PM from ``|L|`` = 1 on the frequency grid, refined by bisection.
         """
         f = self.frequencies()
         L = self.loop_response(f)
@@ -200,7 +200,7 @@ class LoopModel:
         return out
 
     def _radius(self, gain: float) -> float:
-        """Largest |z| of the closed loop with the plant input × ``gain``, hidden modes left out.
+        """Largest ``|z|`` of the closed loop with the plant input × ``gain``, hidden modes left out.
 
         A mode no input reaches or no output sees (PBH test, :func:`hidden_modes`) is not
         moved by the feedback and cannot make the loop unstable: on the paper's plant at
@@ -524,7 +524,7 @@ def verify_step(scenario: Scenario, model: LoopModel, amplitude: float, duration
     """A reference step of ``amplitude`` [m] from the rest point: the nonlinear loop against the linear model.
 
     Returns the sample times [s], δx of both [m], and the largest difference relative to the
-    largest |δx| of the linear response.
+    largest ``|δx|`` of the linear response.
     """
     n = round(duration / model.Ts)
     lp, y0, r0, k0 = _verification_loop(scenario, model, n, settle)
@@ -546,7 +546,7 @@ def gain_sweep_growth(scenario: Scenario, model: LoopModel, gains: np.ndarray, d
                       kick: float = 1e-7, settle: float = SETTLE) -> np.ndarray:
     """Growth rate [1/s] of a small reference kick in the nonlinear loop with the plant input × each gain.
 
-    From the log of the envelope of |δx| over the second half of the run against the
+    From the log of the envelope of ``|δx|`` over the second half of the run against the
     first half: negative for a stable loop, positive past the gain margin.
     """
     n = round(duration / model.Ts)

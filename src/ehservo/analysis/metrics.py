@@ -98,7 +98,7 @@ RECOVERY_FLOOR = 1e-6  # m: recovery threshold never below 1 µm (a fine encoder
 PRE_STEP_WINDOW = 0.1  # s: the pre-step error level is the max |e1| over this long before the step
 #: Claim 1 threshold [m]: SMC alone leaves ≈ 0.13 mm of steady-state error (docs/design-notes.md §5,
 #: φ·atanh(5.10·F_f/K)/λ²) and the paper claims the fuzzy PI divides it by more than 4. A run
-#: whose |e1| before a disturbance exceeds this is "not settled": its recovery cannot be judged.
+#: whose ``|e1|`` before a disturbance exceeds this is "not settled": its recovery cannot be judged.
 #: It is defined here (the recovery metric needs it) for the claims module to import, so the
 #: threshold exists once; until then a test checks that analysis.claims.SS_LIMIT agrees.
 SS_LIMIT = 0.13e-3 / 4.0
@@ -215,12 +215,12 @@ def rms_error(r: Result) -> float:
 
 
 def max_abs_error(r: Result) -> float:
-    """max |e1| [m]."""
+    """max ``|e1|`` [m]."""
     return float(np.max(abs_e1(r)))
 
 
 def steady_state_errors(r: Result) -> list[dict[str, float]]:
-    """Per rest window: mean and max |e1| [m] over its last half (after settling).
+    """Per rest window: mean and max ``|e1|`` [m] over its last half (after settling).
 
     The mean adds in time order (:func:`seq_sum`), as the in-kernel judge can.
     """
@@ -239,7 +239,7 @@ def overshoots(r: Result) -> list[dict[str, float]]:
     The target is the reference in the rest window after the move (x_ref at its first
     sample), not x_ref at the last moving sample: a quintic is still ~4 nm short of its
     target one millisecond before the end, which would count as overshoot of a run that
-    tracks perfectly. ``overshoot_pct`` is relative to the move's size |target − start| [%].
+    tracks perfectly. ``overshoot_pct`` is relative to the move's size ``|target − start|`` [%].
     """
     x = r["x"]
     out = []
@@ -288,13 +288,13 @@ def overshoot_segments(r: Result) -> list[tuple[Window, float, float, float, int
 
 
 def sliding_surface_stats(r: Result, phi: float) -> dict[str, float]:
-    """max |S| [m/s²] and the time [s] spent outside the boundary layer |S| <= φ [m/s²]."""
+    """max ``|S|`` [m/s²] and the time [s] spent outside the boundary layer ``|S|`` <= φ [m/s²]."""
     S = np.abs(r["S"])
     return {"max_abs_S": float(np.max(S)), "time_outside_layer": float(np.count_nonzero(S > phi) * sample_step(r.t))}
 
 
 def _max_abs_S_pre(r: Result) -> float:
-    """max |S| [m/s²] before the disturbance onset (whole run without one); NaN if the onset is the first sample."""
+    """max ``|S|`` [m/s²] before the disturbance onset (whole run without one); NaN if the onset is the first sample."""
     S = np.abs(r["S"])
     i_d = disturbance_onset_index(r)
     pre = S[:i_d] if i_d is not None else S
@@ -311,10 +311,10 @@ REASON_NEVER = "never recovered: |e1| still above its pre-step level at the end 
 def recovery_time(
     r: Result, floor: float = RECOVERY_FLOOR, settle_limit: float = SS_LIMIT
 ) -> dict[str, Any] | None:
-    """Disturbance recovery: time after the onset until |e1| is back below its pre-step level for good.
+    """Disturbance recovery: time after the onset until ``|e1|`` is back below its pre-step level for good.
 
     The onset is the first sample i_d where F_ext departs from its initial value. The
-    pre-step level is max |e1| over the n = round(PRE_STEP_WINDOW/dt) samples before i_d
+    pre-step level is max ``|e1|`` over the n = round(PRE_STEP_WINDOW/dt) samples before i_d
     (never below ``floor``); "for good" means until the end of the rest window containing
     the onset (or the run).
 
@@ -334,10 +334,10 @@ def recovery_time(
     -------
     None without a disturbance onset; otherwise a dict with ``onset`` [s], ``onset_index``,
     ``pre_step_level`` [m], ``pre_step_samples``, ``settle_limit`` [m],
-    ``peak_abs_e1`` [m] (max |e1| from the onset to the end of its rest window),
+    ``peak_abs_e1`` [m] (max ``|e1|`` from the onset to the end of its rest window),
     ``peak_abs_e1_after_onset`` [m] (to the end of the run), ``recovery_time`` [s]
-    (0 if settled and |e1| never exceeded the level; inf if it never came back; NaN if
-    not settled), ``time_below_level`` [s] (the same without the settle check: when |e1|
+    (0 if settled and ``|e1|`` never exceeded the level; inf if it never came back; NaN if
+    not settled), ``time_below_level`` [s] (the same without the settle check: when ``|e1|``
     was back below the level for good, however large the level), ``settled`` and
     ``recovered`` (bool) and ``reason`` (str).
     """
@@ -360,7 +360,7 @@ def recovery_spans(r: Result) -> tuple[int, int, int] | None:
 
 
 def pre_step_level(pre_max: float | None, floor: float) -> float:
-    """The pre-step level [m]: max |e1| before the onset (None: no samples), never below ``floor``."""
+    """The pre-step level [m]: max ``|e1|`` before the onset (None: no samples), never below ``floor``."""
     return max(pre_max if pre_max is not None else 0.0, floor)
 
 
@@ -382,7 +382,7 @@ def recovery_record(t: FloatArray, i_d: int, level: float, pre_samples: int, pea
                     seg_size: int, peak_after: float, settle_limit: float) -> dict[str, Any]:
     """The :func:`recovery_time` record from what the recovery segment gave (shared with the in-kernel judge).
 
-    ``last_above`` is the index in the segment [i_d, end) of the last |e1| above ``level`` (-1: none).
+    ``last_above`` is the index in the segment [i_d, end) of the last ``|e1|`` above ``level`` (-1: none).
     """
     settled = level <= settle_limit
     if last_above < 0:
@@ -411,18 +411,18 @@ def recovery_record(t: FloatArray, i_d: int, level: float, pre_samples: int, pea
 
 
 def control_stats(r: Result) -> dict[str, float]:
-    """Control range [V] and total variation Σ|Δu| [V] (a chattering measure)."""
+    """Control range [V] and total variation ``Σ|Δu|`` [V] (a chattering measure)."""
     u = r["u"]
     return {"u_min": float(u.min()), "u_max": float(u.max()), "u_total_variation": seq_sum(np.abs(np.diff(u)))}
 
 
 def iae(r: Result) -> float:
-    """∫|e1| dt [m·s]."""
+    """``∫|e1|`` dt [m·s]."""
     return seq_trapezoid(abs_e1(r), r.t)
 
 
 def itae(r: Result) -> float:
-    """∫t·|e1| dt [m·s²]."""
+    """∫t·``|e1|`` dt [m·s²]."""
     return seq_trapezoid(r.t * abs_e1(r), r.t)
 
 

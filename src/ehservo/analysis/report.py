@@ -61,11 +61,11 @@ def summary(r: Result, ctx: RunContext) -> dict[str, Any]:
     - ``metrics``: every registered scalar that applies (NaN ones left out), and
       ``metric_units``: the unit of each; ``u_range``: [min, max] of the applied u [V];
     - closed loop with a reference: ``rest_windows`` and ``moves`` ([t0, t1] [s]),
-      ``steady_state_per_rest`` (per rest window: mean and max |e1| [m] over its last half; the
+      ``steady_state_per_rest`` (per rest window: mean and max ``|e1|`` [m] over its last half; the
       metrics ``ss_mean_abs_e1`` is the last window's mean, ``ss_max_abs_e1`` the worst
       max), ``overshoot_per_move`` ([m] and % of the move), ``disturbance`` (with a load
       step: the recovery record of :func:`~ehservo.analysis.metrics.recovery_time`);
-    - with a sliding surface S: ``sliding``: ``phi`` [m/s²] and ``in_layer`` (max |S| before
+    - with a sliding surface S: ``sliding``: ``phi`` [m/s²] and ``in_layer`` (max ``|S|`` before
       the onset <= φ) when the controller has a boundary layer;
     - ``diagnostics`` (:meth:`~ehservo.analysis.diagnostics.Diagnostic.to_dict` each) and
       ``worst_severity``.

@@ -12,7 +12,7 @@ or adds a sample depending on rounding. Durations are converted to sample counts
 the grid's step (:func:`sample_step`); the one place that compares durations uses
 :data:`TIME_TOL_FRACTION`.
 
-Derived arrays (e1, |e1|, the rest mask, the windows) are computed once per result and
+Derived arrays (e1, ``|e1|``, the rest mask, the windows) are computed once per result and
 kept in its ``derived_cache``: a batch row evaluates ~20 metrics and diagnostics that each
 need them.
 """

@@ -10,10 +10,10 @@ nominal numbers, θ1..θ3 and θ_b the true coefficients relative to them (a_i =
 b = θ_b·g), d_n [m/s³] the slowly varying part of the disturbance d of (5) and Δ̃ the
 rest. Known bounds (the paper's "±50 % around their nominal values", section 4):
 θi, θ_b ∈ [1 − δ, 1 + δ] with δ the design model's ``uncertainty``, d_n ∈ [−d_max, d_max],
-|Δ̃| ≤ δ_d.
+``|Δ̃|`` ≤ δ_d.
 
 With the sliding-type variable of the paper's SMC (10), z = S = λ²·e1 + 2λ·e2 + e3
-(e = x − x_d), so that z = (p + λ)²·e1:
+(e = x − x_d), so that z = (p + λ)²·e1::
 
     ż = x⃛ − x⃛_d + 2λ·e3 + λ²·e2
     u = u_a + u_s1 + u_s2
@@ -30,18 +30,18 @@ estimated coefficients, minus d̂/b̂. Substituting gives the error equation
     ż = φᵀθ̃ + θ_b·g·(u_s1 + u_s2) + Δ̃,     θ̃ = θ − θ̂
 
 (the b regressor g·u_a carries the part of the model compensation a gain error leaves
-undone). h bounds |φᵀθ̃| + |Δ̃| because both θ and θ̂ lie in the box (|θ̃i| ≤ θ_M,i); the
+undone). h bounds ``|φᵀθ̃|`` + ``|Δ̃|`` because both θ and θ̂ lie in the box (``|θ̃i|`` ≤ θ_M,i); the
 component-wise sum is never larger than Yao's ‖θ_M‖·‖φ‖. Both robust terms satisfy Yao's
 two conditions (Yao & Tomizuka 1997; Yao et al. 2000):
 
     (i)  z·(θ_b·g·u_s2 + φᵀθ̃ + Δ̃) ≤ ε        (ii)  z·θ_b·g·u_s2 ≤ 0
 
-(quadratic: −h²z²/(4ε) + h|z| ≤ ε; tanh: 0 ≤ |y| − y·tanh(κy/ε) ≤ ε, Polycarpou & Ioannou
+(quadratic: −h²z²/(4ε) + ``h|z|`` ≤ ε; tanh: 0 ≤ ``|y|`` − y·tanh(κy/ε) ≤ ε, Polycarpou & Ioannou
 1996), using θ_b/(1 − δ) ≥ 1. Hence, with V = z²/2 and θ̂ in the box (the projection):
 
 - A (guaranteed transient, any adaptation gains, Γ = 0 included): V̇ ≤ −2k_s·V + ε, so
-  z(t)² ≤ e^{−2k_s·t}·z(0)² + (ε/k_s)·(1 − e^{−2k_s·t}); from z(0) = 0, |z| ≤ √(ε/k_s) and
-  |e1| ≤ √(ε/k_s)/λ² (the impulse response of 1/(p + λ)² is positive with area 1/λ²).
+  z(t)² ≤ e^{−2k_s·t}·z(0)² + (ε/k_s)·(1 − e^{−2k_s·t}); from z(0) = 0, ``|z|`` ≤ √(ε/k_s) and
+  ``|e1|`` ≤ √(ε/k_s)/λ² (the impulse response of 1/(p + λ)² is positive with area 1/λ²).
 - B (asymptotic tracking): if from some time on Δ̃ = 0 (constant d_n and θ in the box),
   V + ½·θ̃ᵀΓ⁻¹θ̃ does not increase, and z → 0, hence e1 → 0.
 
@@ -54,7 +54,7 @@ projected step can still overshoot a bound from inside the box, so the update is
 
 which equals the Euclidean projection of the Euler step onto the box: θ̂ stays inside
 its bounds at every sample, exactly, and for diagonal Γ each component's step is
-non-expansive, |θ̂_{k+1,i} − θi| ≤ |θ̂_{k,i} + Ts·Γi·φi·z − θi| for any θi in the bounds
+non-expansive, ``|θ̂_{k+1,i} − θi|`` ≤ ``|θ̂_{k,i} + Ts·Γi·φi·z − θi|`` for any θi in the bounds
 (the discrete counterpart of θ̃ᵀ(Γ⁻¹Proj(Γτ) − τ) ≤ 0). u_k uses θ̂_k; θ̂_{k+1} is stored
 for the next sample. Estimates start at the design model (θ̂ = 1, d̂ = 0).
 
@@ -64,7 +64,7 @@ half the nominal b). On the paper plant the valve lag limits this gain times λ 
 the layer laws (docs/controllers.md, "λ·K/φ"), which is why ε is large: the robust term
 is sized for the largest h of the paper's moves (1.38e5 m/s³: gain 676 s⁻¹, λ·gain =
 1.35e5 s⁻²; 222 s⁻¹ at rest), and the transient bound A is conservative (√(ε/k_s) =
-447 m/s², |e1| ≤ 11 mm). Defaults tuned by ehservo on ``paper-nominal`` and
+447 m/s², ``|e1|`` ≤ 11 mm). Defaults tuned by ehservo on ``paper-nominal`` and
 ``paper-disturbance`` and checked under the paper's ±50 % (docs/controllers.md: 200 of
 200 Monte Carlo draws keep the steady-state and recovery claims).
 
@@ -97,7 +97,7 @@ from ehservo.plant.design import DesignVector, f_hat
 
 ROBUST = ("quadratic", "tanh")
 QUADRATIC, TANH = range(len(ROBUST))
-#: κ of 0 ≤ |y| − y·tanh(y/ε) ≤ κ·ε (Polycarpou & Ioannou 1996)
+#: κ of 0 ≤ ``|y|`` − y·tanh(y/ε) ≤ κ·ε (Polycarpou & Ioannou 1996)
 KAPPA_TANH = 0.2785
 #: state: the relative coefficients θ1, θ2, θ3, θ_b and d̂ [m/s³]
 TH_A1, TH_A2, TH_A3, TH_B, D_HAT = range(5)

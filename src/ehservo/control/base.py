@@ -39,6 +39,7 @@ from ehservo.config.fields import Signal
 from ehservo.config.registry import Registry
 from ehservo.plant.design import DesignModel
 
+#: Control laws by name (``controller.laws``); a plugin adds one with ``@LAWS.register("name")``.
 LAWS: Registry[type[Law]] = Registry(
     "control law",
     builtin_modules=(

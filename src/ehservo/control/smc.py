@@ -1,5 +1,7 @@
 """Sliding-mode control with a fixed boundary layer, paper eqs. (10)-(14) and (20). Law ``"smc"``.
 
+::
+
     S    = λ²·e1 + 2λ·e2 + e3                                   (10)
     u_eq = b̂⁻¹·(−λ²·e2 − 2λ·e3 − f̂(x) + x⃛_d)                    (12, with the third
                                                                    derivative: design-notes §2)

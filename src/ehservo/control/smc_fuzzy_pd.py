@@ -21,7 +21,7 @@ table of a fuzzy PD (MacVicar-Whelan 1976), Φ = "E + CE" saturated::
 
 The sets and rules are symmetric, so the map is **odd**: Φ(−E, −CE) = −Φ(E, CE), Φ(0, 0) = 0
 (tested). With the default product AND and product implication it is monotone in both
-inputs; its slope is 2/3 at the origin and 1 from about |E| = ¼, and it saturates at
+inputs; its slope is 2/3 at the origin and 1 from about ``|E|`` = ¼, and it saturates at
 ±5/6 (the centroid of the truncated end sets). With ``inference = "min"`` (the paper's
 min/min) the slope is 3/2 at the origin, and the map has small plateaus and dips
 (docs/design-notes.md §6.1 describes the same effect for the paper's fuzzy PI).
@@ -29,14 +29,14 @@ min/min) the slope is 3/2 at the origin, and the map has small plateaus and dips
 Small-signal gains (product inference): a proportional gain (2/3)·N_u·N_e1 [V/m] and a
 derivative gain (2/3)·N_u·N_e2 [V·s/m]; the PD's authority is ±(5/6)·N_u. The SMC sees
 u_fpd as part of its disturbance; inside the boundary layer the PD stiffens the loop
-(the steady-state error at rest falls from |d|·φ/(K·λ²) to about
-|d|/(K·λ²/φ + b·(2/3)·N_u·N_e1)), and outside it the PD supplies up to (5/6)·N_u of
+(the steady-state error at rest falls from ``|d|``·φ/(K·λ²) to about
+``|d|``/(K·λ²/φ + b·(2/3)·N_u·N_e1)), and outside it the PD supplies up to (5/6)·N_u of
 holding force the switching term's K/b̂ lacks. It has no integral action: a constant
 load leaves an offset.
 
 Defaults tuned by ehservo on ``paper-nominal`` and ``paper-disturbance``
 (docs/controllers.md), with the paper's SMC gains: N_e1 = 5000 m⁻¹ (E saturates at
-|e1| = 0.2 mm), N_u = 0.25 V, so the proportional gain is 830–1250 V/m; the loop starts
+``|e1|`` = 0.2 mm), N_u = 0.25 V, so the proportional gain is 830–1250 V/m; the loop starts
 to oscillate (the hydraulic resonance at 522 rad/s) from about N_u·N_e1 = 2000 V/m
 (measured), as the PID does from K_p ≈ 800 V/m (docs/design-notes.md §3.5). The
 velocity scaling N_e2 = 10 s/m adds little damping; much more (40 s/m) rings.

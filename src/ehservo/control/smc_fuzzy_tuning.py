@@ -2,7 +2,7 @@
 
 The paper's SMC (10)-(14), (20) whose switching gain K and boundary-layer thickness φ are
 set every sample by fuzzy rules on how far the state is from the surface and whether it
-is moving away from it (the approach of the paper's references [1], [13]):
+is moving away from it (the approach of the paper's references [1], [13])::
 
     A   = clip(|S|/S_n, 0, 1)                         distance from the surface
     R   = clip(sgn(S)·Ṡ/R_n, −1, 1)                   > 0 moving away, < 0 approaching
@@ -27,12 +27,12 @@ reaching phase against a disturbance larger than K_min, and φ widens with it so
 in-layer gain K/φ stays between K_min/φ_min and K_max/φ_max (the in-layer pole the
 valve must follow, docs/design-notes.md §1.3). Every column of the table is
 non-decreasing from top to bottom and every row from left to right; with product
-inference the map is non-decreasing in A (so K and φ never decrease as |S| grows at a
+inference the map is non-decreasing in A (so K and φ never decrease as ``|S|`` grows at a
 fixed rate, tested on a grid) and nearly so in R (dips below 1e-3 where two rules with
 the same consequent meet under max aggregation). K and φ stay within [K_min, K_max] and
 [φ_min, φ_max] by construction (α is clipped to [0, 1]).
 
-Under a constant load |d| > K_min the law holds the state where K(α)·tanh(S/φ(α)) = |d|:
+Under a constant load ``|d|`` > K_min the law holds the state where K(α)·tanh(S/φ(α)) = ``|d|``:
 the offset shrinks with S_n but does not vanish (no integral action; compare
 ``smc-integral``). :meth:`FuzzyTuningSMC.boundary_layer` reports φ_min (the layer near
 the surface); the layer in use is logged as ``phi``.
@@ -152,7 +152,7 @@ class FuzzyTuningParams(NamedTuple):
 
 @jit
 def tuning_factor(S: float, S_rate: float, S_n: float, R_n: float, fz: CompiledMamdani) -> float:
-    """α ∈ [0, 1] from S [m/s²] and its rate Ṡ [m/s³]: Φ(|S|/S_n, sgn(S)·Ṡ/R_n), inputs clipped."""
+    """α ∈ [0, 1] from S [m/s²] and its rate Ṡ [m/s³]: Φ(``|S|``/S_n, sgn(S)·Ṡ/R_n), inputs clipped."""
     A = min(abs(S) / S_n, 1.0)
     s = 1.0 if S > 0.0 else (-1.0 if S < 0.0 else 0.0)
     R = min(max(s * S_rate / R_n, -1.0), 1.0)
@@ -198,7 +198,7 @@ def step(p: FuzzyTuningParams, state: np.ndarray, m: Meas, sig: np.ndarray) -> f
 
 @LAWS.register("smc-fuzzy-tuning")
 class FuzzyTuningSMC(Law):
-    """SMC whose K and φ are scaled between bounds by fuzzy rules on |S| and its rate (the paper's [1], [13])."""
+    """SMC whose K and φ are scaled between bounds by fuzzy rules on ``|S|`` and its rate (the paper's [1], [13])."""
 
     name = "smc-fuzzy-tuning"
     Config = FuzzyTuningConfig

@@ -7,7 +7,7 @@ S₀ = λ²·e1 + 2λ·e2 + e3 (10), e = x − x_d:
     σ̇    = −k_i·σ + φ·sat(s/φ)                            (conditional integrator)
     u    = u_eq − b̂⁻¹·K·switch(s/φ)                       (12), (20)
 
-Inside the layer (|s| < φ) the integrator equation is σ̇ = −k_i·σ + s = S₀: σ is the
+Inside the layer (``|s|`` < φ) the integrator equation is σ̇ = −k_i·σ + s = S₀: σ is the
 integral of S₀, so at an equilibrium S₀ = 0 and a constant disturbance leaves **no**
 offset (at rest e2 = e3 = 0, hence e1 = S₀/λ² = 0); the switching term then holds the
 disturbance with k_i·σ. Outside the layer σ̇ = −k_i·σ ± φ: σ stays within ±φ/k_i and
@@ -16,9 +16,9 @@ plain SMC (the integrator "integrates only inside the layer"). Linearised in the
 (sat, b̂ = b) the loop on S₀ has the characteristic polynomial p² + (K/φ)·p + (K/φ)·k_i:
 k_i = K/(4φ) would be critically damped.
 
-Requirements (Seshagiri & Khalil): K must exceed the disturbance |d| of (5) for the
+Requirements (Seshagiri & Khalil): K must exceed the disturbance ``|d|`` of (5) for the
 state to reach the layer at all, since the integral's contribution k_i·σ is part of
-the same saturated term (|k_i·σ| ≤ φ). The paper's 1 kN load gives |d| ≈ 5.1e3 m/s³
+the same saturated term (``|k_i·σ|`` ≤ φ). The paper's 1 kN load gives ``|d|`` ≈ 5.1e3 m/s³
 plus friction, above the paper's K = 3500 m/s³, hence K = 8000 m/s³ here.
 
 Tuning (docs/controllers.md): on the paper plant the in-layer loop starts a limit cycle
@@ -29,7 +29,7 @@ the in-layer poles at −250 ± 370j s⁻¹ (damping 0.56).
 
 Discretisation at Ts with the saturated input held over the sample (exact for the
 linear part): σ_{k+1} = e^{−k_i·Ts}·σ_k + (1 − e^{−k_i·Ts})/k_i · φ·sat(s_k/φ). It keeps
-|σ| ≤ φ/k_i exactly, and inside the layer it is σ_{k+1} = σ_k + (1 − e^{−k_i·Ts})/k_i·S₀_k,
+``|σ|`` ≤ φ/k_i exactly, and inside the layer it is σ_{k+1} = σ_k + (1 − e^{−k_i·Ts})/k_i·S₀_k,
 an integrator of S₀ with gain ≈ Ts.
 
 Signals: ``S`` is the law's sliding variable s (the one φ bounds, so the boundary-layer

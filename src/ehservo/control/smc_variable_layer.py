@@ -1,7 +1,7 @@
 """Sliding-mode control with a time-varying boundary layer (law ``"smc-variable-layer"``).
 
 Slotine's balance condition (Slotine 1984; Slotine & Li, *Applied Nonlinear Control*,
-1991, §7.2) on the paper's sliding variable (10), S = λ²·e1 + 2λ·e2 + e3, e = x − x_d:
+1991, §7.2) on the paper's sliding variable (10), S = λ²·e1 + 2λ·e2 + e3, e = x − x_d::
 
     K(x)  = K0 + k_F·F̂(x) + k_U·|û(x)|                               [m/s³]
     F̂(x)  = δ·(|â1·x| + |â2·ẋ| + |â3·ẍ|),   û(x) = b̂·u_eq = −λ²·e2 − 2λ·e3 − f̂(x) + x⃛_d
@@ -12,9 +12,9 @@ Slotine's balance condition (Slotine 1984; Slotine & Li, *Applied Nonlinear Cont
     u     = u_eq − b̂⁻¹·K̄·sat(S/φ)                                  (12), (20)
 
 K(x) is the switching gain the sliding condition asks for (Slotine & Li 7.28, the
-paper's (17) corrected in docs/design-notes.md §2.3: K ≥ β·(F + η) + (β − 1)·|û| + β·D):
+paper's (17) corrected in docs/design-notes.md §2.3: K ≥ β·(F + η) + (β − 1)·``|û|`` + β·D):
 K0 [m/s³] covers the disturbance d of (5) (friction, load) and the reaching margin η;
-F̂ is the bound of |f − f̂| when each coefficient of (5) is off by δ
+F̂ is the bound of ``|f − f̂|`` when each coefficient of (5) is off by δ
 (``DesignModel.f_bound``; δ is the design model's ``uncertainty``, 0.5 in the paper),
 weighed by ``k_F`` (Slotine: β = √3 for ±50 %); û is the model-compensating part of
 the control in m/s³, weighed by ``k_U`` (Slotine: β − 1 = 0.73 for ±50 %: the part of
@@ -43,8 +43,8 @@ switching gain would push the state away from S = 0; it can only happen while φ
 rising K_d and the tracking error already makes K(x) < K_d).
 
 What this law does and does not do: the steady-state error at rest is set by the in-layer
-gain, e1 ≈ |d|/(λ_φ·λ²), the same as the paper's SMC for the same K/φ. Its gain is in
-robustness: K0 can be raised above the 1 kN load's |d| ≈ 6.4e3 m/s³ (with friction)
+gain, e1 ≈ ``|d|``/(λ_φ·λ²), the same as the paper's SMC for the same K/φ. Its gain is in
+robustness: K0 can be raised above the 1 kN load's ``|d|`` ≈ 6.4e3 m/s³ (with friction)
 without raising the in-layer gain, so the load is held with a finite offset instead of
 the fixed-layer SMC's drift (docs/controllers.md).
 
@@ -54,7 +54,7 @@ Defaults tuned by ehservo on ``paper-nominal`` and ``paper-disturbance``
 speed of the paper's moves); λ = 250 s⁻¹ and λ_φ = 500 s⁻¹. The in-layer loop starts a limit cycle (the
 valve's lag) once λ·λ_φ exceeds about 1.5e5–2e5 s⁻² (measured); the defaults keep
 λ·λ_φ = 1.25e5 s⁻², and the steady-state error at rest falls as 1/(λ_φ·λ²). A larger
-k_F (Slotine's √3) adds chattering through the a2·|ẋ| term of F̂ without a measurable gain.
+k_F (Slotine's √3) adds chattering through the a2·``|ẋ|`` term of F̂ without a measurable gain.
 k_U = β − 1 = 0.73 (Slotine's value for ±50 %) costs nothing measurable on the nominal
 plant and is what keeps a plant with half the valve gain tracking (``--set
 plant.k_v=2.5e-5``: RMS e1 0.71 mm on paper-nominal against 24 mm with k_U = 0); a plant
@@ -145,7 +145,7 @@ class VariableLayerParams(NamedTuple):
 @jit
 def switching_gain(x: float, v: float, a: float, u_hat: float, K0: float, k_F: float, k_U: float, delta: float,
                    d: DesignVector) -> float:
-    """K(x) = K0 + k_F·δ·(|a1·x| + |a2·v| + |a3·a|) + k_U·|û| [m/s³] (û [m/s³]: b̂·u_eq)."""
+    """K(x) = K0 + k_F·δ·(``|a1·x|`` + ``|a2·v|`` + ``|a3·a|``) + k_U·``|û|`` [m/s³] (û [m/s³]: b̂·u_eq)."""
     return K0 + k_F * delta * (abs(d.a1 * x) + abs(d.a2 * v) + abs(d.a3 * a)) + k_U * abs(u_hat)
 
 

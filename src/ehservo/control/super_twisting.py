@@ -7,17 +7,17 @@ dynamics and leaves a first-order system in S for a virtual input v [m/s³]:
     u = u_eq + v/b̂,    u_eq = b̂⁻¹·(−λ²·e2 − 2λ·e3 − f̂(x) + x⃛_d)                (12)
     Ṡ = v + Δ(t),      Δ = (f − f̂) + (b − b̂)·u + d                            (perturbation)
 
-and v is the super-twisting algorithm (Levant 1993):
+and v is the super-twisting algorithm (Levant 1993)::
 
     v = −k1·|S|^½·sgn(S) + w,     ẇ = −k2·sgn(S)
 
-For a perturbation with a bounded rate, |Δ̇| ≤ L (Lipschitz in time), it makes S = Ṡ = 0
+For a perturbation with a bounded rate, ``|Δ̇|`` ≤ L (Lipschitz in time), it makes S = Ṡ = 0
 in finite time with a *continuous* control (the discontinuity is hidden in the
 integral w, which converges to −Δ): no boundary layer and no chattering of the ideal
 law. ehservo derives both gains from L with the factors Levant recommends,
 k1 = 1.5·√L and k2 = 1.1·L (``c1``, ``c2`` change them).
 
-Reaching time (Moreno & Osorio 2012): with ζ = (|S|^½·sgn S, w + Δ) and a quadratic
+Reaching time (Moreno & Osorio 2012): with ζ = (``|S|^½``·sgn S, w + Δ) and a quadratic
 form V = ζᵀPζ, P > 0, V̇ ≤ −γ·V^½ whenever Q = −(AᵀP + PA) − L·(ε·e₁e₁ᵀ + PBBᵀP/ε) > 0
 for some ε > 0 (A = [[−k1/2, ½], [−k2, 0]], B = e₂; the last term bounds the
 perturbation), so S = Ṡ = 0 is reached before T = 2·V(0)^½/γ,
@@ -29,8 +29,8 @@ convergence: the algorithm is homogeneous of degree −1, so S₀ → κ²·S₀
 unperturbed reaching time by κ (an asymptotic law would add a constant instead).
 
 Discretisation at the sample time Ts (the law's output is held, zero-order hold): forward
-Euler, v_k = −k1·|S_k|^½·sgn S_k + w_k and w_{k+1} = w_k − Ts·k2·sgn S_k. With sampling the
-ideal S = Ṡ = 0 becomes a band |S| = O(k2·Ts²), |Ṡ| = O(k2·Ts) (Levant 1993: the accuracy
+Euler, v_k = −k1·``|S_k|^½``·sgn S_k + w_k and w_{k+1} = w_k − Ts·k2·sgn S_k. With sampling the
+ideal S = Ṡ = 0 becomes a band ``|S|`` = O(k2·Ts²), ``|Ṡ|`` = O(k2·Ts) (Levant 1993: the accuracy
 of second-order sliding is quadratic in the sample time). An implicit-Euler variant
 (Brogliato, Polyakov & Efimov 2020, solved in closed form) was tried and rejected: its
 integral is reset to −S_k/Ts whenever the prediction lands on S = 0, so under a constant
@@ -141,7 +141,7 @@ def sgn(x: float) -> float:
 
 @jit
 def super_twisting_explicit(S: float, w: float, k1: float, k2: float, Ts: float) -> tuple[float, float]:
-    """(v, w⁺): forward-Euler super-twisting, v = −k1·|S|^½·sgn S + w, w⁺ = w − Ts·k2·sgn S."""
+    """(v, w⁺): forward-Euler super-twisting, v = −k1·``|S|^½``·sgn S + w, w⁺ = w − Ts·k2·sgn S."""
     s = sgn(S)
     return -k1 * math.sqrt(abs(S)) * s + w, w - Ts * k2 * s
 

@@ -50,6 +50,7 @@ DESCRIPTIONS = {
     "d": "disturbance estimate (the lumped d of model 5)",
 }
 
+#: Estimators by name (``controller.estimator.type``); a plugin adds one with ``@ESTIMATORS.register("name")``.
 ESTIMATORS: Registry[type[Estimator]] = Registry(
     "estimator",
     builtin_modules=(

@@ -2,7 +2,7 @@
 
 The arbitrary-order differentiator of A. Levant, "Higher-order sliding modes,
 differentiation and output-feedback control", Int. J. Control 76(9-10), 2003, in its
-non-recursive form, for a signal f whose n-th derivative is L-Lipschitz (|f^(n+1)| ≤ L):
+non-recursive form, for a signal f whose n-th derivative is L-Lipschitz (``|f^(n+1)|`` ≤ L)::
 
     ż_i = −λ_{n−i}·L^{(i+1)/(n+1)}·|z_0 − f|^{(n−i)/(n+1)}·sgn(z_0 − f) + z_{i+1},  i = 0..n−1
     ż_n = −λ_0·L·sgn(z_0 − f)
@@ -11,7 +11,7 @@ discretised as M. Livne and A. Levant, "Proper discretization of homogeneous
 differentiators", Automatica 50(8), 2014: one explicit step of the correction terms plus
 the exact Taylor transport of the chain, z_i ← z_i + τ·v_i + Σ_{j>i} τ^{j−i}/(j−i)!·z_j,
 which keeps the differentiator's homogeneous accuracy: without noise, after a finite
-transient, |z_i − f^(i)| ≤ μ_i·L·τ^{n+1−i}; with noise of size ε, ~ L^{i/(n+1)}·ε^{(n+1−i)/(n+1)}.
+transient, ``|z_i − f^(i)|`` ≤ μ_i·L·τ^{n+1−i}; with noise of size ε, ~ L^{i/(n+1)}·ε^{(n+1−i)/(n+1)}.
 
 Gives velocity and acceleration (order ≥ 2) from the measured position; the laws see the
 measured position itself (``position = "measured"``) or z_0. The estimate the laws get at

@@ -23,7 +23,7 @@ What runs inside: an FMU built by pythonfmu is a small C++ library that calls Py
 ``do_step`` of both FMUs is :mod:`ehservo.sim.stepper`, i.e. the generated kernel's compiled
 ``rk_step`` and ``ctrl_step_array`` — the arithmetic of ``ehservo run``, not a copy of the
 equations (tests/integration/test_fmu.py: FMPy on the FMU against ``ehservo run`` on the same
-input, |Δx| required <= 1e-9 m, measured 0). So the process that loads the FMU must have a Python with
+input, ``|Δx|`` required <= 1e-9 m, measured 0). So the process that loads the FMU must have a Python with
 ehservo installed; the FMU records the scenario (``resources/ehservo_fmu.json``: the resolved
 scenario, the ehservo version) and rebuilds the plant or the loop from it at instantiation.
 """

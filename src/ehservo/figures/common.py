@@ -194,7 +194,7 @@ def mark_onset(ax: Axes, results: Sequence[Result], *, label: bool = True) -> fl
 def mark_recovery(axes: Sequence[Axes], r: Result, label: str, *, scale: float = 1.0) -> None:
     """Recovery from a disturbance (:func:`ehservo.analysis.metrics.recovery_time`).
 
-    A vertical line at the instant |e1| is back below its pre-step level for good, and
+    A vertical line at the instant ``|e1|`` is back below its pre-step level for good, and
     that level (times ``scale``, e.g. :data:`M_TO_MM`) on the last panel when there are
     several (the logarithmic one). Nothing if the run has no onset or did not recover.
     """

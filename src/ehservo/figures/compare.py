@@ -36,7 +36,7 @@ M_TO_UM = 1e6
 
 
 def plot_responses(results: Sequence[Result], labels: Sequence[str], title: str) -> Figure:
-    """The true tracking error |x − x_ref| [µm] of several laws on one scenario (log axis), and their u [V].
+    """The true tracking error ``|x − x_ref|`` [µm] of several laws on one scenario (log axis), and their u [V].
 
     Why not x over the reference: ten laws tracking a 50 mm move to within micrometres are
     one line on a millimetre axis. The error spans orders of magnitude between laws, so it is

@@ -116,7 +116,7 @@ def frequency_pngs(sys: Any, units: dict[str, str], title: str, marks: dict[str,
 # the sampled closed loop (ehservo linearize --closed-loop)
 # --------------------------------------------------------------------------------------
 def loop_figure(model: Any, title: str | None = None) -> Figure:
-    """|L|, ∠L, |S| and |T| against frequency up to Nyquist, margins marked (a ``LoopModel``)."""
+    """``|L|``, ∠L, ``|S|`` and ``|T|`` against frequency up to Nyquist, margins marked (a ``LoopModel``)."""
     from matplotlib.figure import Figure
 
     sens = model.sensitivities()

@@ -26,7 +26,7 @@ __all__ = ["lugre_sine_response", "plot_friction", "plot_fuzzy_map", "plot_fuzzy
 V_RANGE = 0.5  # m/s: ±5 Stribeck velocities, where the Stribeck dip has flattened out
 N_CURVE = 2001  # samples of the steady-state curve
 #: Velocity reversal v = A·sin(2πft): amplitude [m/s] (3 v_s) and frequencies [Hz], slow
-#: against the bristle dynamics (σ0·|v|/g ≈ 10³ 1/s) so the loop is the model's lag only.
+#: against the bristle dynamics (σ0·``|v|``/g ≈ 10³ 1/s) so the loop is the model's lag only.
 REVERSAL_AMPLITUDE = 0.3
 REVERSAL_FREQUENCIES = (0.5, 5.0)
 #: Friction lag in sliding (Canudas de Wit et al. 1995, Fig. 4): v = v_m + A·sin(2πft)
@@ -54,7 +54,7 @@ def lugre_sine_response(
     """LuGre friction under a prescribed velocity v(t) = v_mean + v_amp·sin(2π·freq·t).
 
     Integrates the bristle state z of eq. (7) from z = 0 with scipy's LSODA (z is
-    stiff at speed: its rate is σ0·|v|/g(v) ≈ 10³ 1/s) over ``LUGRE_PERIODS`` periods
+    stiff at speed: its rate is σ0·``|v|``/g(v) ≈ 10³ 1/s) over ``LUGRE_PERIODS`` periods
     and returns the last period, after the start-up transient.
 
     Parameters
@@ -68,7 +68,7 @@ def lugre_sine_response(
 
     Returns
     -------
-    v, F:
+    v, F : numpy.ndarray
         Velocity [m/s] and friction force F_f [N] of eq. (6) over one period.
     """
     from scipy.integrate import solve_ivp

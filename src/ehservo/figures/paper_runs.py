@@ -47,7 +47,7 @@ __all__ = ["plot_control", "plot_response", "plot_sliding_surface", "plot_tracki
 LOG_ERROR_FLOOR = 1e-10
 
 #: A sliding-surface axis turns symmetric-logarithmic (linear inside ±φ) when some
-#: |S| exceeds this many φ: otherwise a disturbed SMC (|S| in the hundreds) would squash
+#: ``|S|`` exceeds this many φ: otherwise a disturbed SMC (``|S|`` in the hundreds) would squash
 #: the boundary layer to a line.
 SYMLOG_TRIGGER = 5.0
 
@@ -89,7 +89,7 @@ def plot_tracking_error(
     title:
         Figure title.
     log_panel:
-        Add a second panel with |e1| [mm] on a logarithmic axis: the SMC+FB steady-state
+        Add a second panel with ``|e1|`` [mm] on a logarithmic axis: the SMC+FB steady-state
         error is orders of magnitude below the SMC one and invisible on a linear axis.
     """
     from matplotlib.figure import Figure
@@ -127,7 +127,7 @@ def plot_tracking_error(
 # --------------------------------------------------------------------------------------
 # Figs. 7, 11: control signal
 # --------------------------------------------------------------------------------------
-#: Panel (a) of the control figures turns symmetric-logarithmic when max |u| < u_max / this.
+#: Panel (a) of the control figures turns symmetric-logarithmic when max ``|u|`` < u_max / this.
 LIMIT_SYMLOG_RATIO = 3.0
 LIMIT_LINSCALE = 3.0  # its linear part is as tall as three decades of its logarithmic part
 LIMIT_MARGIN = 1.15  # y range ±this·u_max: the limit lines inside the axes ...
@@ -155,7 +155,7 @@ def _nice_ceil(x: float) -> float:
 
 
 def _limits_axis(ax: Axes, peak: float, limit: float, unit: str = "V") -> None:
-    """y axis showing a signal of peak |value| ``peak`` and its limits ±``limit``.
+    """y axis showing a signal of peak ``|value|`` ``peak`` and its limits ±``limit``.
 
     When the signal stays well inside its limits (peak < limit / ``LIMIT_SYMLOG_RATIO``)
     the axis is symmetric-logarithmic: linear around the signal, logarithmic out to the
@@ -259,7 +259,7 @@ def plot_sliding_surface(
 ) -> Figure:
     """Sliding function S = λ²e1 + 2λe2 + e3 of each run with the boundary layer ±φ (Figs. 8, 12).
 
-    The layer is shaded. When some |S| exceeds ``SYMLOG_TRIGGER``·φ the axis is
+    The layer is shaded. When some ``|S|`` exceeds ``SYMLOG_TRIGGER``·φ the axis is
     symmetric-logarithmic, linear inside ±φ, so the layer stays visible next to large
     excursions.
 

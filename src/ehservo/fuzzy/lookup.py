@@ -290,7 +290,7 @@ def lookup_table(named: NamedSystem | MamdaniSystem | SugenoSystem, n: int,
 
 
 def interpolation_error(system: MamdaniSystem | SugenoSystem, n: int, dense: int = ERROR_GRID_N) -> tuple[float, float]:
-    """Max and RMS of |table − exact map| over a ``dense × dense`` grid of the input universes.
+    """Max and RMS of ``|table − exact map|`` over a ``dense × dense`` grid of the input universes.
 
     In the output's own (normalised) unit; multiply by ``N_du`` for volts. With
     ``dense - 1`` a multiple of ``n - 1`` every breakpoint lies on the dense grid.

@@ -1,4 +1,4 @@
-"""Fuzzy rules: ``IF v1 is [NOT] T1 AND|OR v2 is [NOT] T2 ... THEN out is C`` with an optional weight.
+"""Fuzzy rules: ``IF v1 is [NOT] T1 AND|OR v2 is [NOT] T2 … THEN out is C`` with an optional weight.
 
 ``NOT T`` has the membership ``1 − μ_T`` (Zadeh's complement; MATLAB's ``.fis`` writes it
 as a negative index). ``OR`` rules combine their terms with the system's OR method

@@ -36,7 +36,7 @@ class Feasibility:
     Attributes
     ----------
     u_peak:
-        Peak |u| over the window [V] (``inf`` if the load pressure would reach the supply
+        Peak ``|u|`` over the window [V] (``inf`` if the load pressure would reach the supply
         pressure, i.e. the force exceeds the stall force).
     t_peak:
         Time of the peak [s].
@@ -47,7 +47,7 @@ class Feasibility:
     margin:
         ``u_max / u_peak`` (> 1 means headroom; ``inf`` for a reference at rest at 0).
     v_peak, a_peak, j_peak:
-        Peak |ẋ_d| [m/s], |ẍ_d| [m/s²], |x⃛_d| [m/s³].
+        Peak ``|ẋ_d|`` [m/s], ``|ẍ_d|`` [m/s²], ``|x⃛_d|`` [m/s³].
     reasons:
         Why the reference is infeasible besides the voltage (it leaves the stroke, or it
         does not start where the plant is at rest); empty when it fits.
@@ -95,7 +95,7 @@ def _friction_slope(v: FloatArray, force: Callable[[FloatArray], Any]) -> FloatA
     """dF_f/dv of the steady-state friction ``force(v)`` [N·s/m], away from the jump at v = 0.
 
     The Stribeck curve is odd in v, so its slope is even: it is evaluated on the positive
-    side at max(|v|, 2δv), which gives the one-sided limit at v = 0 instead of the
+    side at max(``|v|``, 2δv), which gives the one-sided limit at v = 0 instead of the
     infinite slope of the sign jump (see :func:`check_feasibility`).
     """
     w = np.maximum(np.abs(v), 2.0 * _FRICTION_DV)

@@ -136,8 +136,8 @@ class SCurve:
     """Jerk-limited rest-to-rest move (7 segments, piecewise-constant jerk).
 
     The jerk is +J, 0, −J (acceleration phase), 0 (cruise), −J, 0, +J (deceleration),
-    with segment lengths chosen to be time-optimal under |ẋ| ≤ v_max, |ẍ| ≤ a_max,
-    |x⃛| ≤ j_max. Short moves do not reach v_max (no cruise) and possibly not a_max
+    with segment lengths chosen to be time-optimal under ``|ẋ|`` ≤ v_max, ``|ẍ|`` ≤ a_max,
+    ``|x⃛|`` ≤ j_max. Short moves do not reach v_max (no cruise) and possibly not a_max
     either (no constant-acceleration segments). The duration follows from the limits
     (:attr:`duration`). The profile is point-symmetric about its midpoint, and the second
     half is evaluated as the mirror image of the first measured from the target, so the

@@ -115,7 +115,7 @@ class Step:
     reference here); ẋ_d = ẍ_d = x⃛_d = 0 everywhere. The derivative of a jump is an
     impulse that a sampled reference cannot carry, so the feedforward of the laws that
     use the derivatives (SMC's x⃛_d, ARC) sees nothing of the step and the feedback sees
-    the whole jump at once: the error jumps by |x1 − x0|, the valve saturates and the
+    the whole jump at once: the error jumps by ``|x1 − x0|``, the valve saturates and the
     response is the loop's large-signal step response, not tracking. That is what a
     step test on a rig measures, so the step is not smoothed behind the user's back;
     :func:`~ehservo.inputs.feasibility.check_feasibility` reports it as infeasible and building one with x1 ≠ x0

@@ -24,6 +24,7 @@ import numpy as np
 
 from ehservo.config.registry import Registry
 
+#: Butcher tableaux by name (``sim.method``); a plugin adds one with ``INTEGRATORS.register("name")(tableau)``.
 INTEGRATORS: Registry[ButcherTableau] = Registry("integrator")
 
 
@@ -84,7 +85,7 @@ class ButcherTableau:
         return np.array(coeffs)
 
     def stability(self, z: np.ndarray) -> np.ndarray:
-        """R(z): one step on y' = λy multiplies y by R(hλ); stable where |R| <= 1."""
+        """R(z): one step on y' = λy multiplies y by R(hλ); stable where ``|R|`` <= 1."""
         return np.polynomial.polynomial.polyval(z, self._stability_coefficients)
 
     def weights_over_denominator(self) -> tuple[int, tuple[int, ...]]:

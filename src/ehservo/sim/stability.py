@@ -1,6 +1,6 @@
 """Is a fixed step stable on this plant? The tableau's stability polynomial on the model's linearised modes.
 
-An explicit Runge-Kutta step h is stable on a mode λ where |R(hλ)| <= 1 (R the tableau's
+An explicit Runge-Kutta step h is stable on a mode λ where ``|R(hλ)|`` <= 1 (R the tableau's
 stability polynomial). :func:`check_step` refuses a ``sim.h`` that some mode of the plant
 (at its rest point, :meth:`PlantModel.modes`) puts outside that region, in one line naming
 the mode and the largest stable step (:func:`max_stable_step`, by bisection).
@@ -18,7 +18,7 @@ from ehservo.errors import ConfigError
 from ehservo.plant.base import PlantModel
 from ehservo.sim.integrators import ButcherTableau
 
-#: stability test: |R(hλ)| may exceed 1 by this much (rounding of the polynomial)
+#: stability test: ``|R(hλ)|`` may exceed 1 by this much (rounding of the polynomial)
 STABILITY_TOL = 1e-12
 
 
@@ -36,7 +36,7 @@ def _stable(lam: np.ndarray, h: float, tab: ButcherTableau) -> bool:
 def max_stable_step(model: type[PlantModel], p: Any, tab: ButcherTableau) -> tuple[float, str]:
     """The largest stable step [s] of ``tab`` on the model's estimated modes, and the limiting mode.
 
-    Bisection on |R(h·λ)| <= 1 for every mode (each mode's stable set of h is an interval
+    Bisection on ``|R(h·λ)|`` <= 1 for every mode (each mode's stable set of h is an interval
     from 0 for explicit methods on decaying or lightly damped modes).
     """
     best, limiting = math.inf, ""

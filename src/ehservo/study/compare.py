@@ -34,7 +34,7 @@ that of the profile's ``sensing.seed``, the same for every law and draw), so dif
 between laws are differences of the laws, not of the luck of the draw. Every row is the single-run code path, so a
 table value equals the metric of ``sc.with_overrides(...).run()`` exactly.
 
-The table has one row per (law, scenario, sensing profile): nominal metrics (RMS and max |e1|, worst
+The table has one row per (law, scenario, sensing profile): nominal metrics (RMS and max ``|e1|``, worst
 steady state, overshoot, recovery time, u_rms, chattering = total variation of u per
 second), diagnostics of the nominal run (end-stop time, saturation fraction, time
 outside the boundary layer, limit-cycle frequency: NaN where they did not occur), the
