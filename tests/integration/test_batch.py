@@ -23,7 +23,7 @@ from ehservo.plant.symmetric import Symmetric, SymmetricParams
 from ehservo.scenario import Scenario, load_scenario
 from ehservo.sim import integrators
 from ehservo.sim.stability import max_stable_step
-from ehservo.study import runner
+from ehservo.study import variants as variants_module
 from ehservo.study.distributions import Choice, LogNormal, Normal, Uniform, parse_distribution, parse_vary
 from ehservo.study.execution import ChunkStore, ChunkTask
 from ehservo.study.montecarlo import (
@@ -335,7 +335,9 @@ def test_relative_data_files_run_the_same_in_run_and_in_a_batch(
     out = tmp_path / "run_out"
     assert main(["run", rel, "--out", str(out)]) == 0
     saved = json.loads((out / "run.json").read_text())["metrics"]
-    assert saved["rms_e1"] == expected["rms_e1"] and saved["u_rms"] == expected["u_rms"]
+    # an open-loop run (u from u.csv): no tracking metrics, and the others equal the batch's
+    assert "rms_e1" not in saved and math.isnan(expected["rms_e1"])
+    assert saved["u_rms"] == expected["u_rms"] and all(saved[k] == expected[k] for k in saved)
 
 
 # ----------------------------------------------------------------------------- Ctrl-C
@@ -346,7 +348,7 @@ def test_an_interrupt_is_never_a_row(base: Scenario, monkeypatch: pytest.MonkeyP
         except KeyboardInterrupt:
             raise RuntimeError("cleanup failed while stopping") from None  # no __cause__, still __context__
 
-    monkeypatch.setattr(runner, "prepare", interrupted)
+    monkeypatch.setattr(variants_module, "prepare", interrupted)  # where a row's run is prepared
     with pytest.raises(KeyboardInterrupt):
         run_variant(base, {})
     with pytest.raises(KeyboardInterrupt):
