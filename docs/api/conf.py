@@ -248,6 +248,12 @@ def _napoleon_not_on_data(app: Any) -> None:
     def process(app: Any, what: str, name: str, obj: Any, options: Any, lines: list[str]) -> None:
         if what not in ("data", "attribute"):
             _process_docstring(app, what, name, obj, options, lines)
+        # "v_peak, a_peak, j_peak:" in an Attributes section: one :ivar: field whose name has no
+        # spaces (Sphinx would read "v_peak, a_peak," as the type of "j_peak")
+        for i, line in enumerate(lines):
+            if line.startswith(":ivar ") and ", " in line.split(":", 2)[1]:
+                head, _, rest = line[1:].partition(":")
+                lines[i] = ":" + head.replace(", ", ",") + ":" + rest
 
     app.connect("autodoc-process-docstring", process)
 
