@@ -36,6 +36,7 @@ from ehservo.plant.parameters import MEASURED, OperatingLimits, ParameterSet, Pl
 __all__ = ["MEASURED", "PLANTS", "OperatingLimits", "ParameterSet", "PlantModel", "PlantVector", "Signal",
            "StateInfo", "make_vector", "plant_model"]
 
+#: Plant models by name (``[plant] model``); a plugin adds one with ``@PLANTS.register("name")``.
 PLANTS: Registry[type[PlantModel]] = Registry(
     "plant model", builtin_modules=("ehservo.plant.symmetric", "ehservo.plant.single_rod")
 )
@@ -99,6 +100,60 @@ class PlantModel:
     def design_model(cls, params: ParameterSet, uncertainty: float = 0.5) -> DesignModel:
         """The reduced model (5) of this plant with ``params``, which controllers are designed on."""
         raise NotImplementedError
+
+    #: plant symbols through which :meth:`realise_factors` scales the model-(5) coefficients
+    FACTOR_SYMBOLS: ClassVar[tuple[str, ...]] = ("k", "beta_e", "C_tp", "k_v")
+
+    @classmethod
+    def realise_factors(cls, params: ParameterSet, f_a1: float, f_a2: float, f_a3: float,
+                        f_b: float) -> dict[str, float]:
+        """Plant values whose design-model (5) coefficients are the factors × those of ``params``.
+
+        The paper's uncertainty is stated on the coefficients a1, a2, a3, b of model (5); a
+        Monte Carlo draws factors on them and needs a *plant* that has exactly those
+        coefficients. How depends on how the model's parameters enter (5), so it belongs to the
+        plant model. This default holds for a valve-controlled cylinder with a load spring,
+        whose model (5) has a1 = a3·k/m, a2 = k/m + ω_h² with ω_h² ∝ β_e, a3 ∝ β_e·C_tp and
+        b ∝ β_e·k_v (plant/design.py; the symmetric plant, and the single-rod plant's design
+        model at mid-stroke): the mass is kept, k, β_e, C_tp and k_v change
+        (:data:`FACTOR_SYMBOLS`). A plant model with other parameters overrides it.
+
+        Returns
+        -------
+        dict
+            Symbol → value: ``k`` [N/m], ``beta_e`` [Pa], ``C_tp`` [m³/(s·Pa)], ``k_v`` [m/V].
+
+        Raises
+        ------
+        ConfigError
+            If the model has no such parameters, or the factors are not realisable (β_e
+            would not be positive).
+        """
+        missing = [s for s in cls.FACTOR_SYMBOLS if s not in set(params.symbols())]
+        if missing:
+            raise ConfigError(
+                "plant.model",
+                f"the coefficient mode realises its factors through {', '.join(cls.FACTOR_SYMBOLS)}; plant model "
+                f"{cls.name or cls.__name__!r} has no {', '.join(missing)} (use --vary instead)",
+            )
+        d = cls.design_model(params)
+        omega_h2 = d.omega_h**2
+        if not f_a3 > 0:
+            raise ConfigError("plant.C_tp", f"factor f_a3 must be > 0 to realise a1 through k, got {f_a3}")
+        f_k = f_a1 / f_a3  # a1 = (k/m)·a3: the spring's share moves with a3
+        f_beta = (d.a2 * f_a2 - (d.k / d.m) * f_k) / omega_h2  # a2 = ω_h² + k/m, ω_h² ∝ β_e
+        if not f_beta > 0:
+            raise ConfigError(
+                "plant.beta_e",
+                f"factors f_a2 = {f_a2:g}, f_a1/f_a3 = {f_k:g} are not realisable: the spring alone "
+                f"exceeds a2 (beta_e factor {f_beta:g} <= 0)",
+            )
+        return {
+            "k": params["k"] * f_k,
+            "beta_e": params["beta_e"] * f_beta,
+            "C_tp": params["C_tp"] * f_a3 / f_beta,  # a3 ∝ β_e·C_tp
+            "k_v": params["k_v"] * f_b / f_beta,  # b ∝ β_e·k_v
+        }
 
     @classmethod
     def source_files(cls) -> tuple[str, ...]:

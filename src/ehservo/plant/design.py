@@ -33,7 +33,7 @@ from ehservo._jit import jit
 from ehservo.plant.valve import signed_sqrt
 
 #: b is floored at this fraction of its value at a laminar-transition pressure drop, so a
-#: controller can always divide by it even if |P_L| > P_s (which a bad plant can reach).
+#: controller can always divide by it even if ``|P_L|`` > P_s (which a bad plant can reach).
 B_FLOOR_FRACTION = 1e-3
 
 
@@ -132,7 +132,7 @@ class DesignModel:
         return (1.0 - self.uncertainty) * b, (1.0 + self.uncertainty) * b
 
     def f_bound(self, x: np.ndarray | float, v: np.ndarray | float, a: np.ndarray | float) -> np.ndarray:
-        """Bound F ≥ |f − f̂| [m/s³] when each a_i is off by ±uncertainty: δ·Σ|a_i·x_i| (design-notes §2)."""
+        """Bound F ≥ ``|f − f̂|`` [m/s³] when each a_i is off by ±uncertainty: δ·``Σ|a_i·x_i|`` (design-notes §2)."""
         return self.uncertainty * (
             np.abs(self.a1 * np.asarray(x)) + np.abs(self.a2 * np.asarray(v)) + np.abs(self.a3 * np.asarray(a))
         )
@@ -140,8 +140,8 @@ class DesignModel:
     def required_gain(self, F: float, eta: float, U: float, D: float, P_L: float = 0.0) -> float:
         """Smallest switching gain K [m/s³] meeting the sliding condition, eq. (17), corrected.
 
-        K ≥ β·(F + η) + (β − 1)·b̂·|U| + β·D, with b̂ = √(b_min·b_max) (eq. 9); the paper
-        omits the β on D (design-notes §2). ``U`` [V] bounds |u_eq|, ``D`` [m/s³] bounds |d|.
+        K ≥ β·(F + η) + (β − 1)·b̂·``|U|`` + β·D, with b̂ = √(b_min·b_max) (eq. 9); the paper
+        omits the β on D (design-notes §2). ``U`` [V] bounds ``|u_eq|``, ``D`` [m/s³] bounds ``|d|``.
         """
         b_min, b_max = self.b_bounds(P_L)
         b_hat = math.sqrt(b_min * b_max)

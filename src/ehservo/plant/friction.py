@@ -90,7 +90,7 @@ def lugre_dz_at(v: float, z: float, s: float, p: PlantVector) -> float:
 
 @jit
 def lugre_dz(v: float, z: float, p: PlantVector) -> float:
-    """Bristle-deflection rate dz/dt [m/s], eq. (7): dz/dt = v − |v|·z/g(v)."""
+    """Bristle-deflection rate dz/dt [m/s], eq. (7): dz/dt = v − ``|v|``·z/g(v)."""
     return lugre_dz_at(v, z, stribeck_curve(v, p.F_c, p.F_s, p.v_s), p)
 
 

@@ -42,7 +42,7 @@ class OperatingLimits:
     x_min, x_max:
         End stops [m] (piston position range).
     u_max:
-        Input saturation [V] (|u| is clipped to it).
+        Input saturation [V] (``|u|`` is clipped to it).
     xv_max:
         Spool travel limit [m].
     xv_rate_max:

@@ -534,7 +534,7 @@ def steady_velocity_factors(p: Any) -> tuple[float, float]:
     """(E, R) [Pa]: the no-load pressure terms of extension and retraction, E = P_s − α·p_T, R = α·P_s − p_T.
 
     With the steady-flow relation Q_B = −α·Q_A (incompressible, no leakage) the flow into A is
-    Q_A = K·x_v·√((E − p_L)/(1 + α³)) extending and −K·|x_v|·√((R + p_L)/(1 + α³)) retracting,
+    Q_A = K·x_v·√((E − p_L)/(1 + α³)) extending and −K·``|x_v|``·√((R + p_L)/(1 + α³)) retracting,
     K = C_d·w·√(2/ρ), p_L = p_A − α·p_B.
     """
     return p.P_s - p.alpha * p.p_T, p.alpha * p.P_s - p.p_T

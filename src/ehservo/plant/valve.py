@@ -79,6 +79,7 @@ def spool_derivatives(x_v: float, v_v: float, u: float, p: PlantVector) -> tuple
     """d(x_v)/dt [m/s] and d(v_v)/dt [m/s²] of the spool, eq. (1) in the time domain.
 
     ẍ_v = ω_v²·(k_v·sat(u) − x_v) − 2ξ_v·ω_v·ẋ_v, with two limits the paper lists:
+
     - rate limit: the spool moves no faster than ``xv_rate_max``; the velocity state
       stops growing at the limit, and the plant model projects it back onto the limit
       after every integration step (:func:`spool_project`), so there is no wind-up and
@@ -139,13 +140,13 @@ def spool_opening(x_v: float, p: PlantVector) -> float:
 
 @jit
 def signed_sqrt(dp: float, dp_lam: float) -> float:
-    """sgn(Δp)·√|Δp| [√Pa], made linear for |Δp| < dp_lam.
+    """sgn(Δp)·``√|Δp|`` [√Pa], made linear for ``|Δp|`` < dp_lam.
 
     The square root of (2) has infinite slope at Δp = 0 (load pressure reaching the
     supply pressure, e.g. against an end stop), which would make the pressure equation
     infinitely stiff; below ``dp_lam`` the flow is laminar-like, linear in Δp, and
     matches the turbulent law in value at Δp = ±dp_lam. The sign lets flow reverse
-    when |P_L| exceeds P_s instead of producing a NaN.
+    when ``|P_L|`` exceeds P_s instead of producing a NaN.
     """
     a = abs(dp)
     if a >= dp_lam:

@@ -22,7 +22,7 @@ import numpy as np
 
 from ehservo._jit import jit_inline
 
-#: ln 2 split as in fdlibm: k·LN2_HI is exact for |k| < 2^11, so x − k·ln 2 loses nothing
+#: ln 2 split as in fdlibm: k·LN2_HI is exact for ``|k|`` < 2^11, so x − k·ln 2 loses nothing
 LN2_HI = 6.93147180369123816490e-01
 LN2_LO = 1.90821492927058770002e-10
 INV_LN2 = 1.44269504088896338700e00
@@ -38,7 +38,7 @@ _A = tuple(1.0 / math.factorial(i + 1) for i in range(13))
 
 @jit_inline
 def _expm1_reduced(r: float) -> float:
-    """exp(r) − 1 for |r| <= ln(2)/2, Taylor to degree 13 (truncation < 1e-18 relative).
+    """exp(r) − 1 for ``|r|`` <= ln(2)/2, Taylor to degree 13 (truncation < 1e-18 relative).
 
     Horner for the four leading terms (where rounding matters), Estrin's tree for the small
     rest: the friction's exp lies on the critical path of every Runge-Kutta stage of a single
@@ -54,7 +54,7 @@ def _expm1_reduced(r: float) -> float:
 
 @jit_inline
 def _reduce(x: float) -> tuple[float, float, float]:
-    """(r, 2^-k, k) with x = −k·ln 2 + r, |r| <= ln(2)/2, for EXP_MIN_ARG <= x <= 0 (NaN stays NaN in r)."""
+    """(r, 2^-k, k) with x = −k·ln 2 + r, ``|r|`` <= ln(2)/2, for EXP_MIN_ARG <= x <= 0 (NaN stays NaN in r)."""
     kf = -math.floor(x * INV_LN2 + 0.5)
     r = (x + kf * LN2_HI) + kf * LN2_LO
     k = int(kf) if kf == kf else 0  # NaN: any k, r carries the NaN
@@ -86,6 +86,6 @@ def expm1_nonpos(x: float) -> float:
 
 @jit_inline
 def tanh(y: float) -> float:
-    """tanh(y) = sgn(y)·(1 − e^(−2|y|))/(1 + e^(−2|y|)) via expm1 (no cancellation near 0); vectorisable."""
+    """tanh(y) = sgn(y)·(1 − e^(``−2|y|``))/(1 + e^(``−2|y|``)) via expm1 (no cancellation near 0); vectorisable."""
     e = expm1_nonpos(-2.0 * abs(y))
     return math.copysign(-e / (2.0 + e), y)

@@ -65,7 +65,6 @@ __all__ = [
     "COEFFICIENTS",
     "MAX_SEED",
     "PAPER_UNCERTAINTY",
-    "REALISED",
     "STALE_PATTERNS",
     "CoefficientFactors",
     "MonteCarloConfig",
@@ -81,8 +80,6 @@ __all__ = [
 #: The paper's relative fluctuation of the coefficients of (5), section 4.
 PAPER_UNCERTAINTY = 0.5
 COEFFICIENTS = ("a1", "a2", "a3", "b")
-#: Plant symbols through which the coefficient factors are realised.
-REALISED = ("k", "beta_e", "C_tp", "k_v")
 MAX_SEED = 2**63 - 1
 #: Largest summary.json read back (``--replay``): a summary is a few KiB.
 SUMMARY_MAX_BYTES = 16 * 1024 * 1024
@@ -131,8 +128,8 @@ def realise_coefficients(
 ) -> dict[str, float]:
     """Plant parameters (symbol → value) whose eq.-(5) coefficients are ``factors`` × those of ``nominal``.
 
-    The coefficients are the plant model's own design model (``model.design_model``);
-    the mass is kept; k, β_e, C_tp and k_v change as in the module docstring.
+    The plant model realises them (:meth:`~ehservo.plant.base.PlantModel.realise_factors`:
+    by default the mass is kept and k, β_e, C_tp and k_v change as in the module docstring).
 
     Parameters
     ----------
@@ -155,32 +152,7 @@ def realise_coefficients(
         has no parameters to realise them through.
     """
     model = model or _model_of(nominal)
-    symbols = set(nominal.symbols())
-    missing = [s for s in REALISED if s not in symbols]
-    if missing:
-        raise ConfigError(
-            "plant.model",
-            f"the coefficient mode realises its factors through {', '.join(REALISED)}; plant model "
-            f"{model.name or model.__name__!r} has no {', '.join(missing)} (use --vary instead)",
-        )
-    d = model.design_model(nominal)
-    omega_h2 = d.omega_h**2
-    if not factors.f_a3 > 0:
-        raise ConfigError("plant.C_tp", f"factor f_a3 must be > 0 to realise a1 through k, got {factors.f_a3}")
-    f_k = factors.f_a1 / factors.f_a3
-    f_beta = (d.a2 * factors.f_a2 - (d.k / d.m) * f_k) / omega_h2
-    if not f_beta > 0:
-        raise ConfigError(
-            "plant.beta_e",
-            f"factors f_a2 = {factors.f_a2:g}, f_a1/f_a3 = {f_k:g} are not realisable: the spring alone "
-            f"exceeds a2 (beta_e factor {f_beta:g} <= 0)",
-        )
-    return {
-        "k": nominal["k"] * f_k,
-        "beta_e": nominal["beta_e"] * f_beta,
-        "C_tp": nominal["C_tp"] * factors.f_a3 / f_beta,
-        "k_v": nominal["k_v"] * factors.f_b / f_beta,
-    }
+    return model.realise_factors(nominal, factors.f_a1, factors.f_a2, factors.f_a3, factors.f_b)
 
 
 def _check_uncertainty(delta: float) -> None:
@@ -259,7 +231,7 @@ class MonteCarloConfig:
         sc = load_scenario(self.scenario, list(self.sets))
         if self.mode == "coefficients":
             _check_realisable(sc.plant_model, sc.plant, self.uncertainty)
-            varied = [f"plant.{k}" for k in REALISED]
+            varied = [f"plant.{k}" for k in sc.plant_model.FACTOR_SYMBOLS]
         else:
             check_keys(sc, self.draw(0, sc)[1])
             varied = [k for k, _ in self.vary]
