@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ehservo.config.fields import closest
+from ehservo.config.files import is_number
 from ehservo.errors import ConfigError
 
 #: sensor noise levels (one standard deviation) the residuals are scaled by, unless stated
@@ -142,7 +143,7 @@ def read_experiment(path: str | os.PathLike[str], columns: Mapping[str, str] | N
         raise ConfigError(where, "the file is empty; expected a header line naming t, u, x")
     header = [column_name(c) for c in rows[0]]
     units = [_split_header(c)[1] for c in rows[0]]
-    if all(_is_number(c) for c in header):
+    if all(is_number(c) for c in header):
         raise ConfigError(where, "no header line: the first line must name the columns (t, u, x, ...)")
     mapping = dict(columns or {})
     for sig in mapping:
@@ -203,14 +204,6 @@ def read_experiment(path: str | os.PathLike[str], columns: Mapping[str, str] | N
     u = values.pop("u")
     return Experiment(name=_experiment_name(p), source=str(p), t=Ts * np.arange(t.size), u=u, measured=values,
                       Ts=float(Ts), t0=float(t[0]))
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 def unique_names(experiments: Sequence[Experiment]) -> list[Experiment]:

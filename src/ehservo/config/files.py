@@ -296,6 +296,15 @@ def _decode_utf8(data: bytes, key: str, what: str, shown: str) -> str:
         ) from None
 
 
+def is_number(text: str) -> bool:
+    """Whether ``text`` parses as a float (a CSV cell; tells a header row from a data row)."""
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def read_csv_text(path: StrPath, key: str, max_bytes: int = MAX_CSV_BYTES) -> str:
     """Read a CSV file as text with the CSV size limit; see :func:`read_text`.
 

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ehservo.config import param, validate
+from ehservo.config.files import is_number
 from ehservo.errors import ConfigError
 from ehservo.inputs.base import N_DERIVATIVES, FloatArray, as_times
 
@@ -142,7 +143,7 @@ def _column_index(header: list[str], columns: SequenceABC[str], where: str, show
     for name in columns:
         if name in header:
             continue
-        if all(_is_number(c) for c in header):
+        if all(is_number(c) for c in header):
             raise ConfigError(
                 where, f"{shown} has no header line: the first line must name the columns ({', '.join(columns)})"
             )
@@ -159,14 +160,6 @@ def _column_index(header: list[str], columns: SequenceABC[str], where: str, show
             + (f"; did you mean {hint[0]!r}?" if hint else ""),
         )
     return {name: header.index(name) for name in columns}
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 #: Degree of the interpolating spline of :class:`CsvReference`: 5 gives a continuous
