@@ -31,14 +31,16 @@ Conventions
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ehservo.config.fields import to_mapping
+
 FloatArray = NDArray[np.float64]
 
-__all__ = ["N_DERIVATIVES", "TIME_TOL", "FloatArray", "Reference", "as_times", "held_at"]
+__all__ = ["N_DERIVATIVES", "TIME_TOL", "FloatArray", "Reference", "TypedTable", "as_times", "held_at"]
 
 TIME_TOL = 1e-9
 
@@ -72,4 +74,18 @@ def held_at(t: FloatArray, x: float) -> FloatArray:
     out = np.zeros((N_DERIVATIVES, t.size))
     out[0] = x
     return out
+
+
+class TypedTable:
+    """A reference or disturbance whose configuration table is its ``type`` and its own fields.
+
+    The inverse of its registry's loader (``reference_from_config``,
+    ``disturbance_from_config``): one definition of that table for every such input.
+    """
+
+    _type: ClassVar[str]
+
+    def to_config(self) -> dict[str, Any]:
+        """Configuration table: ``type`` and every field (inverse of the registry's loader)."""
+        return {"type": self._type, **to_mapping(self)}
 

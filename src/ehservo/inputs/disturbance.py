@@ -34,10 +34,10 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ehservo.config import param, to_mapping, unknown_key_error, validate
+from ehservo.config import param, unknown_key_error, validate
 from ehservo.config.registry import Registry
 from ehservo.errors import ConfigError
-from ehservo.inputs.base import as_times
+from ehservo.inputs.base import TypedTable, as_times
 from ehservo.inputs.loading import choose_type, load_fields, require_table
 from ehservo.inputs.tabulated import load_csv_path
 
@@ -97,7 +97,7 @@ class NoForce:
 
 
 @dataclasses.dataclass(frozen=True)
-class StepForce:
+class StepForce(TypedTable):
     """Step force: 0 before t0, F from t0 on (applied at samples t >= t0 − TIME_EPS).
 
     Parameters
@@ -122,13 +122,10 @@ class StepForce:
         """Force [N] at times ``t`` [s]."""
         return np.where(_switched_on(as_times(t), self.t0), self.F, 0.0)
 
-    def to_config(self) -> dict[str, Any]:
-        """Configuration table (inverse of :func:`disturbance_from_config`)."""
-        return {"type": self._type, **to_mapping(self)}
 
 
 @dataclasses.dataclass(frozen=True)
-class RampForce:
+class RampForce(TypedTable):
     """Ramp: 0 before t0, linear to F at t1, held at F afterwards (continuous).
 
     Parameters
@@ -158,13 +155,10 @@ class RampForce:
         frac = np.clip((t - self.t0) / (self.t1 - self.t0), 0.0, 1.0)
         return self.F * frac
 
-    def to_config(self) -> dict[str, Any]:
-        """Configuration table (inverse of :func:`disturbance_from_config`)."""
-        return {"type": self._type, **to_mapping(self)}
 
 
 @dataclasses.dataclass(frozen=True)
-class SineForce:
+class SineForce(TypedTable):
     """Sinusoidal force switched on at t0: offset + amplitude·sin(2π·f·(t − t0)) for t ≥ t0.
 
     Zero before t0; with a non-zero offset it jumps at t0 (same :data:`TIME_EPS` rule as
@@ -200,9 +194,6 @@ class SineForce:
         value = self.offset + self.amplitude * np.sin(2.0 * math.pi * self.frequency * (t - self.t0))
         return np.where(_switched_on(t, self.t0), value, 0.0)
 
-    def to_config(self) -> dict[str, Any]:
-        """Configuration table (inverse of :func:`disturbance_from_config`)."""
-        return {"type": self._type, **to_mapping(self)}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 
 from ehservo.config import param, to_mapping, validate
 from ehservo.errors import ConfigError
-from ehservo.inputs.base import N_DERIVATIVES, TIME_TOL, FloatArray, as_times, held_at
+from ehservo.inputs.base import N_DERIVATIVES, TIME_TOL, FloatArray, TypedTable, as_times, held_at
 
 __all__ = ["Move", "Quintic", "SCurve", "SCurveMove", "Septic", "Sequence"]
 
@@ -56,7 +56,7 @@ def _polynomial_move(
 
 
 @dataclasses.dataclass(frozen=True)
-class Quintic:
+class Quintic(TypedTable):
     """Rest-to-rest 5th-order polynomial move (zero velocity and acceleration at both ends).
 
     x(t) = x0 + (x1 − x0)·(10τ³ − 15τ⁴ + 6τ⁵), τ = (t − t0)/duration, held at x0 before t0
@@ -95,9 +95,6 @@ class Quintic:
         """Desired (x [m], ẋ [m/s], ẍ [m/s²], x⃛ [m/s³]) at times ``t`` [s], shape (4, len(t))."""
         return _polynomial_move(as_times(t), self.x0, self.x1, self.t0, self.duration, self._shape)
 
-    def to_config(self) -> dict[str, Any]:
-        """Configuration table (inverse of :func:`~ehservo.inputs.reference.reference_from_config`)."""
-        return {"type": self._type, **to_mapping(self)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,7 +129,7 @@ def _accel_phase(v: float, a_max: float, j_max: float) -> tuple[float, float]:
 
 
 @dataclasses.dataclass(frozen=True)
-class SCurve:
+class SCurve(TypedTable):
     """Jerk-limited rest-to-rest move (7 segments, piecewise-constant jerk).
 
     The jerk is +J, 0, −J (acceleration phase), 0 (cruise), −J, 0, +J (deceleration),
@@ -281,9 +278,6 @@ class SCurve:
         out[3, second] = sign * h2[3]
         return out
 
-    def to_config(self) -> dict[str, Any]:
-        """Configuration table (inverse of :func:`~ehservo.inputs.reference.reference_from_config`)."""
-        return {"type": self._type, **to_mapping(self)}
 
 
 # --------------------------------------------------------------------------------------

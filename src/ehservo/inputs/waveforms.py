@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ehservo.config import param, to_mapping, validate
-from ehservo.inputs.base import FloatArray, as_times, held_at
+from ehservo.config import param, validate
+from ehservo.inputs.base import FloatArray, TypedTable, as_times, held_at
 
 __all__ = ["Constant", "Sine", "Step"]
 
@@ -20,7 +20,7 @@ __all__ = ["Constant", "Sine", "Step"]
 
 
 @dataclasses.dataclass(frozen=True)
-class Sine:
+class Sine(TypedTable):
     """Sinusoidal reference x(t) = offset + amplitude·sin(2π·frequency·t + phase).
 
     Note that it does not start at rest unless the phase is ±π/2: from a state at rest the
@@ -69,13 +69,10 @@ class Sine:
         amp = self.amplitude
         return np.stack([self.offset + amp * s, amp * w * c, -amp * w**2 * s, -amp * w**3 * c])
 
-    def to_config(self) -> dict[str, Any]:
-        """Configuration table (inverse of :func:`~ehservo.inputs.reference.reference_from_config`)."""
-        return {"type": self._type, **to_mapping(self)}
 
 
 @dataclasses.dataclass(frozen=True)
-class Constant:
+class Constant(TypedTable):
     """Constant reference (regulation to a set point).
 
     Parameters
@@ -102,13 +99,10 @@ class Constant:
         """Desired (x [m], 0, 0, 0) at times ``t`` [s], shape (4, len(t))."""
         return held_at(as_times(t), self.x0)
 
-    def to_config(self) -> dict[str, Any]:
-        """Configuration table (inverse of :func:`~ehservo.inputs.reference.reference_from_config`)."""
-        return {"type": self._type, **to_mapping(self)}
 
 
 @dataclasses.dataclass(frozen=True)
-class Step:
+class Step(TypedTable):
     """A set-point step x0 -> x1 at t0, as a Simulink Step block gives it: discontinuous.
 
     x_d = x0 before t0 and x1 from t0 on (right-continuous, like every piecewise
@@ -166,8 +160,5 @@ class Step:
         out[0, t >= self.t0] = self.x1
         return out
 
-    def to_config(self) -> dict[str, Any]:
-        """Configuration table (inverse of :func:`~ehservo.inputs.reference.reference_from_config`)."""
-        return {"type": self._type, **to_mapping(self)}
 
 
