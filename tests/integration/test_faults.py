@@ -28,6 +28,7 @@ import json
 import os
 import re
 import resource
+import select
 import shutil
 import signal
 import stat
@@ -1148,7 +1149,13 @@ def test_sigterm_of_a_run_is_an_interrupt(tmp_path: Path, warm_cache: None) -> N
     proc = launch(["run", "paper-nominal", "--set", "sim.t_end=600", "--set", "sim.h=1e-5", "--set",
                    "sim.log_every=10000", "--out", str(tmp_path / "out")], tmp_path)
     try:
-        time.sleep(3.0)
+        # `run` prints the design rule just before the loop (the kernel is loaded, under a held
+        # signal, before that; on a loaded CI machine that took > 3 s): wait for it, so the
+        # SIGTERM lands in the loop, whose promise is to stop within STOP_WITHIN
+        assert proc.stdout is not None
+        ready, _, _ = select.select([proc.stdout], [], [], 120.0)
+        assert ready and "plant.*" in proc.stdout.readline(), "the run never reached its loop"
+        time.sleep(0.5)
         assert proc.poll() is None, proc.communicate()
         t0 = time.perf_counter()
         os.kill(proc.pid, signal.SIGTERM)
