@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ehservo.display import MM_FROM
 from ehservo.errors import ConfigError
 from ehservo.figures.common import figure_png
 from ehservo.study.montecarlo import sampled_inputs
@@ -241,6 +242,20 @@ def _tick_labels(table: BatchTable, axes: Sequence[GridAxis], k: int) -> list[st
     return labels
 
 
+def _readable_unit(values: np.ndarray, unit: str) -> tuple[float, str]:
+    """(scale, unit) to draw a metric in: lengths in µm or mm, sub-second times in ms, else as stored.
+
+    A tracking error of 40 µm on an axis in metres reads "4.0" under a "1e-5" offset.
+    """
+    finite = np.abs(values[np.isfinite(values)])
+    top = float(finite.max()) if finite.size else 0.0
+    if unit == "m":
+        return (1e3, "mm") if top >= MM_FROM else (1e6, "µm")
+    if unit == "s" and 0.0 < top < 1.0:
+        return 1e3, "ms"
+    return 1.0, unit
+
+
 def plot_sweep(table: BatchTable, axes: Sequence[GridAxis], metric: str, *, title: str = "") -> Figure:
     """Line plot (1-D) or heat map (2-D) of a metric or pass flag over the grid.
 
@@ -254,7 +269,8 @@ def plot_sweep(table: BatchTable, axes: Sequence[GridAxis], metric: str, *, titl
         raise ConfigError("--grid", f"can plot 1 or 2 axes, got {len(axes)} (the table has every point)")
     is_flag = metric in {c.name for c in FLAG_COLUMNS}
     values, status = metric_grid(table, axes, metric)
-    unit = table.units.get(metric, "-")
+    scale, unit = _readable_unit(values, table.units.get(metric, "-"))
+    values = values * scale
     label = metric if unit == "-" else f"{metric} [{unit}]"
     source = str(table.meta.get("base", {}).get("source", "")).removeprefix("builtin:")
     what = "claims 1 (steady), 3 (layer), 4 (recovery) of the paper hold" if metric == "pass" else metric
