@@ -4,6 +4,13 @@ A :class:`BatchTable` holds int64, float64 and str columns of one length, their 
 provenance (``meta``). CSV is written so that every float reads back to the same double
 (shortest ``repr``), so a table round-trips bit for bit; Parquet (optional, needs pyarrow)
 carries the units in its schema metadata.
+
+Why not a pandas DataFrame: the studies must run where only the core dependencies are
+installed (pandas is an optional extra, and each pool or Dask worker would import it for
+every chunk), a row's values must survive CSV and a chunk store bit for bit (pandas'
+CSV writer rounds floats unless told otherwise and infers column types on reading), and
+a column's unit travels with it. :meth:`BatchTable.to_dataframe` hands the table to pandas
+for analysis.
 """
 
 from __future__ import annotations
