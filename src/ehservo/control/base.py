@@ -186,7 +186,7 @@ class Law:
         """Files the compiled code of this law depends on (for the kernel cache key).
 
         Its transitive closure: the user's modules it reaches, whole, and the package
-        functions it calls, per function (:func:`ehservo.sim.cache.dependency_files`).
+        functions it calls, per function (:func:`ehservo.cache.keys.dependency_files`).
         """
         from ehservo.cache.keys import dependency_files
 

@@ -154,7 +154,7 @@ class Estimator:
     def source_files(cls) -> tuple[str, ...]:
         """Files the compiled code of this estimator depends on (for the kernel cache key).
 
-        Its transitive closure, as for a law (:func:`ehservo.sim.cache.dependency_files`).
+        Its transitive closure, as for a law (:func:`ehservo.cache.keys.dependency_files`).
         """
         from ehservo.cache.keys import dependency_files
 

@@ -160,7 +160,7 @@ class PlantModel:
         """Files the compiled code of this plant model depends on (for the kernel cache key).
 
         Its transitive closure: the user's modules it reaches, whole, and the package
-        functions it calls, per function (:func:`ehservo.sim.cache.dependency_files`).
+        functions it calls, per function (:func:`ehservo.cache.keys.dependency_files`).
         """
         from ehservo.cache.keys import dependency_files
 
