@@ -5,6 +5,9 @@ The server is ``ehservo dashboard`` itself, started as a user starts it (a free 
 float64 arrays the server sent) and checked against runs of the command line:
 
 - the page loads with no console errors;
+- at a 1280 x 720 window every plot panel is inside the viewport beside the settings, without
+  scrolling; the u axis stays within ±(u_max + margin) when the SMC's parts of u reach kilovolts
+  (they get an axis of their own); a PID gets no empty S panel, and a Kd slider that changes the run;
 - moving a slider (keyboard on its thumb) changes the value beside it, and the plotted data
   becomes exactly the run with that value;
 - the exported scenario TOML, run with ``ehservo run``, reproduces every plotted signal bit
@@ -57,6 +60,7 @@ from selenium.webdriver.common.keys import Keys  # noqa: E402
 from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
 
 from ehservo.cli import main as cli  # noqa: E402
+from ehservo.dashboard.figures import U_MARGIN  # noqa: E402
 
 #: the first start compiles the scenario's kernel when the cache is cold (5-60 s on a busy 2-core machine)
 START_TIMEOUT_S = 300
@@ -64,6 +68,30 @@ START_TIMEOUT_S = 300
 UPDATE_TIMEOUT_S = 30
 MC_TIMEOUT_S = 120
 SHOTS = os.environ.get("EHSERVO_DASHBOARD_SCREENSHOTS")
+#: the browser window [px] of every test: the size issue 22's user found 4 of 6 plots in view at
+#: (headless chromium leaves a viewport of about 1280 x 577 in it: the page must fit that)
+WINDOW = (1280, 720)
+#: a tenth of the plant's valve gain in the design model: the SMC's equivalent control and switching
+#: term then run to ~2 kV before the ±10 V saturation (the "u panel at ±2000 V" of issue 22)
+LOW_DESIGN_GAIN = "5e-06"
+#: the smallest a panel's plotting area may be [px high] and the settings column [px wide]
+MIN_PANEL_PX = 60
+MIN_SETTINGS_PX = 300
+#: arrow-key steps of the Kd slider (each 1/200 of 0 ... 5 V·s/m)
+KD_STEPS = 8
+
+#: where each panel of the signals figure is on the screen, and its y axis: from plotly's own layout
+PANEL_BOXES = """
+const gd = document.querySelector('#signals .js-plotly-plot');
+if (!gd || !gd._fullLayout) { return null; }
+const fl = gd._fullLayout, box = gd.getBoundingClientRect();
+return Object.keys(fl).filter(k => /^yaxis[0-9]*$/.test(k)).map(k => {
+    const ya = fl[k], xa = fl[ya.anchor.replace('x', 'xaxis')] || fl.xaxis;
+    return {axis: k, overlaying: ya.overlaying || null, range: ya.range, top: box.top + ya._offset,
+            bottom: box.top + ya._offset + ya._length, left: box.left + xa._offset,
+            right: box.left + xa._offset + xa._length};
+});
+"""
 
 #: the plotted traces as the server sent them: name, meta (signal, scale) and the y values
 READ_TRACES = """
@@ -119,7 +147,7 @@ def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     opts = Options()
     opts.binary_location = CHROMIUM
     for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                "--window-size=1600,1150", "--disable-extensions", "--no-first-run"):
+                f"--window-size={WINDOW[0]},{WINDOW[1]}", "--disable-extensions", "--no-first-run"):
         opts.add_argument(arg)
     opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     opts.add_experimental_option("prefs", {"download.default_directory": str(downloads),
@@ -232,6 +260,110 @@ def test_the_page_loads_without_console_errors(server: str, browser: Any) -> Non
     assert "--set sensing.profile=rig --set controller.estimator.type=eso" in command
     assert browser.find_element(By.ID, "alert").get_attribute("hidden") is not None
     _shot(browser, "response")
+    assert _errors(browser) == []
+
+
+def _viewport(browser: Any) -> tuple[int, int]:
+    width, height = browser.execute_script("return [window.innerWidth, window.innerHeight]")
+    return int(width), int(height)
+
+
+def _panels(browser: Any) -> list[dict[str, Any]]:
+    return browser.execute_script(PANEL_BOXES) or []
+
+
+def _u_axis(browser: Any) -> dict[str, Any]:
+    """The y axis of the u panel (the axis the current run's u is drawn on)."""
+    traces = browser.execute_script("return document.querySelector('#signals .js-plotly-plot').data"
+                                    ".map(t => [t.meta && t.meta.run, t.meta && t.meta.signal, t.yaxis])")
+    axis = next(a for run, name, a in traces if run == "current" and name == "u")
+    return next(p for p in _panels(browser) if p["axis"] == "yaxis" + axis[1:])
+
+
+def test_every_panel_is_in_view_at_1280x720(server: str, browser: Any) -> None:
+    _load(browser, server)
+    width, height = _viewport(browser)
+    assert width == WINDOW[0] and height <= WINDOW[1]
+    panels = [p for p in _panels(browser) if not p["overlaying"]]
+    assert len(panels) == 6  # x, e1, u, S, x_v, p_L of the paper's SMC + fuzzy PI
+    for p in panels:  # the whole plotting area of each, without scrolling
+        assert 0 <= p["left"] < p["right"] <= width and 0 <= p["top"] < p["bottom"] <= height, p
+        assert p["bottom"] - p["top"] >= MIN_PANEL_PX, p
+    assert browser.execute_script("return [window.scrollY, document.documentElement.scrollHeight]") == [0, height]
+    # the settings stay beside the plots, not under them
+    left = browser.find_element(By.CSS_SELECTOR, ".left").rect
+    assert left["x"] >= 0 and left["width"] >= MIN_SETTINGS_PX and left["x"] + left["width"] <= min(
+        p["left"] for p in panels)
+    assert _control(browser, "controller.smc.K").is_displayed()
+    assert _errors(browser) == []
+
+
+def test_the_u_axis_is_set_by_the_applied_control(server: str, browser: Any) -> None:
+    _load(browser, server)
+    u_max = 10.0  # plant.u_max of the paper's scenarios
+    bound = u_max * (1.0 + U_MARGIN)
+    lo, hi = _u_axis(browser)["range"]
+    u = _current(_traces(browser) or [])["u"][1]
+    assert -bound <= lo < float(np.min(u)) and float(np.max(u)) < hi <= bound, (lo, hi)
+    # the controller designed on a valve of a tenth of the plant's gain: u_eq, u_sw to kilovolts
+    browser.execute_script("document.getElementById('section-design').open = true")
+    box = _control(browser, "design.k_v")
+    browser.execute_script("arguments[0].scrollIntoView({block: 'center'})", box)  # in the settings' own scroll
+    _type(box, LOW_DESIGN_GAIN, Keys.ENTER)
+    status = browser.find_element(By.ID, "status")
+    _wait(browser, lambda d: "WITH WARNINGS" in status.text and "saturation" in status.text)
+    _wait(browser, lambda d: "design.k_v=" in d.find_element(By.ID, "command").text)
+    time.sleep(0.5)  # plotly draws after the data arrives
+    shown = _current(_traces(browser) or [])
+    assert min(float(np.max(np.abs(shown[p][1]))) for p in ("u_eq", "u_sw")) > 100 * u_max
+    u_axis = _u_axis(browser)
+    assert u_axis["range"] == pytest.approx([-bound, bound])  # before: -3057 ... 491 V, u a flat line
+    parts = next(p for p in _panels(browser) if p["overlaying"])  # the parts on their own axis, right
+    assert parts["top"] == u_axis["top"] and max(abs(v) for v in parts["range"]) > 100 * u_max
+    _shot(browser, "parts")  # with the design section open: the changed k_v in view
+    _type(box, "5e-05", Keys.ENTER)  # back to the design's own gain
+    _wait(browser, lambda d: "completed: no diagnostics" in status.text)
+    browser.execute_script("document.getElementById('section-design').open = false")
+    assert _errors(browser) == []
+
+
+def test_pid_has_no_empty_panel_and_a_kd_slider(server: str, browser: Any, tmp_path: Path) -> None:
+    _load(browser, server)
+    status = browser.find_element(By.ID, "status")
+    _choose(browser, "controller", "pid")
+    _wait(browser, lambda d: "controller pid" in status.text and "completed" in status.text, START_TIMEOUT_S)
+    _wait(browser, lambda d: "u_d" in _current(_traces(d) or []))
+    time.sleep(0.5)
+    panels = _panels(browser)
+    traced = set(browser.execute_script("return document.querySelector('#signals .js-plotly-plot').data"
+                                        ".map(t => t.yaxis.replace('y', 'yaxis'))"))
+    assert {p["axis"] for p in panels} == traced and len(panels) == 5  # the PID logs no S: no S panel
+    titles = browser.execute_script("return document.querySelector('#signals .js-plotly-plot')._fullLayout"
+                                    ".annotations.map(a => a.text)")
+    assert not any("sliding" in t for t in titles), titles
+    width, height = _viewport(browser)
+    assert all(0 <= p["top"] and p["bottom"] <= height and p["right"] <= width for p in panels)
+    # Kd has a slider (0 by default had a text box only); moving it changes the run
+    box = _control(browser, "controller.pid.Kd")
+    assert box.get_attribute("value") == "0.0"
+    before = _current(_traces(browser) or [])
+    thumb = _control(browser, "controller.pid.Kd", "slider").find_element(By.CSS_SELECTOR, "[role=slider]")
+    browser.execute_script("arguments[0].scrollIntoView({block: 'center'}); arguments[0].focus()", thumb)
+    for _ in range(KD_STEPS):
+        thumb.send_keys(Keys.ARROW_RIGHT)
+    value = _settled(browser, lambda: box.get_attribute("value"), "0.0")
+    assert float(value) == pytest.approx(KD_STEPS * 5.0 / 200), value  # a linear slider over 0 ... 5 V·s/m
+    _wait(browser, lambda d: f"controller.pid.Kd={value}" in d.find_element(By.ID, "command").text)
+    argv = _page_command(browser, tmp_path / "kd")
+    assert cli(argv) == 0
+    ref = _read_csv((tmp_path / "kd" / "signals.csv").read_text())
+    _wait(browser, lambda d: np.array_equal(_current(_traces(d) or [])["u_d"][1], ref["u_d"]))
+    after = _current(_traces(browser) or [])
+    assert not np.any(before["u_d"][1]) and np.any(after["u_d"][1])
+    assert not np.array_equal(after["e1"][1], before["e1"][1])
+    _shot(browser, "pid")
+    _choose(browser, "controller", "as in the scenario")
+    _wait(browser, lambda d: "controller smc+fuzzy" in status.text)
     assert _errors(browser) == []
 
 
@@ -391,7 +523,7 @@ def test_a_run_at_a_limit_is_flagged(server: str, browser: Any) -> None:
     assert "status warning" in (status.get_attribute("class") or "")
     assert "saturat" in browser.find_element(By.ID, "diagnostics").text
     names = {t["name"] for t in _traces(browser) or []}
-    assert "u_cmd (before saturation)" in names
+    assert "u_cmd" in names  # the command before saturation, dotted
     browser.execute_script("document.getElementById('section-plant').open = false")
     _shot(browser, "warning")
     assert _errors(browser) == []

@@ -14,6 +14,7 @@ import math
 import re
 import socket
 import tomllib
+import types
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -352,6 +353,120 @@ def test_a_run_at_its_limits_is_flagged(model: Model) -> None:
     limits = [s["label"]["text"] for s in out["figure"]["layout"]["shapes"] if s["type"] == "line"]
     assert "u_max" in limits
     assert any(t["name"].startswith("u_cmd") for t in out["figure"]["data"])  # the command before saturation
+
+
+#: design.k_v at a tenth of the plant's: the controller's model gain is 10x too low, so its equivalent
+#: control and switching term run to ~2 kV before the ±10 V saturation (issue 22's "u panel at ±2000 V")
+LOW_DESIGN_GAIN = {"design.k_v": "5e-6"}
+
+
+def _axis(layout: dict[str, Any], trace: dict[str, Any]) -> dict[str, Any]:
+    """The layout entry of a trace's y axis (``y3`` -> ``yaxis3``)."""
+    return layout["yaxis" + trace["yaxis"][1:]]
+
+
+def _u_panel(out: dict[str, Any]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """(the u axis, the current run's traces of that panel by signal)."""
+    fig = out["figure"]
+    current = {t["meta"]["signal"]: t for t in fig["data"] if t["meta"]["run"] == "current"}
+    return _axis(fig["layout"], current["u"]), current
+
+
+def test_the_u_axis_is_the_applied_control_and_the_parts_never_squash_it(model: Model) -> None:
+    # the paper's run: every part fits on the u axis, which the applied u and u_cmd set
+    out = C.run_outputs(model, SCENARIO, "", *_page(model), [])
+    u_axis, traces = _u_panel(out)
+    u = _decode(traces["u"]["y"])
+    u_max = load_scenario(SCENARIO).plant["u_max"]
+    bound = u_max * (1.0 + F.U_MARGIN)
+    lo, hi = u_axis["range"]
+    assert -bound <= lo < float(np.min(u)) and float(np.max(u)) < hi <= bound and u_axis["autorange"] is False
+    assert all(traces[p]["yaxis"] == traces["u"]["yaxis"] for p in ("u_eq", "u_sw", "u_fb"))
+    # a design gain 10x too low: u_eq and u_sw reach kilovolts, u_cmd too; the applied u stays at ±u_max
+    out = C.run_outputs(model, SCENARIO, "", *_page(model, **LOW_DESIGN_GAIN), [])
+    u_axis, traces = _u_panel(out)
+    layout = out["figure"]["layout"]
+    lo, hi = u_axis["range"]
+    assert (lo, hi) == (-bound, bound)  # the run saturates both ways: the axis ends u_max·(1 + margin) out
+    peaks = {p: float(np.max(np.abs(_decode(traces[p]["y"])))) for p in ("u_eq", "u_sw", "u_cmd")}
+    assert min(peaks.values()) > 100 * u_max, peaks  # what squashed u to a flat line before
+    for part in ("u_eq", "u_sw", "u_fb"):
+        own = _axis(layout, traces[part])
+        assert own["overlaying"] == traces["u"]["yaxis"] and own["side"] == "right" and "range" not in own
+    assert traces["u_cmd"]["yaxis"] == traces["u"]["yaxis"]  # u_cmd is clipped by the u axis, with a note
+    notes = [a["text"] for a in layout["annotations"]]
+    assert f"u_cmd beyond the axis: peak {peaks['u_cmd']:.4g} V" in notes
+    assert "parts of u: right axis" in " ".join(notes)
+
+
+def test_u_range_is_the_span_of_u_and_u_cmd_within_the_margin(model: Model) -> None:
+    view = model.run(model.settings(SCENARIO, "", {}))
+    u_max = view.context.limits.u_max
+
+    def run(**signals: np.ndarray) -> Any:  # a run as u_range reads it: its limits and its signals
+        return types.SimpleNamespace(context=view.context, result=signals)
+
+    span = 1.5  # of u from -0.5 to 1 V: the axis adds U_PAD of it each side
+    assert F.u_range(run(u=np.array([-0.5, 1.0]), u_cmd=np.array([-0.5, 1.0]))) == pytest.approx(
+        [-0.5 - F.U_PAD * span, 1.0 + F.U_PAD * span])
+    bound = u_max * (1.0 + F.U_MARGIN)
+    assert F.u_range(run(u=np.array([-u_max, u_max]), u_cmd=np.array([-3e3, 2e3]))) == pytest.approx([-bound, bound])
+    # a pin's u counts (it is drawn on the same axis)
+    assert F.u_range(run(u=np.array([0.0, 1.0])), [run(u=np.array([-2.0, 0.0]))])[0] < -2.0
+    # a diverged run's u: nothing finite to scale by, so plotly scales the axis itself
+    assert F.u_range(run(u=np.array([np.nan, np.inf, -np.inf]))) is None
+
+
+@pytest.mark.parametrize("controller, expected", [
+    ("", ["x", "e1", "u", "S", "x_v", "p_L"]),
+    ("smc", ["x", "e1", "u", "S", "x_v", "p_L"]),
+    ("pid", ["x", "e1", "u", "x_v", "p_L"]),
+    ("fuzzy-pi", ["x", "e1", "u", "x_v", "p_L"]),
+])
+def test_a_panel_only_for_a_signal_the_run_logs(model: Model, controller: str, expected: list[str]) -> None:
+    out = C.run_outputs(model, SCENARIO, controller, *_page(model, controller), [])
+    fig = out["figure"]
+    layout = fig["layout"]
+    current = [t for t in fig["data"] if t["meta"]["run"] == "current"]
+    primary = {t["meta"]["signal"]: t["yaxis"] for t in current if t["meta"]["signal"] in dict.fromkeys(expected)}
+    assert list(primary) == expected  # in page order, and S only where the law logs it
+    # every axis has a curve: no panel is an empty frame, and every panel has its title
+    axes = {k for k in layout if k.startswith("yaxis")}
+    assert axes == {"yaxis" + t["yaxis"][1:] for t in fig["data"]}
+    titles = [a["text"] for a in layout["annotations"] if a.get("yref") == "paper"]
+    assert len(titles) == len(expected) and ("sliding" in " ".join(titles)) == ("S" in expected)
+    band = [shape for shape in layout["shapes"] if shape["type"] == "rect"]  # ±φ, on the S panel
+    assert [b["yref"] for b in band] == ([primary["S"]] if "S" in expected else [])
+    # the x axis is labelled under the lowest panel of each column, and only there
+    labelled = sorted(k for k in layout if k.startswith("xaxis") and layout[k]["showticklabels"])
+    assert len(labelled) == min(F.PANEL_COLUMNS, len(expected))
+    assert layout.get("height") is None  # the page's plot area gives the height
+
+
+def test_every_gain_a_law_declares_gets_a_slider(model: Model) -> None:
+    from ehservo.control.base import LAWS
+
+    for name in LAWS.names():
+        law = LAWS[name]
+        declared = {**law.tunable, **getattr(law, "spans", {})}
+        controls = {c.key: c for c in model.controls(SCENARIO, name) if c.section == SECTION_GAINS}
+        for key in declared:
+            c = controls[f"controller.{name}.{key}"]
+            assert c.slider is not None, c.key
+            assert c.slider.to_position(c.value) is not None, c.key  # the slider shows the scenario's value
+    kd = {c.key: c for c in model.controls(SCENARIO, "pid")}["controller.pid.Kd"]
+    assert (kd.value, kd.slider) == (0.0, Slider("linear", 0.0, 5.0, 5.0 / 200))  # Kd = 0 had a text box only
+
+
+def test_kd_from_the_page_changes_the_run(model: Model) -> None:
+    off = C.run_outputs(model, SCENARIO, "pid", *_page(model, "pid"), [])
+    on = C.run_outputs(model, SCENARIO, "pid", *_page(model, "pid", **{"controller.pid.Kd": "1.0"}), [])
+    assert "--set controller.pid.Kd=1.0" in on["command"]
+    r = load_scenario(SCENARIO, [*RIG[:1], "controller.type=pid", "controller.pid.Kd=1.0"]).run()
+    shown_on, shown_off = _shown(on), _shown(off)
+    np.testing.assert_array_equal(shown_on["u_d"][0], r["u_d"])
+    assert not np.any(shown_off["u_d"][0]) and np.any(shown_on["u_d"][0])
+    assert not np.array_equal(shown_on["e1"][0], shown_off["e1"][0])
 
 
 def test_the_exported_toml_and_csv_repeat_the_run(model: Model, tmp_path) -> None:  # type: ignore[no-untyped-def]

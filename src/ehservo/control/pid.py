@@ -111,6 +111,9 @@ class PID(Law):
     step = step
     # Ki up to 3e5: robust tunings pushed the old 5e4 bound; from Ki ≈ 2e5 the loop loses stability (Kp 180-500)
     tunable: ClassVar[dict[str, tuple[float, float, bool]]] = {"Kp": (50.0, 2000.0, True), "Ki": (100.0, 3e5, True)}
+    # the span of the dashboard's Kd slider: Kd = 0 (PI + feed-forward) gives a slider no scale; on
+    # paper-nominal RMS e1 is 41 µm at Kd 0-0.3 V·s/m, 46 µm at 1, 222 µm at 2 (the loop rings), 484 µm at 5
+    spans: ClassVar[dict[str, tuple[float, float]]] = {"Kd": (0.0, 5.0)}
 
     @classmethod
     def compile(cls, config: PIDConfig, ctx: CompileContext) -> PIDParams:

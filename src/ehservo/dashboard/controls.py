@@ -155,8 +155,26 @@ def _slider(info: FieldInfo, value: Any) -> Slider | None:
     return Slider("log", round(ia * step, 12), round(ib * step, 12), step)
 
 
-def _control(key: str, section: str, group: str, info: FieldInfo, value: Any) -> Control:
-    return Control(key, section, group, info, value, _slider(info, value))
+def _declared_slider(info: FieldInfo, value: Any, span: tuple[float, ...] | None) -> Slider | None:
+    """A slider over a span the law declares for a gain (``Law.tunable``: lo, hi, log; ``Law.spans``: lo, hi),
+    for a gain whose range and value give none (a gain that is 0 by default: PID's Kd)."""
+    if span is None or info.kind is not float or not isinstance(value, float):
+        return None
+    lo, hi = float(span[0]), float(span[1])
+    log = len(span) > 2 and bool(span[2])
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo) or (log and lo <= 0.0):
+        return None
+    if log:  # the ends on the grid of whole steps, inward, as _slider's
+        step = 2.0 * math.log10(LOG_SPAN) / SLIDER_STEPS
+        ia = math.ceil(math.log10(lo) / step - GRID_TOL)
+        ib = math.floor(math.log10(hi) / step + GRID_TOL)
+        return Slider("log", round(ia * step, 12), round(ib * step, 12), step) if ib > ia else None
+    return Slider("linear", lo, hi, (hi - lo) / SLIDER_STEPS)
+
+
+def _control(key: str, section: str, group: str, info: FieldInfo, value: Any,
+             span: tuple[float, ...] | None = None) -> Control:
+    return Control(key, section, group, info, value, _slider(info, value) or _declared_slider(info, value, span))
 
 
 def _editable(info: FieldInfo, files: bool = False) -> bool:
@@ -176,10 +194,12 @@ def controls_for(sc: Scenario, files: bool = False) -> list[Control]:
     out: list[Control] = []
     for spec in sc.controller.laws:
         prefix = f"controller.{spec.law.name}"
+        # where a gain's range and value give a slider no scale, the span the law declares for it
+        spans: dict[str, tuple[float, ...]] = {**spec.law.tunable, **getattr(spec.law, "spans", {})}
         for info in fields_of(spec.law.Config):
             if _editable(info, files):
                 out.append(_control(f"{prefix}.{info.key}", SECTION_GAINS, prefix, info,
-                                    getattr(spec.config, info.name)))
+                                    getattr(spec.config, info.name), spans.get(info.key)))
     for info in fields_of(SamplingConfig):
         out.append(_control(f"controller.{info.key}", SECTION_CONTROLLER, "controller", info,
                             getattr(sc.controller.sampling, info.name)))

@@ -23,8 +23,8 @@ from ehservo.fuzzy.plotting import _curve
 from ehservo.fuzzy.system import MamdaniSystem
 from ehservo.study.table import BatchTable
 
-__all__ = ["MC_METRICS", "SCALES", "fuzzy_membership_figure", "fuzzy_surface_figure", "mc_figure",
-           "signals_figure", "typed_array"]
+__all__ = ["MC_METRICS", "PANELS", "SCALES", "U_MARGIN", "fuzzy_membership_figure", "fuzzy_surface_figure",
+           "mc_figure", "shown_panels", "signals_figure", "typed_array", "u_range"]
 
 #: Display scale and unit of each plotted signal (value shown = SI value · scale).
 SCALES: dict[str, tuple[float, str]] = {
@@ -44,17 +44,39 @@ PART_COLOURS = ("#9467bd", "#2ca02c", "#e377c2", "#8c564b", "#d62728")
 #: Grid points per axis of the fuzzy map (as ``ehservo fuzzy surface``'s default).
 SURFACE_N = 41
 
-#: The six panels: (title, unit of the y axis, primary signal); row-major on a 3 × 2 grid.
+#: The panels: (signal, title, unit of the y axis) in page order, row-major on a grid of
+#: :data:`PANEL_COLUMNS` columns. A panel is drawn only where the run logs its signal (a PID logs
+#: no S): an empty axis would say nothing and take the room of one that does.
 PANELS = (
-    ("position x and reference x_ref", "mm", "x"),
-    ("tracking error e1 = x − x_ref", "µm", "e1"),
-    ("control u and its parts", "V", "u"),
-    ("sliding variable S and the boundary layer ±φ", "m/s²", "S"),
-    ("valve opening x_v", "mm", "x_v"),
-    ("load pressure p_L", "MPa", "p_L"),
+    ("x", "position x and reference x_ref", "mm"),
+    ("e1", "tracking error e1 = x − x_ref", "µm"),
+    ("u", "control u", "V"),
+    ("S", "sliding variable S, boundary layer ±φ", "m/s²"),
+    ("x_v", "valve opening x_v", "mm"),
+    ("p_L", "load pressure p_L", "MPa"),
 )
-_GAP_X = 0.07
-_GAP_Y = 0.09
+#: Two columns: six panels in three rows fit beside the settings at 1280 px wide.
+PANEL_COLUMNS = 2
+#: The u axis ends at most this fraction beyond ±u_max: the applied u is within ±u_max, and u_cmd
+#: beyond that is the saturation the banner reports (a note in the panel names its peak).
+U_MARGIN = 0.1
+#: Room above and below the plotted u, as a fraction of its span (the curve does not touch the frame).
+U_PAD = 0.05
+#: Traces the panel title names need no legend entry: the legend keeps to what a title cannot say
+#: (x_ref dashed, u_cmd dotted, the laws' parts, the pins), one row above the panels.
+_TITLED = frozenset({"x", "e1", "u", "S", "x_v", "p_L"})
+#: The top margin [px] holds the first row's panel titles and the legend's rows, each row as wide as
+#: the figure beside the settings at a 1280 px window (an estimate: the server does not know the width;
+#: a legend entry is its symbol and its text)
+TITLE_PX = 28
+LEGEND_ROW_PX = 18
+LEGEND_WIDTH_PX = 540
+LEGEND_SYMBOL_PX = 46
+LEGEND_CHAR_PX = 6
+#: Right margin [px]: room for plotly's tool bar, upright, beside the panels
+RIGHT_MARGIN_PX = 34
+_GAP_X = 0.09
+_GAP_Y = 0.1
 
 
 def typed_array(values: Any) -> dict[str, str]:
@@ -64,63 +86,87 @@ def typed_array(values: Any) -> dict[str, str]:
 
 
 def _axes(rows: int, cols: int, titles: Sequence[str], ylabels: Sequence[str], xlabel: str) -> dict[str, Any]:
-    """Layout axes of a rows × cols grid sharing the x axis, with a title above each panel."""
+    """Layout axes of a grid of ``len(titles)`` panels (row-major, at most rows × cols) sharing the x axis,
+    with a title above each panel; the x axis is labelled under the lowest panel of each column."""
     layout: dict[str, Any] = {"annotations": []}
+    n_panels = len(titles)
     w = (1.0 - _GAP_X * (cols - 1)) / cols
     h = (1.0 - _GAP_Y * (rows - 1)) / rows
-    for k in range(rows * cols):
+    for k in range(n_panels):
         r, c = divmod(k, cols)
         n = "" if k == 0 else str(k + 1)
         x0 = c * (w + _GAP_X)
         y1 = 1.0 - r * (h + _GAP_Y)
+        lowest = k + cols >= n_panels  # no panel below it: its x axis carries the labels
         # axis types given: plotly.js would otherwise scan every value to guess (dates? categories?)
         layout[f"xaxis{n}"] = {"domain": [x0, x0 + w], "anchor": f"y{n}", "matches": "x" if k else None,
-                               "title": {"text": xlabel} if r == rows - 1 else None, "showgrid": True,
-                               "type": "linear"}
+                               "title": {"text": xlabel} if lowest and xlabel else None, "showgrid": True,
+                               "showticklabels": lowest, "type": "linear"}
         layout[f"yaxis{n}"] = {"domain": [y1 - h, y1], "anchor": f"x{n}", "title": {"text": ylabels[k]},
                                "type": "linear"}
         layout["annotations"].append({"text": f"<b>{titles[k]}</b>", "xref": "paper", "yref": "paper",
-                                      "x": x0 + w / 2, "y": y1 + 0.01, "xanchor": "center", "yanchor": "bottom",
+                                      "x": x0 + w / 2, "y": y1 + 0.005, "xanchor": "center", "yanchor": "bottom",
                                       "showarrow": False, "font": {"size": 12}})
     return layout
 
 
+def _suffix(axis: int) -> str:
+    """Plotly's name suffix of axis number ``axis`` (0-based): ``""``, ``"2"``, ..."""
+    return "" if axis == 0 else str(axis + 1)
+
+
 def _trace(view: RunView, name: str, panel: int, run: str, label: str, scale: float | None = None,
-           **style: Any) -> dict[str, Any]:
+           yaxis: int | None = None, **style: Any) -> dict[str, Any]:
     scale = SCALES.get(name, (1.0, view.result.units[name]))[0] if scale is None else scale
-    n = "" if panel == 0 else str(panel + 1)
     return {"type": "scatter", "mode": "lines", "x": typed_array(view.result.t),
-            "y": typed_array(view.result[name] * scale), "name": label, "xaxis": f"x{n}", "yaxis": f"y{n}",
+            "y": typed_array(view.result[name] * scale), "name": label, "xaxis": f"x{_suffix(panel)}",
+            "yaxis": f"y{_suffix(panel if yaxis is None else yaxis)}",
             "meta": {"signal": name, "run": run, "scale": scale}, "hovertemplate": "%{y:.4g}<extra>" + label
             + "</extra>", **style}
 
 
 def _hline(panel: int, y: float, text: str) -> dict[str, Any]:
-    n = "" if panel == 0 else str(panel + 1)
+    n = _suffix(panel)
     return {"type": "line", "xref": f"x{n} domain", "x0": 0, "x1": 1, "yref": f"y{n}", "y0": y, "y1": y,
             "line": {"color": "#c00", "width": 1, "dash": "dash"},
             "label": {"text": text, "textposition": "end", "font": {"size": 10, "color": "#c00"}}}
 
 
-def _limits(view: RunView) -> list[dict[str, Any]]:
+def _legend_rows(data: Sequence[dict[str, Any]]) -> int:
+    """How many rows the legend of these traces takes (at least one, for the top margin)."""
+    width = sum(LEGEND_SYMBOL_PX + LEGEND_CHAR_PX * len(t["name"]) for t in data if t.get("showlegend", True))
+    return max(1, -(-width // LEGEND_WIDTH_PX))
+
+
+def _note(panel: int, text: str) -> dict[str, Any]:
+    """A small note in a panel's lower left corner (over the curves, on a light background)."""
+    n = _suffix(panel)
+    return {"text": text, "xref": f"x{n} domain", "yref": f"y{n} domain", "x": 0.01, "y": 0.02, "xanchor": "left",
+            "yanchor": "bottom", "showarrow": False, "font": {"size": 10, "color": "#555"},
+            "bgcolor": "rgba(255,255,255,0.8)"}
+
+
+def _limits(view: RunView, where: dict[str, int]) -> list[dict[str, Any]]:
     """Dashed lines at the end stops, the input saturation, the spool travel and the supply pressure,
-    where the run comes near them (every run that hits one is also flagged by its diagnostics)."""
+    where the run comes near them (every run that hits one is also flagged by its diagnostics);
+    ``where``: the panel of each shown signal."""
     lim = view.context.limits
     r = view.result
     shapes: list[dict[str, Any]] = []
 
     def near(name: str, limit: float) -> bool:
-        return name in r and r[name].size > 0 and float(np.max(np.abs(r[name]))) >= LIMIT_SHOWN_FROM * abs(limit)
+        return (name in where and r[name].size > 0
+                and float(np.max(np.abs(r[name]))) >= LIMIT_SHOWN_FROM * abs(limit))
 
     if near("x", max(abs(lim.x_min), abs(lim.x_max))):
-        shapes += [_hline(0, lim.x_max * 1e3, "end stop"), _hline(0, lim.x_min * 1e3, "end stop")]
+        shapes += [_hline(where["x"], lim.x_max * 1e3, "end stop"), _hline(where["x"], lim.x_min * 1e3, "end stop")]
     if near("u", lim.u_max):
-        shapes += [_hline(2, lim.u_max, "u_max"), _hline(2, -lim.u_max, "−u_max")]
+        shapes += [_hline(where["u"], lim.u_max, "u_max"), _hline(where["u"], -lim.u_max, "−u_max")]
     if near("x_v", lim.xv_max):
-        shapes += [_hline(4, lim.xv_max * 1e3, "travel"), _hline(4, -lim.xv_max * 1e3, "travel")]
+        shapes += [_hline(where["x_v"], lim.xv_max * 1e3, "travel"), _hline(where["x_v"], -lim.xv_max * 1e3, "travel")]
     P_s = _supply_pressure(view)
     if P_s is not None and near("p_L", P_s):
-        shapes += [_hline(5, P_s * 1e-6, "P_s"), _hline(5, -P_s * 1e-6, "−P_s")]
+        shapes += [_hline(where["p_L"], P_s * 1e-6, "P_s"), _hline(where["p_L"], -P_s * 1e-6, "−P_s")]
     return shapes
 
 
@@ -129,8 +175,40 @@ def _supply_pressure(view: RunView) -> float | None:
     return float(params["P_s"]) if "P_s" in params.symbols() else None
 
 
+def shown_panels(view: RunView) -> list[str]:
+    """The signals of the panels drawn for a run: those of :data:`PANELS` it logs, in page order."""
+    r = view.result
+    return [name for name, _, _ in PANELS if name in r and r[name].size > 0]
+
+
+def _peak(values: np.ndarray) -> float:
+    """Largest finite |value| (0 for none): a diverged run's inf and NaN say nothing about a scale."""
+    finite = values[np.isfinite(values)]
+    return float(np.max(np.abs(finite))) if finite.size else 0.0
+
+
+def u_range(view: RunView, pins: Sequence[RunView] = ()) -> list[float] | None:
+    """The u axis: the span of the applied u and of u_cmd (the current run's and the pins' u), clipped to
+    ±u_max·(1 + :data:`U_MARGIN`); None where no u has a finite value (plotly then scales itself).
+
+    The laws' parts of u are not in it: an SMC's equivalent control and switching term may be
+    thousands of volts before the amplifier saturates, which would squash the applied u to a line.
+    """
+    bound = max([view.context.limits.u_max, *(p.context.limits.u_max for p in pins)]) * (1.0 + U_MARGIN)
+    arrays = [view.result[n] for n in ("u", "u_cmd") if n in view.result]
+    arrays += [p.result["u"] for p in pins if "u" in p.result]
+    finite = [a[np.isfinite(a)] for a in arrays]
+    finite = [a for a in finite if a.size]
+    if not finite:
+        return None
+    lo = max(min(float(np.min(a)) for a in finite), -bound)
+    hi = min(max(float(np.max(a)) for a in finite), bound)
+    pad = U_PAD * max(hi - lo, abs(hi), abs(lo), np.finfo(float).tiny)
+    return [max(lo - pad, -bound), min(hi + pad, bound)]
+
+
 def signals_figure(view: RunView, pins: Sequence[tuple[str, RunView]] = ()) -> dict[str, Any]:
-    """The six panels of one run, with pinned runs drawn dotted over it."""
+    """The panels of one run (:func:`shown_panels`), with pinned runs drawn dotted over it."""
     # a diverged run's last values may be ±1e308 or inf: scaled for display they overflow to inf, which
     # plotly leaves out; numpy's warning about it would only fill the server's log
     with np.errstate(over="ignore", invalid="ignore"):
@@ -139,48 +217,80 @@ def signals_figure(view: RunView, pins: Sequence[tuple[str, RunView]] = ()) -> d
 
 def _signals_figure(view: RunView, pins: Sequence[tuple[str, RunView]]) -> dict[str, Any]:
     r = view.result
+    names = shown_panels(view)
+    where = {name: k for k, name in enumerate(names)}
+    meta = {name: (title, unit) for name, title, unit in PANELS}
     # e1 in µm while it stays below a millimetre (the paper's runs), in mm when a run loses track
-    e1_scale, e1_unit = (1e3, "mm") if "e1" in r and r["e1"].size and np.max(np.abs(r["e1"])) >= 1e-3 else (
-        SCALES["e1"])
-    units = [e1_unit if p[2] == "e1" else p[1] for p in PANELS]
-    layout = _axes(3, 2, [p[0] for p in PANELS], units, "t [s]")
+    e1_scale, e1_unit = (1e3, "mm") if "e1" in where and _peak(r["e1"]) >= 1e-3 else SCALES["e1"]
     scales = {"e1": e1_scale}
+    parts = [p for p in control_parts(r) if p not in SCALES]
+    u_axis = u_range(view, [p for _, p in pins])
+    # the parts on the u axis where they fit in it, else on an axis of their own on the right of the panel
+    parts_apart = "u" in where and u_axis is not None and any(
+        _peak(r[p]) > max(abs(u_axis[0]), abs(u_axis[1])) for p in parts)
+    titles = [meta[n][0] for n in names]
+    if "u" in where:
+        titles[where["u"]] = ("control u, u_cmd; parts of u: right axis" if parts_apart else
+                              "control u, u_cmd and the laws' parts of u" if parts else "control u, u_cmd")
+    units = [e1_unit if n == "e1" else meta[n][1] for n in names]
+    rows = -(-len(names) // PANEL_COLUMNS)
+    layout = _axes(rows, PANEL_COLUMNS, titles, units, "t [s]")
     data: list[dict[str, Any]] = []
-    if "x_ref" in r:
-        data.append(_trace(view, "x_ref", 0, "current", "x_ref", line={"color": "black", "dash": "dash",
-                                                                          "width": 1.2}))
     colours = {"x": "#1f77b4", "e1": "#d62728", "u": "black", "S": "#9467bd", "x_v": "#2ca02c", "p_L": "#8c564b"}
-    for k, (_, _, name) in enumerate(PANELS):
-        if name in r:
-            data.append(_trace(view, name, k, "current", name, scales.get(name),
-                               line={"color": colours[name], "width": 1.6}))
-        if name == "u" and "u_cmd" in r and "u" in r and bool(np.any(r["u_cmd"] != r["u"])):
-            data.append(_trace(view, "u_cmd", k, "current", "u_cmd (before saturation)",
+    for name in names:
+        k = where[name]
+        if name == "x" and "x_ref" in r:
+            data.append(_trace(view, "x_ref", k, "current", "x_ref", line={"color": "black", "dash": "dash",
+                                                                              "width": 1.2}))
+        data.append(_trace(view, name, k, "current", name, scales.get(name), showlegend=name not in _TITLED,
+                           line={"color": colours[name], "width": 1.6}))
+        if name != "u":
+            continue
+        if "u_cmd" in r and bool(np.any(r["u_cmd"] != r["u"])):
+            # u_cmd differs from u by the converter's quantisation on a rig, and by the saturation
+            peak = _peak(r["u_cmd"])
+            off = u_axis is not None and peak > max(abs(u_axis[0]), abs(u_axis[1]))
+            data.append(_trace(view, "u_cmd", k, "current", "u_cmd",
                                line={"color": "#7f7f7f", "width": 1.0, "dash": "dot"}))
-        if name == "u":
-            for j, part in enumerate(control_parts(r)):
-                if part not in SCALES:
-                    data.append(_trace(view, part, k, "current", part,
-                                       line={"color": PART_COLOURS[j % len(PART_COLOURS)], "width": 1.1}))
+            if off:  # a note in the panel, not in the legend: a long legend entry takes a row of its own
+                layout["annotations"].append(_note(k, f"u_cmd beyond the axis: peak {peak:.4g} V"))
+        own = len(names) if parts_apart else None  # the parts' axis: the one after the panels' axes
+        for j, part in enumerate(parts):
+            data.append(_trace(view, part, k, "current", part, yaxis=own,
+                               line={"color": PART_COLOURS[j % len(PART_COLOURS)], "width": 1.1}))
+        if u_axis is not None:
+            layout[f"yaxis{_suffix(k)}"].update({"range": u_axis, "autorange": False})
+        if parts_apart:
+            # tick labels inside the panel: outside they would sit on the next column's axis labels
+            layout[f"yaxis{_suffix(len(names))}"] = {
+                "overlaying": f"y{_suffix(k)}", "anchor": f"x{_suffix(k)}", "side": "right", "type": "linear",
+                "showgrid": False, "zeroline": False, "ticklabelposition": "inside",
+                "tickfont": {"color": PART_COLOURS[0], "size": 10}}
     for i, (label, pin) in enumerate(pins):
         colour = PIN_COLOURS[i % len(PIN_COLOURS)]
         first = True
-        for k, (_, _, name) in enumerate(PANELS):
+        for name in names:
             if name in pin.result:  # one legend entry per pinned run; a click hides all its traces
-                data.append(_trace(pin, name, k, f"pin{i + 1}", f"#{i + 1} {label}", scales.get(name),
+                data.append(_trace(pin, name, where[name], f"pin{i + 1}", f"#{i + 1} {label}", scales.get(name),
                                    legendgroup=f"pin{i}", showlegend=first,
                                    line={"color": colour, "width": 1.3, "dash": "dot"}))
                 first = False
-    shapes = _limits(view)
+    shapes = _limits(view, where)
     phi = view.context.boundary_layer
-    if phi is not None and "S" in r:
-        shapes.append({"type": "rect", "xref": "x4 domain", "x0": 0, "x1": 1, "yref": "y4", "y0": -phi, "y1": phi,
-                       "fillcolor": "rgba(148,103,189,0.18)", "line": {"width": 0}, "layer": "below"})
+    if phi is not None and "S" in where:
+        n = _suffix(where["S"])
+        shapes.append({"type": "rect", "xref": f"x{n} domain", "x0": 0, "x1": 1, "yref": f"y{n}", "y0": -phi,
+                       "y1": phi, "fillcolor": "rgba(148,103,189,0.18)", "line": {"width": 0}, "layer": "below"})
     layout.update({
-        "shapes": shapes, "height": 800, "margin": {"l": 60, "r": 20, "t": 70, "b": 50},
-        "legend": {"orientation": "h", "y": 1.045, "yanchor": "bottom", "x": 0, "font": {"size": 11}},
+        # no height: the figure fills the page's plot area, which takes the window's height
+        "shapes": shapes, "autosize": True,
+        "margin": {"l": 56, "r": RIGHT_MARGIN_PX, "t": TITLE_PX + LEGEND_ROW_PX * _legend_rows(data), "b": 36},
+        "modebar": {"orientation": "v"},  # in the right margin: across the top it would cover the legend
+        # the legend in the top margin, above the panels' titles: never over a curve
+        "legend": {"orientation": "h", "yref": "container", "y": 1.0, "yanchor": "top", "xref": "container", "x": 0,
+                   "font": {"size": 10}},
         "uirevision": "keep",  # zoom and hidden traces survive a re-run
-        "template": "plotly_white", "hovermode": "x unified",
+        "template": "plotly_white", "hovermode": "x unified", "font": {"size": 11},
     })
     return {"data": data, "layout": layout}
 

@@ -80,6 +80,8 @@ TABS = "tabs"
 
 #: Poll period of a running Monte Carlo [ms]: the bar moves smoothly without loading the server.
 MC_POLL_MS = 300
+#: The tabs' own style (dcc's default is a 50 px high tab): one line of text, so the plots keep the height.
+TAB_STYLE = {"padding": "4px 12px", "lineHeight": "20px"}
 #: Defaults of the Monte Carlo form (a quick look; the CLI is for the 10 000-run study).
 MC_DEFAULT_N = 50
 MC_DEFAULT_SEED = 1
@@ -100,13 +102,27 @@ SECTION_NOTES = {
 CSS = """
 body { font-family: system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif; margin: 0; color: #222;
        background: #f6f7f9; font-size: 13px; }
-.top { display: flex; align-items: center; gap: 16px; padding: 8px 16px; background: #1f3b57; color: white; }
-.top h1 { font-size: 17px; margin: 0; font-weight: 600; }
-.top .muted { color: #c8d3df; }
-.main { display: flex; gap: 12px; padding: 10px; align-items: flex-start; }
-.left { width: 420px; flex: none; background: white; border: 1px solid #dde; border-radius: 6px; padding: 10px;
-        max-height: calc(100vh - 70px); overflow-y: auto; }
-.right { flex: 1; min-width: 0; }
+/* the page is one window high: the settings, the plots and the side cards each scroll on their own,
+   so every plot panel is in view beside the settings (a 1280 x 720 window shows all of them) */
+.app { display: flex; flex-direction: column; height: 100vh; min-height: 480px; }
+.top { display: flex; align-items: center; gap: 16px; padding: 6px 14px; background: #1f3b57; color: white;
+       flex: none; }
+.top h1 { font-size: 16px; margin: 0; font-weight: 600; white-space: nowrap; }
+.top .muted { color: #c8d3df; white-space: nowrap; overflow: hidden; text-overflow: ellipsis; }
+.main { display: flex; gap: 10px; padding: 8px; flex: 1; min-height: 0; }
+.left { width: 390px; flex: none; background: white; border: 1px solid #dde; border-radius: 6px; padding: 8px 10px;
+        overflow-y: auto; box-sizing: border-box; }
+.right { flex: 1; min-width: 0; min-height: 0; display: flex; flex-direction: column; }
+.tabs-parent { flex: 1; min-height: 0; display: flex; flex-direction: column; }
+.tab-bar { flex: none; }
+.tab-content { flex: 1; min-height: 0; overflow-y: auto; padding-top: 6px; }
+.response { height: 100%; display: flex; flex-direction: column; }
+.response > * { flex: none; }
+.response > .resp-row { flex: 1; min-height: 0; }
+.row.resp-row { display: flex; gap: 8px; align-items: stretch; }
+.resp-row .plots { display: flex; flex-direction: column; min-height: 0; }
+.resp-row .plots > * { flex: 1; min-height: 0; }
+.resp-row .side { overflow-y: auto; }
 .field-label { font-weight: 600; margin: 6px 0 2px; display: block; }
 details { border-top: 1px solid #e3e6ea; padding: 4px 0; }
 summary { font-weight: 600; cursor: pointer; padding: 4px 0; }
@@ -119,7 +135,7 @@ summary { font-weight: 600; cursor: pointer; padding: 4px 0; }
 .ctl .rc-slider, .ctl .dash-slider-container { margin: 0; }
 .alert { background: #fde8e8; border: 1px solid #e0a0a0; color: #8a1c1c; padding: 8px 10px; border-radius: 5px;
          margin-bottom: 8px; font-weight: 600; white-space: pre-wrap; }
-.status { padding: 8px 12px; border-radius: 5px; font-weight: 600; margin-bottom: 6px; }
+.status { padding: 5px 10px; border-radius: 5px; font-weight: 600; margin-bottom: 5px; }
 .status.clean { background: #e6f4ea; color: #14532d; border: 1px solid #9bd3ad; }
 .status.info { background: #e8f0fb; color: #1c3d6e; border: 1px solid #a9c3ea; }
 .status.warning { background: #fff4d6; color: #6b4b00; border: 1px solid #e9c46a; }
@@ -127,7 +143,7 @@ summary { font-weight: 600; cursor: pointer; padding: 4px 0; }
 .card { background: white; border: 1px solid #dde; border-radius: 6px; padding: 8px 10px; margin-bottom: 8px; }
 .row { display: flex; gap: 10px; align-items: flex-start; }
 .plots { flex: 1; min-width: 0; background: white; border: 1px solid #dde; border-radius: 6px; }
-.side { width: 330px; flex: none; }
+.side { width: 270px; flex: none; }
 .side h3, .card h3 { font-size: 13px; margin: 2px 0 6px; }
 .diag { margin: 3px 0; padding: 3px 6px; border-left: 4px solid #aab; }
 .diag.warning { border-color: #e0a100; background: #fffaf0; }
@@ -135,8 +151,8 @@ summary { font-weight: 600; cursor: pointer; padding: 4px 0; }
 table.metrics { border-collapse: collapse; width: 100%; font-size: 12px; }
 table.metrics td { padding: 1px 4px; border-bottom: 1px solid #eef; }
 table.metrics td.v { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
-.toolbar { display: flex; gap: 8px; align-items: center; flex-wrap: wrap; margin-bottom: 6px; }
-button { font-size: 12px; padding: 4px 10px; border: 1px solid #889; border-radius: 4px; background: white;
+.toolbar { display: flex; gap: 6px; align-items: center; flex-wrap: wrap; margin-bottom: 5px; }
+button { font-size: 12px; padding: 3px 8px; border: 1px solid #889; border-radius: 4px; background: white;
          cursor: pointer; }
 button:hover { background: #eef3f8; }
 code, pre { font-size: 11px; background: #f1f3f5; padding: 2px 4px; border-radius: 3px; }
@@ -257,11 +273,11 @@ def page(model: Model) -> html.Div:
         html.Div(param_panel(controls), id=PANEL),
     ], className="left")
 
+    # the plots take the height the banner and the toolbar leave (the CSS's flex column): the figure has
+    # no height of its own, and plotly.js fills the box (responsive) as the window changes
     response = html.Div([
         html.Div(id=ALERT, className="alert", role="alert", hidden=True),
         html.Div("starting…", id=STATUS, className="status info"),
-        html.Div(id=SENSING_LINE, className="note"),
-        html.Div(id=DESIGN_RULE, className="note"),
         html.Div([
             html.Button("Pin this run", id=PIN), html.Button("Clear pins", id=CLEAR_PINS),
             html.Button("Export scenario TOML", id=EXPORT_TOML), html.Button("Export shown signals CSV",
@@ -271,16 +287,19 @@ def page(model: Model) -> html.Div:
         html.Div(id=EXPORT_ALERT, className="alert", role="alert", hidden=True),
         html.Div(id=PIN_LIST, className="note"),
         html.Div([
-            html.Div(dcc.Graph(id=SIGNALS, config={"displaylogo": False}), className="plots"),
+            html.Div(dcc.Graph(id=SIGNALS, config={"displaylogo": False, "responsive": True},
+                               style={"height": "100%"}), className="plots"),
             html.Div([
+                html.Div([html.H3("What runs"), html.Div(id=SENSING_LINE, className="note"),
+                          html.Div(id=DESIGN_RULE, className="note")], className="card"),
                 html.Div([html.H3("Diagnostics"), html.Div(id=DIAGNOSTICS)], className="card"),
                 html.Div([html.H3("Metrics"), html.Div(id=METRICS)], className="card"),
                 html.Div([html.H3("The same run from the command line"), html.Code(id=COMMAND)], className="card"),
                 html.Details([html.Summary("Exported scenario TOML"), html.Pre(id=TOML_TEXT)], className="card"),
             ], className="side"),
-        ], className="row"),
+        ], className="row resp-row"),
         dcc.Download(id=DOWNLOAD_TOML), dcc.Download(id=DOWNLOAD_CSV),
-    ])
+    ], className="response")
 
     montecarlo = html.Div([
         html.Div([
@@ -310,10 +329,12 @@ def page(model: Model) -> html.Div:
     ])
 
     right = html.Div(dcc.Tabs(id=TABS, value="response", children=[
-        dcc.Tab(label="Response", value="response", children=response),
-        dcc.Tab(label="Monte Carlo", value="montecarlo", children=montecarlo),
-        dcc.Tab(label="Fuzzy map", value="fuzzy", children=html.Div(id=FUZZY)),
-    ]), className="right")
+        dcc.Tab(label="Response", value="response", children=response, style=TAB_STYLE, selected_style=TAB_STYLE),
+        dcc.Tab(label="Monte Carlo", value="montecarlo", children=montecarlo, style=TAB_STYLE,
+                selected_style=TAB_STYLE),
+        dcc.Tab(label="Fuzzy map", value="fuzzy", children=html.Div(id=FUZZY), style=TAB_STYLE,
+                selected_style=TAB_STYLE),
+    ], className="tab-bar", parent_className="tabs-parent", content_className="tab-content"), className="right")
 
     return html.Div([
         html.Div([html.H1("ehservo design dashboard"),
@@ -322,4 +343,4 @@ def page(model: Model) -> html.Div:
         html.Div([left, right], className="main"),
         dcc.Store(id=SLIDER_SPECS, data=slider_specs(controls)),
         dcc.Store(id=SETTINGS), dcc.Store(id=PINS, data=[]), dcc.Store(id=FUZZY_TRIGGER),
-    ])
+    ], className="app")
