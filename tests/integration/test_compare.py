@@ -124,6 +124,7 @@ def test_sensing_profiles_are_checked() -> None:
         CompareConfig(laws=("pid",), sets=("sensing.profile=rig",))
 
 
+@pytest.mark.slow  # the whole command with its figures and a Monte Carlo column: ~2 min on a loaded machine
 def test_compare_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "cmp"
     argv = ["compare", "--laws", "smc", "pid", "--scenarios", "paper-nominal", "--mc", "2", "--workers", "1",

@@ -19,7 +19,8 @@ def _tool() -> ModuleType:
     return mod
 
 
-@pytest.mark.parametrize("section", ["claims", "compare"])
+# the compare section runs eight laws on both paper scenarios (~2 min on a loaded 2-core machine): slow
+@pytest.mark.parametrize("section", ["claims", pytest.param("compare", marks=pytest.mark.slow)])
 def test_readme_section_matches_a_fresh_run(section: str) -> None:
     tool = _tool()
     have = tool.current(tool.README.read_text(encoding="utf-8"))
