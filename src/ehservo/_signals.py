@@ -10,10 +10,11 @@ must not be left halfway: an import (an extension module half-initialised when t
 interrupt arrived aborted the interpreter, "Fatal Python error", exit -6) and the start
 of pool workers (a worker forked but not yet registered with its pool was never
 terminated, and the interpreter then waited for it forever at exit). SIGTERM's handler
-postpones itself out of those (:func:`_interrupt_when_safe`); Ctrl-C keeps Python's own
-handler (the engine runs long kernels interruptibly only under exactly that handler), so
-code that must not stop halfway holds it with :func:`interrupts_deferred` (imports of
-every command and registry, worker start, kernel compilation, figure imports).
+postpones itself out of those (:func:`_interrupt_when_safe`), and so does Ctrl-C inside
+:func:`sigterm_as_interrupt` (the engine runs long kernels interruptibly under either
+handler, :func:`raises_interrupt`); code that must not stop halfway also holds both with
+:func:`interrupts_deferred` (imports of every command and registry, worker start, kernel
+compilation, figure imports).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import threading
 from collections.abc import Iterator
 from typing import Any
 
-__all__ = ["DEFER_S", "interrupts_deferred", "sigterm_as_interrupt"]
+__all__ = ["DEFER_S", "interrupts_deferred", "raises_interrupt", "sigterm_as_interrupt"]
 
 #: Code that an exception must not stop halfway: an import (an extension module
 #: half-initialised when the interrupt arrived can abort the interpreter, "Fatal Python
@@ -83,19 +84,31 @@ def sigterm_as_interrupt() -> Iterator[None]:
 
     So a terminated study stops its workers and writes nothing half-done, and exits with
     the interrupt status. One that arrives during an import or while pool workers start
-    is raised as soon as that is over (:func:`_interrupt_when_safe`). Only in the main
-    thread (signal handlers cannot be set elsewhere).
+    is raised as soon as that is over (:func:`_interrupt_when_safe`). Ctrl-C gets the
+    same handler where it has Python's own (not where it is ignored, as in pool workers):
+    Python's handler raised KeyboardInterrupt inside llvmlite's ctypes callbacks while a
+    kernel compiled, where it was swallowed ("Exception ignored on calling ctypes callback
+    function") and the command went on. Only in the main thread (signal handlers cannot be
+    set elsewhere).
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, _interrupt_when_safe)
+    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, _interrupt_when_safe)}
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        previous[signal.SIGINT] = signal.signal(signal.SIGINT, _interrupt_when_safe)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
         with contextlib.suppress(ValueError, OSError):
             signal.setitimer(signal.ITIMER_REAL, 0.0)
+
+
+def raises_interrupt(handler: Any) -> bool:
+    """Whether ``handler`` turns Ctrl-C into KeyboardInterrupt (Python's own, or :func:`sigterm_as_interrupt`'s)."""
+    return handler is signal.default_int_handler or handler is _interrupt_when_safe
 
 
 @contextlib.contextmanager

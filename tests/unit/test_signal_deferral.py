@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from ehservo._signals import sigterm_as_interrupt
+from ehservo._signals import raises_interrupt, sigterm_as_interrupt
 
 
 class _Finalised:
@@ -63,3 +63,42 @@ def test_a_sigterm_inside_a_gc_callback_is_raised_after_it(capsys: pytest.Captur
             gc.callbacks.remove(callback)
     assert raised
     assert "Exception ignored" not in capsys.readouterr().err
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+def test_a_ctrl_c_inside_a_finaliser_is_raised_after_it(capsys: pytest.CaptureFixture[str]) -> None:
+    """The slow tune trial: Python's own Ctrl-C handler raised inside llvmlite's ctypes callback (swallowed)."""
+    class _Interrupted:
+        def __del__(self) -> None:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(3):
+                time.sleep(0.001)
+
+    raised = False
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with sigterm_as_interrupt():
+            assert raises_interrupt(signal.getsignal(signal.SIGINT))  # the engine still runs kernels interruptibly
+            try:
+                obj = _Interrupted()
+                del obj
+                gc.collect()
+                for _ in range(500):
+                    time.sleep(0.001)
+            except KeyboardInterrupt:
+                raised = True
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert raised
+    assert "Exception ignored" not in capsys.readouterr().err
+
+
+def test_an_ignored_ctrl_c_stays_ignored() -> None:
+    """A pool worker ignores Ctrl-C (its parent stops it): the block must not turn it back on."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with sigterm_as_interrupt():
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)

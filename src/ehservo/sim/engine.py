@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from ehservo._signals import raises_interrupt
 from ehservo.config.fields import param, validate
 from ehservo.config.time import GRID_RTOL
 from ehservo.errors import ConfigError, SimulationError
@@ -270,7 +271,7 @@ def _interruptible(evaluations: int) -> bool:
     return (
         evaluations >= THREAD_MIN_EVALUATIONS
         and threading.current_thread() is threading.main_thread()
-        and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        and raises_interrupt(signal.getsignal(signal.SIGINT))
     )
 
 
