@@ -924,8 +924,9 @@ API_CASES: dict[str, str] = {
                                 "MonteCarloConfig('paper-nominal', n='10', seed=1)",
     "MonteCarloConfig.from_config(5)": "from ehservo.study.montecarlo import MonteCarloConfig; "
                                        "MonteCarloConfig.from_config(5)",
-    "parse_vary(5)": "from ehservo.study.montecarlo import parse_vary; parse_vary(5)",
-    "parse_distribution(k, 5)": "from ehservo.study.montecarlo import parse_distribution; parse_distribution('k', 5)",
+    "parse_vary(5)": "from ehservo.study.distributions import parse_vary; parse_vary(5)",
+    "parse_distribution(k, 5)": "from ehservo.study.distributions import parse_distribution; "
+                                "parse_distribution('k', 5)",
     "replay(table, '3')": "from ehservo.study.montecarlo import replay; from ehservo.study.table import BatchTable; "
                           "replay(BatchTable({'index': [0]}), '3')",
     "reference_from_config(5)": "from ehservo.inputs.reference import reference_from_config; "

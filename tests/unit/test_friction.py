@@ -56,7 +56,9 @@ def test_presliding_stiffness_is_sigma0(pv, plant: SymmetricParams) -> None:  # 
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.floats(-2.0, 2.0, allow_nan=False), st.floats(-3e-4, 3e-4, allow_nan=False))
+# no subnormal velocities: below 2.2e-308 m/s the product sigma_0*|v|*z/g underflows to 0 and
+# dz/dt = v is the rounding of a number that is not a speed (CI's hypothesis found v = 5e-324)
+@given(st.floats(-2.0, 2.0, allow_nan=False, allow_subnormal=False), st.floats(-3e-4, 3e-4, allow_nan=False))
 def test_lugre_dissipative_bound(v: float, z: float) -> None:
     # |z| <= max g is invariant: starting inside, dz/dt points inwards at the boundary
     pv = SymmetricParams.default().vector()

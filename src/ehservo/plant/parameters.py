@@ -155,15 +155,17 @@ class ParameterSet:
         """The model's default set (its data file if it has one, else the field defaults).
 
         ``DEFAULT_FILE`` names a file in ``ehservo/data`` for the package's plants; a user's
-        plant ships its own, relative to the directory of the module that defines the set.
+        plant ships its own, relative to the directory of the module that defines it (the class
+        that sets ``DEFAULT_FILE``: a user's subclass of a package set inherits the package's file).
         """
         if cls.DEFAULT_FILE is None:
             return cls()
-        if cls.__module__.split(".")[0] != "ehservo":
-            module_file = getattr(sys.modules.get(cls.__module__), "__file__", None)
+        owner = next((c for c in cls.__mro__ if "DEFAULT_FILE" in vars(c)), cls)
+        if owner.__module__.split(".")[0] != "ehservo":
+            module_file = getattr(sys.modules.get(owner.__module__), "__file__", None)
             if module_file is None:
                 raise ConfigError(f"{cls.__qualname__}.DEFAULT_FILE", f"{cls.DEFAULT_FILE!r} is relative to the "
-                                  f"module defining the parameter set, and module {cls.__module__!r} has no file")
+                                  f"module defining the parameter set, and module {owner.__module__!r} has no file")
             return cls.from_toml(Path(module_file).parent / cls.DEFAULT_FILE, key=f"{cls.__qualname__}.DEFAULT_FILE")
         text = resources.files("ehservo").joinpath(f"data/{cls.DEFAULT_FILE}").read_text(encoding="utf-8")
         return cls.from_toml_text(text, origin=cls.DEFAULT_FILE)
