@@ -100,3 +100,16 @@ def test_geometric_mean_b_hat_leaves_the_boundary_layer_on_the_full_plant() -> N
     assert np.max(np.abs(geo["S"])) > 10 * PHI
     # it then swings towards the end stops
     assert np.max(np.abs(geo["x"] - geo["x_ref"])) > 0.01
+
+
+def test_the_compiled_design_holds_the_design_models_numbers_by_name() -> None:
+    """DesignVector is filled by field name: each slot is the DesignModel number of that name (√ρ derived)."""
+    from ehservo.plant.design import DERIVED_FIELDS, DesignModel
+
+    model = Symmetric.design_model(SymmetricParams.default())
+    vec = model.vector()
+    model_fields = {f for f in DesignModel.__dataclass_fields__}
+    assert set(DesignVector._fields) - model_fields == DERIVED_FIELDS
+    for name in DesignVector._fields:
+        expected = math.sqrt(model.rho) if name == "sqrt_rho" else getattr(model, name)
+        assert getattr(vec, name) == expected, name

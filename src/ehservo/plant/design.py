@@ -38,7 +38,11 @@ B_FLOOR_FRACTION = 1e-3
 
 
 class DesignVector(NamedTuple):
-    """The design model's numbers for compiled laws (SI units, see :class:`DesignModel`)."""
+    """The design model's numbers for compiled laws (SI units, see :class:`DesignModel`).
+
+    A numba-friendly tuple of :class:`DesignModel`'s numbers by the same names (numba cannot
+    take a dataclass), plus :data:`DERIVED_FIELDS`; :meth:`DesignModel.vector` fills it by name.
+    """
 
     a1: float
     a2: float
@@ -51,6 +55,10 @@ class DesignVector(NamedTuple):
     P_s: float
     dp_lam: float
     u_max: float
+
+
+#: DesignVector fields that are not DesignModel fields: √ρ, taken once at compile time
+DERIVED_FIELDS = frozenset({"sqrt_rho"})
 
 
 @jit
@@ -100,11 +108,15 @@ class DesignModel:
     uncertainty: float = 0.5
 
     def vector(self) -> DesignVector:
-        """The compiled form (what laws put into their parameters)."""
-        return DesignVector(
-            self.a1, self.a2, self.a3, self.m, self.k, self.A, self.b_gain, math.sqrt(self.rho), self.P_s,
-            self.dp_lam, self.u_max,
-        )
+        """The compiled form (what laws put into their parameters).
+
+        Filled by field name, so the two declarations cannot pair a number with the wrong
+        slot: every :class:`DesignVector` field is a field of this class, except the ones
+        in :data:`DERIVED_FIELDS`, computed here once rather than per sample in a law.
+        """
+        values = {name: getattr(self, name) for name in DesignVector._fields if name not in DERIVED_FIELDS}
+        values["sqrt_rho"] = math.sqrt(self.rho)
+        return DesignVector(**values)
 
     def b(self, P_L: np.ndarray | float, sgn_xv: np.ndarray | float = 1.0) -> np.ndarray:
         """Control gain b [m/(s³·V)] at load pressure P_L [Pa], vectorised."""
