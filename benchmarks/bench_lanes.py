@@ -54,7 +54,7 @@ _SEQ = _CPU + r"""
 import json, sys, time
 from ehservo.scenario import load_scenario
 from ehservo.study.montecarlo import MonteCarloConfig
-from ehservo.study.runner import metric_row
+from ehservo.study.variants import metric_row
 n, seed = int(sys.argv[1]), int(sys.argv[2])
 scenario, law = sys.argv[3], sys.argv[4]
 sets = ("controller.type=" + law,)
