@@ -8,7 +8,6 @@ the mode and the largest stable step (:func:`max_stable_step`, by bisection).
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Any
 
@@ -62,10 +61,16 @@ def max_stable_step(model: type[PlantModel], p: Any, tab: ButcherTableau) -> tup
 
 def unstable_mode(model: type[PlantModel], p: Any, h: float, tab: ButcherTableau) -> str | None:
     """Name of the first mode on which ``tab`` is unstable at step h, or None (cheap)."""
+    key = (model, p, h, tab)
     try:
-        return _unstable_mode_cached(model, p, h, tab)  # type: ignore[arg-type]
+        return _CHECKED[key]
+    except KeyError:
+        pass
     except TypeError:  # an unhashable parameter vector (a user's plant): not cached
         return _unstable_mode(model, p, h, tab)
+    answer = _unstable_mode(model, p, h, tab)
+    _remember(key, answer)
+    return answer
 
 
 def _unstable_mode(model: type[PlantModel], p: Any, h: float, tab: ButcherTableau) -> str | None:
@@ -75,9 +80,55 @@ def _unstable_mode(model: type[PlantModel], p: Any, h: float, tab: ButcherTablea
     return None
 
 
-#: a batch checks each variant's step twice (auto step, then the run itself): the modes are
-#: a pure function of the parameter values, so the second check is a lookup
-_unstable_mode_cached = functools.lru_cache(maxsize=1024)(_unstable_mode)
+#: variants the step check remembers: more than a study's chunk (prime_unstable_modes fills it per chunk)
+STEP_CHECK_CACHE = 4096
+
+
+#: (model, vector, h, tableau) -> unstable_mode's answer. A batch checks each variant's step twice
+#: (auto step, then the run itself): the modes are a pure function of the parameter values, so
+#: the second check is a lookup. The oldest entry goes first (a dict keeps insertion order).
+_CHECKED: dict[tuple[Any, ...], str | None] = {}
+
+
+def _remember(key: tuple[Any, ...], answer: str | None) -> None:
+    if len(_CHECKED) >= STEP_CHECK_CACHE:
+        del _CHECKED[next(iter(_CHECKED))]
+    _CHECKED[key] = answer
+
+
+def prime_unstable_modes(model: type[PlantModel], ps: list[Any], h: float, tab: ButcherTableau) -> None:
+    """Answer :func:`unstable_mode` for many parameter vectors at once, so each later call is a lookup.
+
+    Why: a Monte Carlo row's step check spent ~0.25 ms in ``_stable``'s numpy calls on its few
+    modes; here the modes of a whole chunk are evaluated in one ``tab.stability`` call. Each
+    vector's answer is the one :func:`_unstable_mode` gives: the polynomial and ``abs`` act element
+    by element (a mode's value does not depend on where it sits in the array), and the first
+    unstable mode in the model's order is named. Unhashable vectors (a user's plant) are left to
+    the ordinary call.
+    """
+    todo: list[tuple[tuple[Any, ...], list[tuple[str, int, int]]]] = []
+    lams: list[np.ndarray] = []
+    n = 0
+    for p in ps:
+        key = (model, p, h, tab)
+        try:
+            if key in _CHECKED:
+                continue
+        except TypeError:
+            continue
+        spans = []
+        for name, lam in model.modes(p).items():
+            arr = np.asarray(lam, complex).ravel()
+            spans.append((name, n, n + arr.size))
+            lams.append(arr)
+            n += arr.size
+        todo.append((key, spans))
+    if not todo:
+        return
+    with np.errstate(all="ignore"):  # as in _stable: an overflow to inf is "unstable"
+        ok = np.abs(tab.stability(h * np.concatenate(lams))) <= 1.0 + STABILITY_TOL
+    for key, spans in todo:
+        _remember(key, next((name for name, i0, i1 in spans if not np.all(ok[i0:i1])), None))
 
 
 def check_step(model: type[PlantModel], p: Any, h: float, tab: ButcherTableau) -> None:

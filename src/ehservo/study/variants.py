@@ -38,7 +38,7 @@ from ehservo.sim.engine import (
     ticks_per_sample,
 )
 from ehservo.sim.result import Result, Status
-from ehservo.sim.stability import max_stable_step, unstable_mode
+from ehservo.sim.stability import max_stable_step, prime_unstable_modes, unstable_mode
 from ehservo.study.rows import (
     DIAG_COLUMNS,
     FLAG_COLUMNS,
@@ -266,12 +266,14 @@ def run_variants(
     options = options or RunOptions()
     rows: list[dict[str, Any] | None] = [None] * len(overrides)
     groups: dict[Any, list[_Variant]] = {}
+    built = [_guarded(None, lambda ov=ov: base.with_overrides(ov)) for ov in overrides]
+    _prime_step_checks([sc for sc in built if isinstance(sc, Scenario)])
     for i, ov in enumerate(overrides):
-
-        def build(ov: Mapping[str, Any] = ov, i: int = i) -> Any:
-            return _Variant(i, *_adjusted(base.with_overrides(ov), options))
-
-        out = _guarded(None, build)
+        sc = built[i]
+        if isinstance(sc, Scenario):
+            out = _guarded(None, lambda sc=sc, i=i: _Variant(i, *_adjusted(sc, options)))
+        else:  # with_overrides' own error row
+            out = sc
         if not isinstance(out, _Variant):
             rows[i] = out
             continue
@@ -282,6 +284,25 @@ def run_variants(
             rows[i] = row
     assert all(r is not None for r in rows)
     return rows  # type: ignore[return-value]
+
+
+def _prime_step_checks(scs: list[Scenario]) -> None:
+    """The step checks of a chunk's variants in one vectorised pass (:func:`prime_unstable_modes`).
+
+    Grouped by what the check depends on besides the plant's values (model, step, tableau);
+    the later per-variant checks (auto step, :func:`lane_of`) are then lookups with the same answer.
+    """
+    groups: dict[tuple[Any, ...], list[Any]] = {}
+    for sc in scs:
+        try:
+            groups.setdefault((sc.plant_model, sc.sim.h, sc.sim.tableau), []).append(sc.plant.vector())
+        except (EhservoError, TypeError):  # a variant the ordinary path turns into its error row
+            continue
+    for (model, h, tab), ps in groups.items():
+        try:
+            prime_unstable_modes(model, ps, h, tab)
+        except Exception:  # a bad variant's modes: its own check reports it (as an error row)
+            continue
 
 
 def _run_group(members: list[_Variant], options: RunOptions) -> dict[int, dict[str, Any]]:
