@@ -19,6 +19,7 @@ What is here, by component kind (SI units throughout):
 - control law: :class:`Law`, :data:`LAWS`, :data:`COMPOSITES` (named sums of laws,
   ``controller.type``), :class:`Meas` (what a law sees each sample),
   :class:`CompileContext`, :func:`signal_slots` (write signals by name: ``sig[SIG.u] = u``),
+  :data:`C_TEMPLATES` (the file of a law's or estimator's C for ``ehservo export c``, by name),
   the design model (5): :class:`DesignModel`, :class:`DesignVector`, :func:`control_gain`,
   :func:`f_hat`; :func:`check_law` (the conformance check a new law gets on first use);
 - estimator: :class:`Estimator`, :data:`ESTIMATORS`, :class:`Channels`, :class:`Estimate`,
@@ -49,6 +50,7 @@ from ehservo.control.base import LAWS, CompileContext, Law, Meas, signal_slots
 from ehservo.control.composite import COMPOSITES
 from ehservo.errors import ConfigError
 from ehservo.estimators.base import ESTIMATORS, Channels, Estimate, Estimator, EstimatorContext
+from ehservo.export.c_units import C_TEMPLATES
 from ehservo.inputs.disturbance import DISTURBANCES, Disturbance
 from ehservo.inputs.reference import REFERENCES, Reference
 from ehservo.plant.base import PLANTS, PlantModel
@@ -60,6 +62,7 @@ from ehservo.sim.result import Result
 __all__ = [
     "COMMANDS",
     "COMPOSITES",
+    "C_TEMPLATES",
     "DISTURBANCES",
     "ESTIMATORS",
     "INTEGRATORS",

@@ -27,11 +27,13 @@ import subprocess
 import sys
 import textwrap
 import uuid
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from export_c_helpers import PROBE_C, assert_probe_equals_python, compiled_controller
 
 from ehservo.analysis.metrics import scalar_metrics
 from ehservo.cli import codes, main
@@ -48,7 +50,6 @@ from ehservo.fuzzy import (
     Trapezoid,
     Triangle,
     fresh_workspace,
-    infer2,
 )
 from ehservo.fuzzy.membership import Bell, Gaussian2, PiShape, Sigmoid, SShape, ZShape
 from ehservo.scenario import load_scenario
@@ -374,6 +375,129 @@ def test_user_law_with_its_own_c(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     assert "pd-user.Kp >= 0" in b.export.files["README.md"]
 
 
+#: a plugin (imports only ehservo.extend) whose law's C lives in another directory, registered by name
+PLUGIN_PD = """\
+    import dataclasses
+    from pathlib import Path
+    from typing import NamedTuple
+
+    from ehservo.extend import C_TEMPLATES, LAWS, CompileContext, Law, Signal, jit, param, validate
+
+
+    @dataclasses.dataclass(frozen=True)
+    class PDConfig:
+        Kp: float = param(400.0, unit="V/m", lo=0.0, doc="proportional gain")
+        Kv: float = param(2.0, unit="V*s/m", lo=0.0, doc="velocity gain")
+
+        def __post_init__(self):
+            validate(self, "controller.pd-elsewhere")
+
+
+    class PDParams(NamedTuple):
+        Kp: float
+        Kv: float
+        Kff: float
+
+
+    @jit
+    def pd_step(p, state, m, sig):
+        u = -p.Kp * m.e1 - p.Kv * m.e2 + p.Kff * m.v_d
+        state[0] += 1.0
+        sig[0] = state[0]
+        return u
+
+
+    @LAWS.register("pd-elsewhere")
+    class PDElsewhere(Law):
+        name = "pd-elsewhere"
+        Config = PDConfig
+        signals = (Signal("n_pd", "-", "samples counted by the law"),)
+        n_state = 1
+        needs = frozenset({"x", "v"})
+        step = pd_step
+
+        @classmethod
+        def compile(cls, config, ctx: CompileContext):
+            return PDParams(config.Kp, config.Kv, ctx.design.A / ctx.design.q_per_volt)
+
+
+    C_TEMPLATES.add("pd-elsewhere", Path(__file__).resolve().parents[1] / "csrc" / "pd_port.c")
+"""
+
+
+@pytest.fixture
+def pd_plugin(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+    """The plugin file (tmp/plug/pd_elsewhere.py) and its C (tmp/csrc/pd_port.c); forgotten afterwards."""
+    from ehservo.config import registry
+    from ehservo.control.base import LAWS
+    from ehservo.extend import C_TEMPLATES
+
+    (tmp_path / "plug").mkdir()
+    (tmp_path / "csrc").mkdir()
+    plugin = tmp_path / "plug" / "pd_elsewhere.py"
+    plugin.write_text(textwrap.dedent(PLUGIN_PD))
+    c_text = "/* pd_port.c: registered, not beside */\n" + textwrap.dedent(USER_PD_C)
+    (tmp_path / "csrc" / "pd_port.c").write_text(c_text)
+    monkeypatch.setattr(registry, "_PLUGINS", dict(registry._PLUGINS))  # this session's plugins, restored after
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    yield plugin
+    LAWS.discard("pd-elsewhere")
+    C_TEMPLATES.discard("pd-elsewhere")
+    sys.modules.pop("pd_elsewhere", None)
+
+
+@pytest.mark.slow  # ~60 s: a new law's kernels compile
+def test_a_plugin_registers_the_c_of_its_law_by_name(pd_plugin: Path, tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    """C_TEMPLATES: the law's C in a directory of its own (no .c beside the module) exports and equals Python."""
+    assert not pd_plugin.with_suffix(".c").exists()
+    out = tmp_path / "cli"
+    code = main(["--plugin", str(pd_plugin), "export", "c", "--scenario", "paper-nominal", "--set",
+                 'controller.laws=["pd-elsewhere", "fuzzy-pi"]', "--out", str(out)])
+    assert code == codes.OK, capsys.readouterr().err
+    assert "pd_port.c: registered, not beside" in (out / f"{cexport.DEFAULT_PREFIX}.c").read_text()
+    b = build(tmp_path, "paper-nominal", ('controller.laws=["pd-elsewhere", "fuzzy-pi"]',))
+    assert b.run.ok
+    assert b.export.laws[0].path == tmp_path / "csrc" / "pd_port.c"
+    got = drive(b)
+    assert compare(b, got) == 0.0
+    assert np.array_equal(got["n_pd"], b.run["n_pd"]) and got["n_pd"][-1] == b.run["t"].size
+
+
+def test_c_templates_refuses_a_bad_registration_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    from ehservo.config import registry
+    from ehservo.extend import C_TEMPLATES
+
+    c = tmp_path / "x.c"
+    c.write_text("/* */\n")
+    with pytest.raises(ConfigError, match=r"^C_TEMPLATES\['no-such-law'\]: 'no-such-law' is not a registered law "
+                                          r"or estimator \(register the unit first; laws: smc, "):
+        C_TEMPLATES.add("no-such-law", c)
+    with pytest.raises(ConfigError, match=r"^C_TEMPLATES\['smc'\]: '.*missing\.c' is not an existing file"):
+        C_TEMPLATES.add("smc", tmp_path / "missing.c")
+    other = tmp_path / "y.c"
+    other.write_text("/* */\n")
+    try:
+        assert C_TEMPLATES.add("smc", c) == c.resolve()
+        C_TEMPLATES.register("smc")(c)  # the same file again (a module re-imported): allowed
+        with pytest.raises(ConfigError, match=r"^C_TEMPLATES\['smc'\]: 'smc' already has its C in .*x\.c"):
+            C_TEMPLATES.register("smc")(other)
+    finally:
+        C_TEMPLATES.discard("smc")
+    assert "no-such-law" not in C_TEMPLATES and "smc" not in C_TEMPLATES
+    # in a plugin: one line naming the plugin and the entry
+    (tmp_path / "badc.py").write_text("from ehservo.extend import C_TEMPLATES\nC_TEMPLATES.add('nope', 'x.c')\n")
+    monkeypatch.setattr(registry, "_PLUGINS", dict(registry._PLUGINS))
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    try:
+        assert main(["--plugin", str(tmp_path / "badc.py"), "scenarios"]) == codes.USAGE
+    finally:
+        sys.modules.pop("badc", None)
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "C_TEMPLATES['nope']: 'nope' is not a registered law" in err, err
+
+
 class NoC(Direct):
     """An estimator of this file only: the test module has no C beside it."""
 
@@ -385,7 +509,9 @@ def test_unit_without_c_is_refused_in_one_line(tmp_path: Path, monkeypatch: pyte
     mod = user_module(tmp_path, monkeypatch, "pd_noc", USER_PD_PY, None)
     sc = load_scenario("paper-nominal", (f'controller.laws=["{mod}:PDUser"]',))
     with pytest.raises(ConfigError, match=r"^controller\.pd-user: law 'pd-user' \(pd_noc:PDUser\) has no C: add "
-                                          r"pd_noc\.c beside pd_noc\.py \(docs/c-export\.md, 'add C to your law'\)$"):
+                                          r"pd_noc\.c beside pd_noc\.py, or register its file with "
+                                          r"ehservo\.extend\.C_TEMPLATES\.add\('pd-user', path\) "
+                                          r"\(docs/c-export\.md, 'add C to your law'\)$"):
         cexport.generate(sc)
     sc = load_scenario("paper-nominal", ('controller.estimator.type="test_export_c:NoC"',))
     with pytest.raises(ConfigError, match=r"estimator 'no-c' \(test_export_c:NoC\) has no C: add test_export_c\.c"):
@@ -472,15 +598,6 @@ PROBE_PY = """\
             return ProbeParams(_probe_system(**dataclasses.asdict(config)).compile())
 """
 
-PROBE_C = """\
-    static double UNIT_step(const UNIT_params *p, UNIT_state *s, const PFX_meas *m, double *sig)
-    {
-        (void)sig;
-        return ehs_fz_infer2(&p->fz, p->fz_ftab, p->fz_itab, s->fz_work, m->e1, m->e2);
-    }
-"""
-
-
 @pytest.mark.parametrize("defuzz", ["centroid", "bisector", "mom"])
 @pytest.mark.parametrize("ops", [("min", "min", "max"), ("product", "product", "max"), ("min", "min", "sum"),
                                  ("product", "min", "sum"), ("min", "product", "sum")])
@@ -491,18 +608,12 @@ def test_fuzzy_engine_matches_python(ops: tuple[str, str, str], defuzz: str, tmp
     sets = [f'controller.laws=["{mod}:FuzzyProbe"]', f'controller.fz-probe.and_op="{and_op}"',
             f'controller.fz-probe.implication="{implication}"', f'controller.fz-probe.aggregation="{aggregation}"',
             f'controller.fz-probe.defuzz="{defuzz}"', "sim.t_end=0.01"]
-    sc = load_scenario("paper-nominal", sets)
-    ex = cexport.generate(sc)
-    cexport.write(ex, tmp_path / "src")
-    ctrl = cexport.CController(cexport.compile_shared(tmp_path / "src", ex), ex)
+    ctrl = compiled_controller(tmp_path, load_scenario("paper-nominal", sets))
     rng = np.random.default_rng(7)
     breaks = np.array([-1.0, -0.6, -0.4, -0.3, -0.1, 0.0, 0.1, 0.2, 0.5, 0.6, 1.0])
     pts = [*rng.uniform(-1.3, 1.3, (400, 2)), *((a, c) for a in breaks for c in breaks), (np.nan, 0.2)]
     fz = fresh_workspace(_probe_system(and_op, implication, aggregation, defuzz).compile())
-    for E, CE in pts:
-        want = infer2(fz, float(E), float(CE))
-        got = ctrl.step_inputs(E, CE, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0).u_cmd
-        assert (np.isnan(want) and np.isnan(got)) or got == want, (E, CE, got, want)
+    assert_probe_equals_python(ctrl, fz, pts, ops)
 
 
 #: a test system of our own in MATLAB's .fis form: smooth input sets, product inference, weights

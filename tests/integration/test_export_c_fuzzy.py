@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from export_c_helpers import PROBE_C, assert_probe_equals_python, compiled_controller
 from test_export_c import build, drive, user_module  # type: ignore[import-not-found]
 
-from ehservo.export import c as cexport
-from ehservo.fuzzy import fresh_workspace, infer2, read_fis
+from ehservo.fuzzy import fresh_workspace, read_fis
 from ehservo.scenario import load_scenario
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="needs the system C compiler 'cc'")
@@ -69,35 +69,20 @@ PROBE_PY = """\
             return ProbeParams(read_fis(config.fis, "fis").system.compile())
 """
 
-PROBE_C = """\
-    static double UNIT_step(const UNIT_params *p, UNIT_state *s, const PFX_meas *m, double *sig)
-    {
-        (void)sig;
-        return ehs_fz_infer2(&p->fz, p->fz_ftab, p->fz_itab, s->fz_work, m->e1, m->e2);
-    }
-"""
-
-
 @pytest.mark.parametrize("name", FILES)
 def test_c_inference_equals_python(name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     mod = user_module(tmp_path, monkeypatch, "fz_probe_not_sugeno", PROBE_PY, PROBE_C)
     fis = DATA / name
     sc = load_scenario("paper-nominal", [f'controller.laws=["{mod}:FuzzyProbe"]',
                                          f'controller.fz-probe.fis="{fis}"', "sim.t_end=0.01"])
-    ex = cexport.generate(sc)
-    cexport.write(ex, tmp_path / "src")
-    ctrl = cexport.CController(cexport.compile_shared(tmp_path / "src", ex), ex)
+    ctrl = compiled_controller(tmp_path, sc)
     system = read_fis(fis, "fis").system
     (lo0, hi0), (lo1, hi1) = (v.universe for v in system.input_list)
     rng = np.random.default_rng(3)
     u = rng.uniform(-0.1, 1.1, (400, 2))  # a little outside the ranges too (clipped)
     pts = [(lo0 + (hi0 - lo0) * a, lo1 + (hi1 - lo1) * b) for a, b in u]
     pts += [(a, b) for a in np.linspace(lo0, hi0, 9) for b in np.linspace(lo1, hi1, 9)] + [(np.nan, 0.0)]
-    fz = fresh_workspace(system.compile())
-    for x0, x1 in pts:
-        want = infer2(fz, float(x0), float(x1))
-        got = ctrl.step_inputs(x0, x1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0).u_cmd
-        assert (np.isnan(want) and np.isnan(got)) or got == want, (name, x0, x1, got, want)
+    assert_probe_equals_python(ctrl, fresh_workspace(system.compile()), pts, name)
 
 
 @pytest.mark.parametrize("name", LOOP_FILES)

@@ -1,9 +1,10 @@
 """Where a unit's C comes from: the template beside its module, its numbers, the support it calls.
 
-Convention (docs/c-export.md, "add C to your law"): a law or estimator class defined in
-``pkg/mod.py`` has its C in ``pkg/mod.c`` (or, for a module holding several units, the file a
-module-level ``C_TEMPLATES = {"<unit name>": "<file>.c"}`` names, beside the module). The
-template defines one function, for a law::
+Where (docs/c-export.md, "add C to your law"): the file registered for the unit's name in
+:data:`C_TEMPLATES` (``C_TEMPLATES.add("pd", Path(__file__).with_name("c") / "pd.c")``, from
+``ehservo.extend``: a plugin whose C lives elsewhere), else, by convention, a law or estimator
+class defined in ``pkg/mod.py`` has its C in ``pkg/mod.c``. The template defines one function,
+for a law::
 
     static double UNIT_step(const UNIT_params *p, UNIT_state *s, const PFX_meas *m, double *sig)
 
@@ -29,15 +30,19 @@ included block) calls one of its functions.
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 import sys
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 from ehservo.config.fields import fields_of
+from ehservo.config.registry import Registry
+from ehservo.control.base import LAWS
 from ehservo.errors import ConfigError
+from ehservo.estimators.base import ESTIMATORS
 from ehservo.export.c_model import CField, check_ident, fill, ident_of, param_fields
 
 SUPPORT_DIR = Path(__file__).resolve().parent / "support"
@@ -87,14 +92,61 @@ def _module(cls: type) -> ModuleType:
     return mod
 
 
+class CTemplates(Registry[Path]):
+    """Unit name -> the file of its C template: registered laws' and estimators' only, existing files only.
+
+    ``add(name, path)`` (or ``register(name)(path)``, the form :data:`COMPOSITES` uses)
+    after the unit is registered under ``name``; a relative path is taken from the current
+    directory, so a plugin names its file from its own: ``Path(__file__).parent / ...``.
+    Registering the same file again (a module re-imported) is allowed; any other refusal is
+    one :class:`ConfigError` keyed ``C_TEMPLATES['<name>']``.
+    """
+
+    def add(self, name: str, obj: str | os.PathLike[str]) -> Path:
+        key = f"C_TEMPLATES[{name!r}]"
+        if not isinstance(name, str) or not (name in LAWS or name in ESTIMATORS):
+            raise ConfigError(key, f"{name!r} is not a registered law or estimator (register the unit first; "
+                              f"laws: {', '.join(LAWS.names())}; estimators: {', '.join(ESTIMATORS.names())})")
+        if not isinstance(obj, str | os.PathLike):
+            raise ConfigError(key, f"must be the path of a .c template file, got {type(obj).__name__}")
+        path = Path(obj).expanduser().resolve()
+        if not path.is_file():
+            raise ConfigError(key, f"{os.fspath(obj)!r} is not an existing file (the C template of {name!r}; "
+                              f"a relative path is taken from the current directory {os.getcwd()!r})")
+        existing = self._items.get(name)
+        if existing is not None and existing != path:
+            raise ConfigError(key, f"{name!r} already has its C in {existing} (one template per unit)")
+        self._items[name] = path
+        return path
+
+    def register(self, name: str) -> Callable[[Any], Any]:
+        """``C_TEMPLATES.register(name)(path)``: :meth:`add`, checked the same way."""
+
+        def deco(obj: Any) -> Any:
+            self.add(name, obj)
+            return obj
+
+        return deco
+
+
+#: The C template of a law or estimator by its registered name (what a plugin adds; re-exported by
+#: ehservo.extend). A unit not in it has its C beside its module (``pkg/mod.py`` -> ``pkg/mod.c``).
+C_TEMPLATES = CTemplates("C template")
+
+
+def _registered_as(cls: type, name: str) -> bool:
+    """``cls`` is the law or estimator registered as ``name`` (a registered template is that unit's only)."""
+    return any(name in reg and reg[name] is cls for reg in (LAWS, ESTIMATORS))
+
+
 def template_path(cls: type, name: str) -> Path:
-    """The file that holds the C of unit ``cls`` (registered as ``name``), existing or not."""
-    mod = _module(cls)
-    here = Path(str(mod.__file__)).resolve()
-    named = getattr(mod, "C_TEMPLATES", None)
-    if isinstance(named, Mapping) and name in named:
-        return here.parent / str(named[name])
-    return here.with_suffix(".c")
+    """The file that holds the C of unit ``cls`` (registered as ``name``), existing or not.
+
+    The file registered in :data:`C_TEMPLATES`, else the ``.c`` beside the class's module.
+    """
+    if name in C_TEMPLATES and _registered_as(cls, name):
+        return C_TEMPLATES[name]
+    return Path(str(_module(cls).__file__)).resolve().with_suffix(".c")
 
 
 def module_tokens(mod: ModuleType | None) -> dict[str, Any]:
@@ -117,7 +169,8 @@ def unit_for(kind: str, cls: Any, name: str, config: Any, params: Any, initial_s
     what = "law" if kind == "law" else "estimator"
     if not path.is_file():
         raise ConfigError(key, f"{what} {name!r} ({cls.__module__}:{cls.__qualname__}) has no C: add {path.name} "
-                          f"beside {Path(str(_module(cls).__file__)).name} ({HOW})")
+                          f"beside {Path(str(_module(cls).__file__)).name}, or register its file with "
+                          f"ehservo.extend.C_TEMPLATES.add({name!r}, path) ({HOW})")
     ident = ident_of(name)
     member = ident if kind == "law" else "est"
     ctype = ident if kind == "law" else f"est_{ident}"
