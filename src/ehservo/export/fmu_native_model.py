@@ -19,13 +19,14 @@ initialisation: the parameter checks) and step (n integration steps). Their C fo
 
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ehservo.config.time import GRID_RTOL, TIME_TOL
 from ehservo.errors import ConfigError
-from ehservo.export.fmu_interface import KINDS, PLANT, FMUVariable, plant_outputs
+from ehservo.export.fmu_interface import KINDS, PLANT, FMUVariable, closed_loop_interface
 from ehservo.sensing.chain import N_CHAIN_STATE
 from ehservo.sim.stepper import MAX_STEPS_PER_CALL
 
@@ -57,20 +58,17 @@ def closed_loop_variables(sc: Scenario) -> tuple[tuple[FMUVariable, ...], CExpor
                           f"runs {' + '.join(laws)} (a prescribed voltage): export the plant alone and drive its "
                           "input u")
     ex = cexport.generate(sc, prefix=CTRL_PREFIX)
-    ref_doc = "reference {} at the last controller sample (the scenario's, plus x_ref_offset)"
-    variables = [
-        FMUVariable("F_ext", "input", "N", "external force on the piston, held over each communication step",
-                    start=0.0),
-        FMUVariable("x_ref_offset", "input", "m",
-                    "added to the scenario's reference position at every controller sample", start=0.0),
-        FMUVariable("x_ref", "output", "m", ref_doc.format("position")),
-        FMUVariable("v_ref", "output", "m/s", ref_doc.format("velocity")),
-        FMUVariable("a_ref", "output", "m/s^2", ref_doc.format("acceleration")),
-        FMUVariable("j_ref", "output", "m/s^3", ref_doc.format("jerk")),
-        *plant_outputs(sc.plant_model),
-        FMUVariable("u", "output", "V", "valve voltage applied since the last controller sample (the controller's "
-                    "u_applied: u_cmd saturated, through the rig's DAC and delay)"),
-    ]
+    # the pythonfmu FMU's interface up to its voltage u; after it come its Python controller signals and its
+    # parameters, which the native FMU replaces by the C controller's outputs (and has no parameters)
+    shared = closed_loop_interface(sc)
+    i_u = next(i for i, v in enumerate(shared) if v.name == "u")
+    i_jerk = next(i for i, v in enumerate(shared) if v.name == "a_ref") + 1
+    j_ref = dataclasses.replace(shared[i_jerk - 1], name="j_ref", unit="m/s^3",
+                                description=shared[i_jerk - 1].description.replace("acceleration", "jerk"))
+    u = dataclasses.replace(shared[i_u], description="valve voltage applied since the last controller sample (the "
+                            "controller's u_applied: u_cmd saturated, through the rig's DAC and delay)")
+    # j_ref after a_ref: the value references are the FMU's since it was first exported
+    variables = [*shared[:i_jerk], j_ref, *shared[i_jerk:i_u], u]
     taken = {v.name for v in variables}
     for name, unit, doc in ex.outputs:
         if name in _CTRL_SKIPPED:

@@ -24,7 +24,6 @@ import dataclasses
 import math
 import types
 from collections.abc import Mapping, Sequence
-from typing import Any
 
 import numpy as np
 
@@ -41,13 +40,13 @@ from ehservo.fuzzy.compiled import (
 )
 from ehservo.fuzzy.rules import Rule
 from ehservo.fuzzy.system import Evaluable, antecedent_tables
-from ehservo.fuzzy.variables import LinguisticVariable
+from ehservo.fuzzy.variables import LinguisticVariable, NamedTerms
 
 _SRC = "Takagi & Sugeno 1985; MATLAB Fuzzy Logic Toolbox .fis conventions"
 
 
-@dataclasses.dataclass(frozen=True)
-class SugenoOutput:
+@dataclasses.dataclass(frozen=True, eq=False)  # eq, hash, lo, hi, term_names: NamedTerms'
+class SugenoOutput(NamedTerms):
     """The output of a Sugeno system: a name, a range and its rule-output functions.
 
     Parameters
@@ -93,29 +92,6 @@ class SugenoOutput:
                 vals.append(float(v))
             terms[t] = tuple(vals)
         object.__setattr__(self, "terms", types.MappingProxyType(terms))
-
-    def __hash__(self) -> int:
-        return hash((self.name, self.universe, tuple(self.terms.items())))
-
-    def __eq__(self, other: Any) -> bool:
-        if not isinstance(other, SugenoOutput):
-            return NotImplemented
-        return (self.name, self.universe, dict(self.terms)) == (other.name, other.universe, dict(other.terms))
-
-    @property
-    def lo(self) -> float:
-        """Lower end of the range."""
-        return self.universe[0]
-
-    @property
-    def hi(self) -> float:
-        """Upper end of the range."""
-        return self.universe[1]
-
-    @property
-    def term_names(self) -> tuple[str, ...]:
-        """Term names in definition order."""
-        return tuple(self.terms)
 
 
 @dataclasses.dataclass(frozen=True)

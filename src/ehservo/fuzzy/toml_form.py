@@ -53,8 +53,8 @@ import dataclasses
 import functools
 import math
 import os
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Callable, Mapping
+from typing import Any, TypeVar
 
 from ehservo.config.fields import closest
 from ehservo.config.files import load_toml, show_path
@@ -86,6 +86,9 @@ SYSTEM_TYPES = ("mamdani", "sugeno")
 _TOP_KEYS = ("system", "inputs", "output", "rules")
 _VAR_KEYS = ("name", "universe", "terms")
 _RULE_KEYS = ("if", "not", "connective", "then", "weight")
+#: a term as read (a membership function, Sugeno coefficients) and the variable made of such terms
+_T = TypeVar("_T")
+_V = TypeVar("_V")
 
 
 @functools.lru_cache(maxsize=1)
@@ -174,7 +177,12 @@ class _Reader:
         except ConfigError as exc:
             raise self.error(where, str(exc)) from None
 
-    def variable(self, value: Any, where: str) -> LinguisticVariable:
+    def term_table(self, value: Any, where: str, what: str, term: Callable[[Any, str], _T],
+                   make: Callable[[str, tuple[float, float], dict[str, _T]], _V]) -> _V:
+        """A variable's table (name, universe [lo, hi], terms): each term read by ``term``, the whole built by ``make``.
+
+        ``what`` says what a term is, for the message of an empty or missing terms table.
+        """
         v = self.table(value, where, _VAR_KEYS, _VAR_KEYS)
         name = self.string(v["name"], f"{where}.name")
         uni = v["universe"]
@@ -183,12 +191,15 @@ class _Reader:
         lo, hi = (self.number(x, f"{where}.universe") for x in uni)
         terms_raw = v["terms"]
         if not isinstance(terms_raw, Mapping) or not terms_raw:
-            raise self.error(f"{where}.terms", "must be a non-empty table of term name -> membership function")
-        terms = {str(t): self.mf(mf, f"{where}.terms.{_key(str(t))}") for t, mf in terms_raw.items()}
+            raise self.error(f"{where}.terms", f"must be a non-empty table of term name -> {what}")
+        terms = {str(t): term(f, f"{where}.terms.{_key(str(t))}") for t, f in terms_raw.items()}
         try:
-            return LinguisticVariable(name, (lo, hi), terms)
+            return make(name, (lo, hi), terms)
         except ConfigError as exc:
             raise self.error(where, str(exc)) from None
+
+    def variable(self, value: Any, where: str) -> LinguisticVariable:
+        return self.term_table(value, where, "membership function", self.mf, LinguisticVariable)
 
     def rule(self, value: Any, where: str) -> Rule:
         r = self.table(value, where, _RULE_KEYS, ("if", "then"))
@@ -211,36 +222,24 @@ class _Reader:
             raise self.error(where, str(exc)) from None
 
     def sugeno_output(self, value: Any, where: str, n_inputs: int) -> SugenoOutput:
-        v = self.table(value, where, _VAR_KEYS, _VAR_KEYS)
-        name = self.string(v["name"], f"{where}.name")
-        uni = v["universe"]
-        if not isinstance(uni, list) or len(uni) != 2:
-            raise self.error(f"{where}.universe", f"must be [lo, hi], got {uni!r}")
-        lo, hi = (self.number(x, f"{where}.universe") for x in uni)
-        terms_raw = v["terms"]
-        if not isinstance(terms_raw, Mapping) or not terms_raw:
-            raise self.error(f"{where}.terms", "must be a non-empty table of term name -> output function")
-        terms: dict[str, tuple[float, ...]] = {}
-        for t, f in terms_raw.items():
-            w = f"{where}.terms.{_key(str(t))}"
-            kind = f.get("type") if isinstance(f, Mapping) else None
-            if kind == "constant":
-                self.table(f, w, ("type", "value"), ("type", "value"))
-                terms[str(t)] = (self.number(f["value"], f"{w}.value"),)
-            elif kind == "linear":
-                self.table(f, w, ("type", "coefficients"), ("type", "coefficients"))
-                c = f["coefficients"]
-                if not isinstance(c, list) or len(c) != n_inputs + 1:
-                    raise self.error(f"{w}.coefficients", f"must be a list of {n_inputs + 1} numbers (one per "
-                                     f"input, then the constant), got {c!r}")
-                terms[str(t)] = tuple(self.number(x, f"{w}.coefficients") for x in c)
-            else:
-                raise self.error(w, 'a Sugeno output term is { type = "constant", value = c } or '
-                                 '{ type = "linear", coefficients = [a_1, ..., a_n, c] }')
-        try:
-            return SugenoOutput(name, (lo, hi), terms)
-        except ConfigError as exc:
-            raise self.error(where, str(exc)) from None
+        return self.term_table(value, where, "output function",
+                               functools.partial(self.sugeno_term, n_inputs=n_inputs), SugenoOutput)
+
+    def sugeno_term(self, f: Any, w: str, n_inputs: int) -> tuple[float, ...]:
+        """A Sugeno output term: ``(c,)`` of a constant, ``(a_1, ..., a_n, c)`` of a linear function."""
+        kind = f.get("type") if isinstance(f, Mapping) else None
+        if kind == "constant":
+            self.table(f, w, ("type", "value"), ("type", "value"))
+            return (self.number(f["value"], f"{w}.value"),)
+        if kind == "linear":
+            self.table(f, w, ("type", "coefficients"), ("type", "coefficients"))
+            c = f["coefficients"]
+            if not isinstance(c, list) or len(c) != n_inputs + 1:
+                raise self.error(f"{w}.coefficients", f"must be a list of {n_inputs + 1} numbers (one per "
+                                 f"input, then the constant), got {c!r}")
+            return tuple(self.number(x, f"{w}.coefficients") for x in c)
+        raise self.error(w, 'a Sugeno output term is { type = "constant", value = c } or '
+                         '{ type = "linear", coefficients = [a_1, ..., a_n, c] }')
 
 
 def loads(data: Mapping[str, Any], origin: str = "<toml>", key: str = "fuzzy") -> NamedSystem:

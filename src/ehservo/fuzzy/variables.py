@@ -19,8 +19,45 @@ from ehservo.errors import ConfigError
 from ehservo.fuzzy.membership import MembershipFunction
 
 
-@dataclasses.dataclass(frozen=True)
-class LinguisticVariable:
+class NamedTerms:
+    """What a fuzzy variable and a Sugeno output share: a name, a universe ``(lo, hi)`` and terms in order.
+
+    A base of frozen dataclasses declared with ``eq=False`` (so that this equality and hash
+    are theirs, not generated): two are equal when one's class is the other's (or a subclass)
+    and name, universe and terms are equal. The terms are a read-only mapping proxy, so they
+    are compared as dicts and hashed by their items.
+    """
+
+    name: str
+    universe: tuple[float, float]
+    terms: Mapping[str, Any]
+
+    def __hash__(self) -> int:
+        return hash((self.name, self.universe, tuple(self.terms.items())))
+
+    def __eq__(self, other: Any) -> bool:
+        if not isinstance(other, NamedTerms) or not (isinstance(other, type(self)) or isinstance(self, type(other))):
+            return NotImplemented
+        return (self.name, self.universe, dict(self.terms)) == (other.name, other.universe, dict(other.terms))
+
+    @property
+    def lo(self) -> float:
+        """Lower end of the universe."""
+        return self.universe[0]
+
+    @property
+    def hi(self) -> float:
+        """Upper end of the universe."""
+        return self.universe[1]
+
+    @property
+    def term_names(self) -> tuple[str, ...]:
+        """Term names in definition order."""
+        return tuple(self.terms)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)  # eq and hash: NamedTerms'
+class LinguisticVariable(NamedTerms):
     """A fuzzy variable.
 
     Parameters
@@ -66,29 +103,6 @@ class LinguisticVariable:
                 )
         # A read-only copy keeps the dataclass honestly frozen.
         object.__setattr__(self, "terms", types.MappingProxyType(dict(self.terms)))
-
-    def __hash__(self) -> int:
-        return hash((self.name, self.universe, tuple(self.terms.items())))
-
-    def __eq__(self, other: Any) -> bool:
-        if not isinstance(other, LinguisticVariable):
-            return NotImplemented
-        return (self.name, self.universe, dict(self.terms)) == (other.name, other.universe, dict(other.terms))
-
-    @property
-    def lo(self) -> float:
-        """Lower end of the universe."""
-        return self.universe[0]
-
-    @property
-    def hi(self) -> float:
-        """Upper end of the universe."""
-        return self.universe[1]
-
-    @property
-    def term_names(self) -> tuple[str, ...]:
-        """Term names in definition order."""
-        return tuple(self.terms)
 
     def index(self, term: str) -> int:
         """Index of ``term`` (raises :class:`ConfigError` listing the valid terms)."""
