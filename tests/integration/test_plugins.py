@@ -6,7 +6,9 @@ law (``pd-ff``, writing its signals by name), a Runge-Kutta tableau (``ssprk3``)
 reference (``ramp-hold``), a force profile (``pulse``) and a command (``hello``). Each
 test drives the real command line in a subprocess with short runs (``sim.t_end``), so
 the names must reach every place they are resolved: the CLI before it parses, the
-process-pool workers of ``montecarlo --workers 2`` and ``compare``. Bad plugins cost one
+process-pool workers of ``montecarlo --workers 2``, ``sweep`` and ``compare``, and Dask
+workers (a local cluster, and, slow, a ``dask worker`` started by hand without the
+plugin, whose rows must equal the in-process ones bit for bit). Bad plugins cost one
 line and exit status 2. The last tests check the first-use conformance check of a user's
 law and the signal slots in process.
 """
@@ -15,11 +17,13 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import json
 import os
 import re
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 from typing import NamedTuple
 
@@ -33,6 +37,8 @@ ROOT = Path(__file__).resolve().parents[2]
 SHORT = ("--set", "sim.t_end=0.05")
 #: a subprocess that has not finished after this long hangs (a cold kernel compile takes ~30 s here)
 TIMEOUT = 600
+#: s: a Dask scheduler or worker process starting (imports) or stopping on a loaded machine
+DASK_START_TIMEOUT = 60
 
 PLUGIN = '''
 """A user's components, one of each kind a scenario names (imports only ehservo.extend)."""
@@ -254,6 +260,75 @@ def test_dask_local_workers_import_a_plugin_file(plugin_dir: Path, tmp_path: Pat
     assert out.returncode == 0, out.stderr
     rows = (tmp_path / "mc" / "table.csv").read_text().splitlines()[1:]
     assert len(rows) == 2 and all(",completed," in r for r in rows), rows
+
+
+@pytest.mark.slow  # ~30 s idle, minutes on a loaded machine: the law's kernels compile in 3 processes
+def test_sweep_over_a_gain_of_a_law_registered_by_name(plugin_dir: Path, tmp_path: Path) -> None:
+    """``sweep``: the grid over a plugin law's gain reaches the pool workers; each row ran its own Kp."""
+    out = _ehservo("--plugin", str(plugin_dir / "userplug.py"), "sweep", "paper-nominal", "--grid",
+                   "controller.pd-ff.Kp=100:900:3", "--metric", "rms_e1", "--workers", "2", "--chunk-size", "1",
+                   "--no-progress", *SHORT, "--set", 'controller.laws=["pd-ff"]', "--out", str(tmp_path / "sw"),
+                   cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    header, *rows = (tmp_path / "sw" / "table.csv").read_text().splitlines()
+    names = header.split(",")
+    table = [dict(zip(names, r.split(","))) for r in rows]
+    assert [float(r["controller.pd-ff.Kp"]) for r in table] == [100.0, 500.0, 900.0]
+    assert all(r["status"] == "completed" for r in table), rows
+    rms = [float(r["rms_e1"]) for r in table]
+    # a stiffer proportional gain follows the reference more closely: the rows did run different laws
+    assert all(np.isfinite(rms)) and rms[0] > rms[1] > rms[2], rms
+
+
+def _dask_cli(*argv: str) -> list[str]:
+    """The ``dask`` command of this environment (``dask scheduler``, ``dask worker``)."""
+    exe = Path(sys.executable).with_name("dask")
+    if not exe.is_file():
+        pytest.skip("needs the 'dask' command (distributed's CLI) beside the Python executable")
+    return [str(exe), *argv]
+
+
+@pytest.mark.slow  # ~1 min: a scheduler and a worker start, the law's kernels compile in two processes
+def test_a_dask_worker_started_without_the_plugin(plugin_dir: Path, tmp_path: Path) -> None:
+    """A worker of a cluster started by hand (``dask scheduler`` + ``dask worker``, neither told of the plugin,
+    started elsewhere) imports the plugin file before each chunk: its Monte Carlo rows equal the in-process ones
+    bit for bit."""
+    pytest.importorskip("distributed")
+    elsewhere = tmp_path / "cluster"
+    elsewhere.mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ("EHSERVO_PLUGINS", "PYTHONPATH")}
+    sched_file = elsewhere / "scheduler.json"
+    procs = [subprocess.Popen(_dask_cli("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                                        "--scheduler-file", str(sched_file)),
+                              cwd=elsewhere, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.monotonic() + DASK_START_TIMEOUT
+        while not sched_file.is_file() or not sched_file.read_text().strip():
+            assert procs[0].poll() is None and time.monotonic() < deadline, "the Dask scheduler did not start"
+            time.sleep(0.2)
+        address = json.loads(sched_file.read_text())["address"]
+        procs.append(subprocess.Popen(_dask_cli("worker", "--scheduler-file", str(sched_file), "--nthreads", "1",
+                                                "--no-nanny", "--no-dashboard", "--local-directory",
+                                                str(elsewhere / "w")),
+                                      cwd=elsewhere, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        mc = ("montecarlo", "paper-nominal", "--n", "3", "--seed", "5", "--chunk-size", "1", "--no-progress", *SHORT,
+              *BY_NAME)
+        plug = ("--plugin", str(plugin_dir / "userplug.py"))
+        on_dask = _ehservo(*plug, *mc, "--dask", address, "--out", str(tmp_path / "dask"), cwd=tmp_path)
+        assert on_dask.returncode == 0, on_dask.stderr
+        here = _ehservo(*plug, *mc, "--workers", "1", "--out", str(tmp_path / "here"), cwd=tmp_path)
+        assert here.returncode == 0, here.stderr
+    finally:
+        for proc in reversed(procs):
+            proc.terminate()
+            try:
+                proc.wait(timeout=DASK_START_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    dask_table = (tmp_path / "dask" / "table.csv").read_text()
+    assert dask_table == (tmp_path / "here" / "table.csv").read_text()
+    header, *rows = dask_table.splitlines()
+    assert "u_peak_user" in header.split(",") and len(rows) == 3 and all(",completed," in r for r in rows), rows
 
 
 def test_an_installed_entry_point_is_a_plugin(plugin_dir: Path, tmp_path: Path) -> None:
