@@ -2,7 +2,8 @@
 
 (``control.base.LAWS``, ``estimators.base.ESTIMATORS``, ``plant.base.PLANTS``,
 ``inputs.reference.REFERENCES``, ``inputs.disturbance.DISTURBANCES``,
-``sim.integrators.INTEGRATORS``, :data:`COMMANDS`; all re-exported by :mod:`ehservo.extend`.)
+``sim.integrators.INTEGRATORS``, :data:`COMMANDS`, ``export.c_units.C_TEMPLATES`` (the file of a
+law's or estimator's C, by its name); all re-exported by :mod:`ehservo.extend`.)
 
 A :class:`Registry` maps a name to a class (or object). A component is added with the
 :meth:`Registry.register` decorator inside its own module, so adding a part touches one
