@@ -23,7 +23,7 @@ from ehservo.analysis.context import RunContext
 from ehservo.analysis.diagnostics import diagnose, diagnostic_columns
 from ehservo.analysis.metrics import recovery_time, scalar_metrics
 from ehservo.errors import ConfigError, EhservoError
-from ehservo.scenario import Scenario
+from ehservo.scenario import PLANT_META, Scenario, _check_finite_model
 from ehservo.sim.engine import (
     GRID_RTOL,
     Lane,
@@ -60,6 +60,10 @@ NO_LANES_ENV = "EHSERVO_NO_LANES"
 POST_HOC_ENV = "EHSERVO_POST_HOC"
 
 
+#: set to 1 to build every variant through Scenario.with_overrides (no plant_variant; for benchmarks and tests)
+FULL_REBUILD_ENV = "EHSERVO_FULL_REBUILD"
+
+
 def _adjusted(sc: Scenario, options: RunOptions) -> tuple[Scenario, list[str]]:
     """Apply ``snap_ts`` and ``auto_step`` to a variant (through with_overrides); notes say what changed."""
     notes: list[str] = []
@@ -85,6 +89,56 @@ def _adjusted(sc: Scenario, options: RunOptions) -> tuple[Scenario, list[str]]:
                     f"sim.h reduced from {h:g} to {Ts / n:.6g} s (Ts/{n}) for integrator stability ({mode} mode)"
                 )
     return sc, notes
+
+
+#: the part of a Monte Carlo override key before the plant symbol
+_PLANT_PREFIX = "plant."
+
+
+def plant_variant(base: Scenario, overrides: Mapping[str, Any]) -> Scenario | None:
+    """``base.with_overrides(overrides)`` for overrides of plant numbers only, without the full rebuild; or None.
+
+    Why: a Monte Carlo row changes a few ``plant.<symbol>`` floats, and ``with_overrides`` rebuilt
+    the design parameters from their file, re-checked them and redesigned model (5) for every row
+    (~0.5 ms of the ~1 ms it took), though a design that does not follow the plant cannot change
+    when only plant numbers do. Here the plant is ``base.plant`` with the new numbers (the full
+    path applies the same checked values over the same file parameters, so the groups are equal
+    field for field), the plant is checked as the full path checks it (finite model (5) and
+    limits, x0 inside the stroke), and everything else, the design's model (5) included, is the
+    base's own. Anything else (another key, a design that follows the plant, a value that is not
+    a float, any error) gives None: the caller rebuilds through ``with_overrides``, whose error
+    rows stay the only ones. Equal to the rebuilt scenario (``tests/unit/test_variants_fast.py``).
+    """
+    if not overrides or base.design_follows_plant:
+        return None
+    symbols: dict[str, float] = {}
+    for key, value in overrides.items():
+        if not isinstance(key, str) or not key.startswith(_PLANT_PREFIX) or type(value) is not float:
+            return None
+        name = key[len(_PLANT_PREFIX):]
+        if not name or "." in name or name in PLANT_META:
+            return None
+        symbols[name] = value
+    try:
+        plant = base.plant.with_overrides(symbols, prefix="plant")
+        _check_finite_model(base.plant_model, plant, "plant")
+        lim = base.plant_model.operating_limits(plant)
+    except Exception:  # the full rebuild reports it, as it always did
+        return None
+    if not lim.x_min < base.sim.x0 < lim.x_max:
+        return None
+    table = dict(base.table)
+    table["plant"] = {**table.get("plant", {}), **symbols}  # what set_dotted does to a copied plant table
+    out = dataclasses.replace(base, plant=plant, table=table)
+    if "_design_numbers" in base.__dict__:  # the same design parameters: the same model (5)
+        out.__dict__["_design_numbers"] = base.__dict__["_design_numbers"]
+    return out
+
+
+def _variant_scenario(base: Scenario, overrides: Mapping[str, Any]) -> Scenario:
+    """The scenario of a variant: :func:`plant_variant` where it applies, else ``base.with_overrides``."""
+    fast = None if os.environ.get(FULL_REBUILD_ENV, "") not in ("", "0") else plant_variant(base, overrides)
+    return fast if fast is not None else base.with_overrides(overrides)
 
 
 def _flags(rec: Mapping[str, Any] | None, ctx: RunContext, metrics: Mapping[str, float],
@@ -266,7 +320,7 @@ def run_variants(
     options = options or RunOptions()
     rows: list[dict[str, Any] | None] = [None] * len(overrides)
     groups: dict[Any, list[_Variant]] = {}
-    built = [_guarded(None, lambda ov=ov: base.with_overrides(ov)) for ov in overrides]
+    built = [_guarded(None, lambda ov=ov: _variant_scenario(base, ov)) for ov in overrides]
     _prime_step_checks([sc for sc in built if isinstance(sc, Scenario)])
     for i, ov in enumerate(overrides):
         sc = built[i]
