@@ -34,7 +34,7 @@ SHORT = ["sim.t_end=0.6"]
 def test_shipped_profiles_and_their_sources() -> None:
     assert {"ideal", "rig", "position-only"} <= set(profile_names())
     rig = SensingConfig.from_config({"profile": "rig"})
-    assert rig.measured == frozenset({"x", "p_L"}) and rig.delay == 1 and rig.dac.bits == 16
+    assert rig.measured == frozenset({"x", "p_L", "p_A", "p_B"}) and rig.delay == 1 and rig.dac.bits == 16
     assert SensingConfig.from_config({"profile": "position-only"}).measured == frozenset({"x"})
     assert SensingConfig.from_config({}).measured == frozenset({"x", "v", "a", "p_L"})
     for name in ("rig", "position-only"):

@@ -30,6 +30,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import keyword
+import math
 from collections.abc import Sequence
 from typing import Any, ClassVar, NamedTuple
 
@@ -87,8 +88,12 @@ class Meas(NamedTuple):
     of the sensing profile; :mod:`ehservo.estimators`), ``e1..e3`` the errors of the estimate
     against the reference, ``x_d..j_d`` the reference and its derivatives up to the third,
     ``u_prev`` the controller's total command of the previous sample (0 at k = 0), ``d`` the
-    estimated lumped disturbance of model (5) [m/s³] (0 where the estimator has none).
-    A law reads only what it declares in ``Law.needs``.
+    estimated lumped disturbance of model (5) [m/s³] (0 where the estimator has none),
+    ``p_A``, ``p_B`` the chamber pressures [Pa] as the chain's two transducers measured them
+    (no estimator in between; NaN unless ``sensing.pressure.mode = "chambers"``).
+    A law reads only what it declares in ``Law.needs``. ``p_A``, ``p_B`` come last and
+    default to NaN so that code building a Meas by position from Python keeps working
+    (compiled code must pass every field: numba ignores NamedTuple defaults).
     """
 
     k: float
@@ -106,6 +111,8 @@ class Meas(NamedTuple):
     j_d: float
     u_prev: float
     d: float
+    p_A: float = math.nan
+    p_B: float = math.nan
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,8 +155,9 @@ class Law:
     n_state: ClassVar[int] = 0
     #: compiled ``step(params, state, m: Meas, sig) -> float`` (the law's output [V])
     step: ClassVar[Any]
-    #: estimated quantities the law reads from Meas (ehservo.estimators.base.QUANTITIES); the
-    #: controller refuses an estimator/sensing combination that does not provide them
+    #: what the law reads from Meas: estimated quantities (ehservo.estimators.base.QUANTITIES) and measured
+    #: chamber pressures (PASS_THROUGH: "p_A", "p_B"); the controller refuses an estimator/sensing
+    #: combination that does not provide them
     needs: ClassVar[frozenset[str]] = frozenset({"x", "v", "a", "p_L"})
     #: the estimator the law runs with when the scenario names none (None: the controller's default,
     #: "direct"); a law that needs an observer's output (ADRC: the disturbance) names its observer

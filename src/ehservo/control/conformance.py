@@ -23,82 +23,60 @@ from typing import Any
 import numpy as np
 
 from ehservo.control.base import CompileContext, Law, Meas
-from ehservo.errors import EhservoError
 
-__all__ = ["ConformanceError", "ConformanceReport", "check_law_protocol", "check_on_first_use", "first_use_checked",
-           "random_meas"]
+# shared with the estimators' check (one layer down: the sensor stage runs it): the report, the error, the
+# driver's sample count, time step and sentinel, the random ranges, the reserved signal names
+from ehservo.estimators.conformance import (
+    A_RANGE,
+    N_SAMPLES,
+    P_RANGE,
+    RESERVED_SIGNALS,
+    SENTINEL,
+    TS,
+    V_RANGE,
+    X_RANGE,
+    ConformanceError,
+    ConformanceReport,
+    _guard,
+)
 
-#: random samples the driver steps through
-N_SAMPLES = 200
+__all__ = ["RESERVED_SIGNALS", "ConformanceError", "ConformanceReport", "check_law_protocol", "check_on_first_use",
+           "first_use_checked", "random_meas"]
+
 #: length of the saturating excursion before the reset check
 EXCURSION_SAMPLES = 2000
-#: sample time of the driver and of the engine check [s]
-TS = 1e-3
-#: written into the element after the declared signals / state; must survive every step
-SENTINEL = -7.75e300
 
-# physical ranges of the random measurements (the paper's plant, generously)
-X_RANGE = 0.1  # m, the stroke
-V_RANGE = 0.5  # m/s
-A_RANGE = 20.0  # m/s^2
-P_RANGE = 1e7  # Pa, up to the supply pressure
+# physical ranges of the random references (the paper's moves, generously)
 XD_RANGE = 0.1  # m
 VD_RANGE = 0.3  # m/s
 AD_RANGE = 2.0  # m/s^2
 JD_RANGE = 50.0  # m/s^3
 
 
-#: signals the sensor stage and the controller log: a law's must not shadow them (a test keeps them in step)
-RESERVED_SIGNALS = ("x_meas", "e1", "e2", "e3", "u_cmd")
-
-
-class ConformanceError(EhservoError, AssertionError):
-    """A law or plant model violates its protocol; the message lists every failed property."""
-
-
-@dataclasses.dataclass(frozen=True)
-class ConformanceReport:
-    """Outcome per property: name → (passed, detail)."""
-
-    subject: str
-    checks: dict[str, tuple[bool, str]]
-
-    @property
-    def passed(self) -> bool:
-        return all(ok for ok, _ in self.checks.values())
-
-    def failures(self) -> list[str]:
-        return [f"{name}: {detail}" for name, (ok, detail) in self.checks.items() if not ok]
-
-    def raise_on_failure(self) -> None:
-        """Raise :class:`ConformanceError` listing every failed property."""
-        if not self.passed:
-            raise ConformanceError(f"{self.subject} does not conform: " + "; ".join(self.failures()))
-
-
-def _guard(checks: dict[str, tuple[bool, str]], name: str, fn: Callable[[], tuple[bool, str]]) -> None:
-    """Run one check; an exception is that check's failure (a user's code may raise anything)."""
-    try:
-        checks[name] = fn()
-    except Exception as exc:
-        checks[name] = (False, f"raised {type(exc).__name__}: {exc}")
-
-
 def random_meas(rng: np.random.Generator, n: int, Ts: float = TS) -> list[Any]:
-    """``n`` :class:`Meas` of consecutive samples with random finite values over the physical ranges."""
-    out = []
-    for k in range(n):
+    """``n`` :class:`Meas` of consecutive samples with random finite values over the physical ranges.
+
+    The chamber pressures p_A, p_B are drawn in [0, P_RANGE] after every other value (so
+    the other values are the ones this generator drew before Meas had them).
+    """
+    rows = []
+    for _ in range(n):
         x, v, a = rng.uniform(-X_RANGE, X_RANGE), rng.uniform(-V_RANGE, V_RANGE), rng.uniform(-A_RANGE, A_RANGE)
         p_L = rng.uniform(-P_RANGE, P_RANGE)
         x_d, v_d = rng.uniform(-XD_RANGE, XD_RANGE), rng.uniform(-VD_RANGE, VD_RANGE)
         a_d, j_d = rng.uniform(-AD_RANGE, AD_RANGE), rng.uniform(-JD_RANGE, JD_RANGE)
-        out.append(Meas(float(k), k * Ts, x, v, a, p_L, x - x_d, v - v_d, a - a_d, x_d, v_d, a_d, j_d, 0.0, 0.0))
+        rows.append((x, v, a, p_L, x_d, v_d, a_d, j_d))
+    chambers = rng.uniform(0.0, P_RANGE, (n, 2))
+    out = []
+    for k, (x, v, a, p_L, x_d, v_d, a_d, j_d) in enumerate(rows):
+        out.append(Meas(float(k), k * Ts, x, v, a, p_L, x - x_d, v - v_d, a - a_d, x_d, v_d, a_d, j_d, 0.0, 0.0,
+                        float(chambers[k, 0]), float(chambers[k, 1])))
     return out
 
 
 def _excursion(n: int, Ts: float = TS) -> list[Any]:
     """A long, saturating excursion: the piston held 0.1 m from a reference at rest at 0."""
-    return [Meas(float(k), k * Ts, X_RANGE, 0.0, 0.0, 0.0, X_RANGE, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return [Meas(float(k), k * Ts, X_RANGE, 0.0, 0.0, 0.0, X_RANGE, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             for k in range(n)]
 
 

@@ -27,6 +27,7 @@ from ehservo.config.fields import Signal, from_mapping, to_mapping
 from ehservo.control.base import Meas, signal_slots
 from ehservo.errors import ConfigError
 from ehservo.estimators.base import (
+    PASS_THROUGH,
     Channels,
     Estimate,
     Estimator,
@@ -34,6 +35,7 @@ from ehservo.estimators.base import (
     estimator_class,
     missing_text,
 )
+from ehservo.estimators.conformance import check_on_first_use
 from ehservo.plant.design import DesignModel
 from ehservo.sensing.chain import N_CHAIN_STATE, ChainParams, SensingConfig, compile_chain, initial_chain_state
 
@@ -105,6 +107,7 @@ def make_meas(c: Channels, e: Estimate, ref: np.ndarray, u_prev: float, sig: np.
     """The :class:`~ehservo.control.base.Meas` of a sample: the estimate, its errors against ``ref``.
 
     Logs ``x_meas`` (the measured position), ``e1``, ``e2``, ``e3`` (estimate − reference).
+    The measured chamber pressures ``c.p_A``, ``c.p_B`` [Pa] pass through unestimated.
     """
     e1 = e.x - ref[0]
     e2 = e.v - ref[1]
@@ -113,7 +116,8 @@ def make_meas(c: Channels, e: Estimate, ref: np.ndarray, u_prev: float, sig: np.
     sig[MEAS_SIG.e1] = e1
     sig[MEAS_SIG.e2] = e2
     sig[MEAS_SIG.e3] = e3
-    return Meas(c.k, c.t, e.x, e.v, e.a, e.p_L, e1, e2, e3, ref[0], ref[1], ref[2], ref[3], u_prev, e.d)
+    return Meas(c.k, c.t, e.x, e.v, e.a, e.p_L, e1, e2, e3, ref[0], ref[1], ref[2], ref[3], u_prev, e.d,
+                c.p_A, c.p_B)
 
 
 
@@ -138,7 +142,15 @@ def check_needs(laws: Any, est: EstimatorSpec, sensing: SensingConfig, prefix: s
     provided = est.estimator.provides(est.config, measured)
     for spec in laws:
         need = spec.law.needs_for(spec.config)
-        missing = need - provided
+        unmeasured = (need & set(PASS_THROUGH)) - measured
+        if unmeasured:  # read from the chain unestimated: only two chamber transducers give them
+            raise ConfigError(
+                "sensing.pressure.mode",
+                f"law {spec.law.name!r} reads {missing_text(unmeasured)}, which sensing profile "
+                f"{sensing.profile!r} (pressure mode {sensing.pressure.mode!r}) does not measure; "
+                f'set sensing.pressure.mode = "chambers"',
+            )
+        missing = need - provided - set(PASS_THROUGH)
         if missing:
             raise ConfigError(
                 f"{prefix}.{TABLE}.type",
@@ -162,6 +174,9 @@ def compile_stage(est: EstimatorSpec, sensing: SensingConfig, design: DesignMode
     """(compiled parameters, initial state) of the whole stage: chain state, then the estimator's."""
     chain = compile_chain(sensing, Ts, n_samples, output_names, P_s, alpha)
     ctx = EstimatorContext(design=design, Ts=Ts, sensing=sensing.summary(alpha))
+    # a user's estimator is checked before its first run, as a user's law is (ControllerSpec.compile): a write
+    # beyond its signals is silent in compiled code, and would land in the first law's
+    check_on_first_use(est.estimator, est.config, ctx)
     params = SensorParams(chain=chain, est=est.estimator.compile(est.config, ctx))
     state = np.concatenate([initial_chain_state(), np.asarray(est.estimator.initial_state(est.config), float)])
     return params, state

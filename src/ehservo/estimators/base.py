@@ -19,9 +19,10 @@ named by import path (``"mypkg.obs:MyObserver"``), configured in ``[controller.e
   the last sample interval [t_{k−1}, t_k) (after saturation, the DAC and any computation
   delay: the controller knows it, and an observer must predict with what really acted).
 
-A law declares what it needs (``Law.needs``, from :data:`QUANTITIES`); the controller
-checks at configuration time that the estimator provides it with the configured sensing
-and refuses the combination in one line naming the fix.
+A law declares what it needs (``Law.needs``, from :data:`QUANTITIES`, and the measured
+chamber pressures of :data:`PASS_THROUGH`, which reach the laws unestimated); the
+controller checks at configuration time that the estimator provides it (and the sensing
+measures the pass-through channels) and refuses the combination in one line naming the fix.
 
 Timing of one sample k: the chain samples the plant at t_k, the estimator steps (it may
 use c of sample k: a *current* estimator), the laws step on its estimate, the command is
@@ -31,6 +32,7 @@ saturated, converted by the DAC and applied at t_k (or t_{k+1} with one sample o
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from typing import Any, ClassVar, NamedTuple
 
@@ -40,14 +42,19 @@ from ehservo.config.fields import Signal
 from ehservo.config.registry import Registry
 from ehservo.plant.design import DesignModel
 
-#: measured channels a sensing profile may deliver (SI: m, m/s, m/s², Pa)
-CHANNELS = ("x", "v", "a", "p_L")
-#: quantities an estimator may provide: the channels, and the lumped disturbance d of (5) [m/s³]
+#: measured channels a sensing profile may deliver (SI: m, m/s, m/s², Pa); p_A, p_B are the two chamber
+#: transducers' readings (sensing.pressure.mode = "chambers" only, whose p_L is p_A − alpha·p_B)
+CHANNELS = ("x", "v", "a", "p_L", "p_A", "p_B")
+#: quantities an estimator may provide: the states of (5), the load pressure, the lumped disturbance d [m/s³]
 QUANTITIES = ("x", "v", "a", "p_L", "d")
+#: measured channels a law may read from Meas as the chain delivered them (no estimator in between): the
+#: chamber pressures [Pa]. A law that reads them lists them in ``Law.needs``; the sensing must measure them.
+PASS_THROUGH = ("p_A", "p_B")
 #: what each quantity is, for messages
 DESCRIPTIONS = {
     "x": "position", "v": "velocity", "a": "acceleration", "p_L": "load pressure",
     "d": "disturbance estimate (the lumped d of model 5)",
+    "p_A": "measured chamber pressure A", "p_B": "measured chamber pressure B",
 }
 
 #: Estimators by name (``controller.estimator.type``); a plugin adds one with ``@ESTIMATORS.register("name")``.
@@ -67,8 +74,13 @@ ESTIMATORS: Registry[type[Estimator]] = Registry(
 class Channels(NamedTuple):
     """What the measurement chain delivered at sample k (SI units).
 
+    ``k`` sample index, ``t`` [s], ``x`` [m], ``v`` [m/s], ``a`` [m/s²], ``p_L`` [Pa] (load
+    pressure: one differential transducer, or p_A − alpha·p_B of the chamber transducers),
+    ``p_A``, ``p_B`` [Pa] (the chamber transducers' readings; sensing.pressure.mode = "chambers").
     A channel the sensing profile does not have is NaN: the configuration check makes
-    sure no estimator reads it (a NaN reaching the valve would be a bug, and it shows).
+    sure no estimator or law reads it (a NaN reaching the valve would be a bug, and it shows).
+    p_A and p_B come last and default to NaN so that code building Channels by position
+    from Python keeps working (compiled code must pass every field: numba ignores defaults).
     """
 
     k: float
@@ -77,6 +89,8 @@ class Channels(NamedTuple):
     v: float
     a: float
     p_L: float
+    p_A: float = math.nan
+    p_B: float = math.nan
 
 
 class Estimate(NamedTuple):
@@ -169,4 +183,4 @@ def estimator_class(name: str, key: str) -> type[Estimator]:
 
 def missing_text(missing: frozenset[str] | set[str]) -> str:
     """'acceleration (a), velocity (v)' for a message."""
-    return ", ".join(f"{DESCRIPTIONS[q]} ({q})" for q in QUANTITIES if q in missing)
+    return ", ".join(f"{DESCRIPTIONS[q]} ({q})" for q in (*QUANTITIES, *PASS_THROUGH) if q in missing)

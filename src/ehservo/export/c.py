@@ -53,7 +53,7 @@ import numpy as np
 
 from ehservo.control.sensor import MEAS_SIGNALS
 from ehservo.errors import ConfigError
-from ehservo.estimators.base import CHANNELS
+from ehservo.estimators.base import CHANNELS, PASS_THROUGH
 from ehservo.export.c_export import CExport
 from ehservo.export.c_model import CField, CMember, CompileError, CStruct, check_ident, comment, fuzzy_fields
 from ehservo.export.c_precision import PRECISIONS, to_single
@@ -68,6 +68,7 @@ __all__ = [
     "CFLAGS",
     "DEFAULT_PREFIX",
     "INPUTS",
+    "PRESSURE_INPUTS",
     "SHARED_FLAGS",
     "CController",
     "CExport",
@@ -107,11 +108,25 @@ INPUTS: tuple[tuple[str, str, str], ...] = (
     ("a_d", "m/s^2", "reference acceleration"),
     ("j_d", "m/s^3", "reference jerk (third derivative)"),
 )
+#: inputs an export has only when a unit reads them (ehservo.export.c_text.OPTIONAL_CHANNELS), after INPUTS
+PRESSURE_INPUTS: tuple[tuple[str, str, str], ...] = (
+    ("p_A", "Pa", "measured chamber pressure A (the p_A transducer's reading; sensing.pressure.mode = chambers)"),
+    ("p_B", "Pa", "measured chamber pressure B (the p_B transducer's reading; sensing.pressure.mode = chambers)"),
+)
 TOP_OUTPUTS = (("u", "V", "command to write to the valve's DAC (u_cmd saturated to +-u_max)"),
                ("u_cmd", "V", "sum of the laws' outputs, before the saturation"),
                ("u_applied", "V", "the voltage acting from this sample on (after the DAC step and delay), as the "
                 "estimator sees it next sample"))
 SENSOR_OUTPUTS = tuple((s.name, s.unit, s.doc) for s in MEAS_SIGNALS)
+
+
+def export_inputs(sc: Scenario) -> tuple[tuple[str, str, str], ...]:
+    """The inputs of ``sc``'s export: :data:`INPUTS`, and the chamber pressures if the estimator or a law reads them."""
+    spec = sc.controller
+    reads = set(spec.estimator.estimator.needs)
+    for s in spec.laws:
+        reads |= set(s.law.needs_for(s.config))
+    return (*INPUTS, *PRESSURE_INPUTS) if reads & set(PASS_THROUGH) else INPUTS
 
 
 def _needed_inputs(sc: Scenario, units: Sequence[Unit]) -> dict[str, str]:
@@ -130,7 +145,7 @@ def _needed_inputs(sc: Scenario, units: Sequence[Unit]) -> dict[str, str]:
     laws_need: set[str] = set()
     for s in spec.laws:
         laws_need |= set(s.law.needs_for(s.config))
-    for q in sorted(laws_need & set(CHANNELS)):
+    for q in sorted(laws_need & set(CHANNELS) - set(PASS_THROUGH)):
         if q in measured and q not in est.estimator.provides(est.config, measured - {q}):
             add(q, "passed through the estimator to the laws")
     uses: set[str] = set()
@@ -142,7 +157,9 @@ def _needed_inputs(sc: Scenario, units: Sequence[Unit]) -> dict[str, str]:
     for ref in ("x_d", "v_d", "a_d", "j_d"):
         if ref in uses:
             add(ref, "reference")
-    return {name: "; ".join(need[name]) for name, _, _ in INPUTS if name in need}
+    for q in sorted(laws_need & set(PASS_THROUGH)):  # unestimated: the laws read the chain's reading
+        add(q, "read by the laws as measured")
+    return {name: "; ".join(need[name]) for name, _, _ in export_inputs(sc) if name in need}
 
 
 def _provenance(sc: Scenario, units: Sequence[Unit]) -> str:
@@ -196,7 +213,8 @@ def generate(sc: Scenario, prefix: str = DEFAULT_PREFIX, precision: str = "doubl
         out_names[u.member] = tuple(mine)
     chain = cc.sensor.chain
     output_path = (float(chain.dac_step), float(chain.dac_range), float(chain.delay))
-    structs = build_structs(units, INPUTS, tuple(outputs))
+    inputs = export_inputs(sc)
+    structs = build_structs(units, inputs, tuple(outputs))
     ex = CExport(prefix=prefix, files={}, structs=structs, units=tuple(units), outputs=tuple(outputs),
                  out_names=out_names, needed=_needed_inputs(sc, units), Ts=spec.Ts, u_max=design.u_max,
                  output_path=output_path, scenario_name=sc.name, precision=precision)
@@ -205,12 +223,12 @@ def generate(sc: Scenario, prefix: str = DEFAULT_PREFIX, precision: str = "doubl
 
     t = Text(ex, _provenance(sc, units))
     files = {f"{prefix}.h": t.header(), f"{prefix}.c": t.source(), f"{prefix}_params.c": t.params_source(),
-             "example_main.c": t.example(INPUTS)}
+             "example_main.c": t.example(inputs)}
     if precision == "single":
         files = {k: to_single(v) for k, v in files.items()}
     import json
 
-    files["README.md"] = readme(ex, sc, t, INPUTS)
+    files["README.md"] = readme(ex, sc, t, inputs)
     files["scenario.json"] = json.dumps(to_jsonable(sc.resolved_config()), indent=2, sort_keys=True) + "\n"
     return dataclasses.replace(ex, files=files)
 
@@ -326,6 +344,8 @@ class CController:
         self._chain_state = np.zeros(N_CHAIN_STATE)
         self._rows: list[tuple[float, ...]] = []
         self._names = tuple(n for n, _, _ in export.outputs)
+        st = {s.name: s for s in export.structs}["inputs"]
+        self._inputs = tuple(m.name for m in st.members)  # INPUTS, then p_A, p_B where the export reads them
         self.reset()
 
     def _check_layout(self) -> None:
@@ -351,8 +371,9 @@ class CController:
         self._rows.clear()
 
     def step_inputs(self, *values: float) -> Any:
-        """One sample from the inputs in :data:`INPUTS` order; returns the outputs struct."""
-        for (name, _, _), v in zip(INPUTS, values, strict=True):
+        """One sample from the inputs in the export's order (:data:`INPUTS`, then :data:`PRESSURE_INPUTS`
+        where it has them); returns the outputs struct."""
+        for name, v in zip(self._inputs, values, strict=True):
             setattr(self.inputs, name, float(v))
         self._step(ctypes.byref(self.state), ctypes.byref(self.params), ctypes.byref(self.inputs),
                    ctypes.byref(self.out))
@@ -369,9 +390,12 @@ class CController:
 
             c = acquire(self.chain, self._chain_state, k, tuple(float(o) for o in outputs))
             ch = (c.x, c.v, c.a, c.p_L)
+            chambers = (c.p_A, c.p_B)
         else:
             ch = (outputs[0], outputs[1], outputs[2], outputs[3])
-        out = self.step_inputs(*ch, ref[0], ref[1], ref[2], ref[3])
+            chambers = (float("nan"), float("nan"))  # the plant's outputs carry no transducer readings
+        extra = chambers if len(self._inputs) > len(INPUTS) else ()
+        out = self.step_inputs(*ch, ref[0], ref[1], ref[2], ref[3], *extra)
         return float(out.u_cmd)
 
     def recorded(self) -> dict[str, np.ndarray]:

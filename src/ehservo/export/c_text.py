@@ -34,9 +34,13 @@ if TYPE_CHECKING:
     from ehservo.export.c_export import CExport
 
 #: fields of the structs the units' C reads: channels (ehservo.estimators.base.Channels), estimate, Meas
-CHANNEL_FIELDS = ("k", "t", "x", "v", "a", "p_L")
+CHANNEL_FIELDS = ("k", "t", "x", "v", "a", "p_L", "p_A", "p_B")
 ESTIMATE_FIELDS = ("x", "v", "a", "p_L", "d")
-MEAS_FIELDS = ("k", "t", "x", "v", "a", "p_L", "e1", "e2", "e3", "x_d", "v_d", "a_d", "j_d", "u_prev", "d")
+MEAS_FIELDS = ("k", "t", "x", "v", "a", "p_L", "e1", "e2", "e3", "x_d", "v_d", "a_d", "j_d", "u_prev", "d",
+               "p_A", "p_B")
+#: channels that are inputs of an export only when a unit reads them (the measured chamber pressures), so an
+#: export without them keeps its inputs struct and its host example's input line
+OPTIONAL_CHANNELS = ("p_A", "p_B")
 
 CORE_STEP_CALLS = "ehs_min2(ehs_max2("  # the saturation of the generated step (pulls in support/core.h)
 
@@ -174,12 +178,16 @@ const {P}_params *{P}_params_default(void);
         L = [f"    {P}_channels c;", f"    {P}_estimate e;", f"    {P}_meas m;", "    double u = 0.0;",
              "    double v_out;", f"    double sig_est[{max(ne, 1)}];"]
         L += ["    c.k = (double)s->k;", "    c.t = (double)s->k * p->Ts;"]
-        L += [f"    c.{f} = in->{f};" for f in CHANNEL_FIELDS[2:]]
+        inputs = {m.name for m in self.structs["inputs"].members}
+        # a channel the export has no input for is NaN, as the chain delivers a channel it does not measure
+        L += [f"    c.{f} = in->{f};" if f in inputs or f not in OPTIONAL_CHANNELS else f"    c.{f} = (double)NAN;"
+              for f in CHANNEL_FIELDS[2:]]
         L.append(f"    {P}_{est.ctype}_step(&p->est, &s->est, &c, s->u_applied, sig_est, &e);")
         L += ["    m.k = c.k;", "    m.t = c.t;", "    m.x = e.x;", "    m.v = e.v;", "    m.a = e.a;",
               "    m.p_L = e.p_L;", "    m.e1 = e.x - in->x_d;", "    m.e2 = e.v - in->v_d;",
               "    m.e3 = e.a - in->a_d;", "    m.x_d = in->x_d;", "    m.v_d = in->v_d;", "    m.a_d = in->a_d;",
-              "    m.j_d = in->j_d;", "    m.u_prev = s->u_prev;", "    m.d = e.d;"]
+              "    m.j_d = in->j_d;", "    m.u_prev = s->u_prev;", "    m.d = e.d;", "    m.p_A = c.p_A;",
+              "    m.p_B = c.p_B;"]
         L += ["    out->x_meas = c.x;", "    out->e1 = m.e1;", "    out->e2 = m.e2;", "    out->e3 = m.e3;"]
         L += [f"    out->{ex.out_names[est.member][j]} = sig_est[{j}];" for j in range(ne)]
         for u in ex.units[1:]:

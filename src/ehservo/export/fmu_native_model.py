@@ -44,6 +44,11 @@ def _lit(x: float) -> str:
     return repr(float(x))
 
 
+def _has_chamber_inputs(ex: CExport | None) -> bool:
+    """Whether the exported controller has the inputs p_A, p_B (a unit reads the chamber pressures)."""
+    return ex is not None and any(m.name == "p_A" for st in ex.structs if st.name == "inputs" for m in st.members)
+
+
 def _c_str(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"').replace("%", "%%") + '"'
 
@@ -258,7 +263,10 @@ def model_text(sc: Scenario, kind: str, variables: tuple[FMUVariable, ...], ex: 
               f"    {P}_inputs in;", "    for (int c = 0; c < 4; ++c) {", "        m->ref_row[c] = EHS_REF[j][c];",
               "    }", "    m->ref_row[0] += m->x_ref_offset;", "    ehs_plant_output(m->y, m->F_ext, &m->p, o);",
               "    /* the rig's transducers and converters (sensing.chain.acquire) */",
-              "    ehs_chain_acquire(m->chain, k, o, &in.x, &in.v, &in.a, &in.p_L);",
+              *(["    ehs_chain_acquire(m->chain, k, o, &in.x, &in.v, &in.a, &in.p_L, &in.p_A, &in.p_B);"]
+                if _has_chamber_inputs(ex) else
+                ["    {", "        double p_A, p_B;  /* the controller does not read them */",
+                 "        ehs_chain_acquire(m->chain, k, o, &in.x, &in.v, &in.a, &in.p_L, &p_A, &p_B);", "    }"]),
               "    in.x_d = m->ref_row[0];", "    in.v_d = m->ref_row[1];",
               "    in.a_d = m->ref_row[2];", "    in.j_d = m->ref_row[3];",
               f"    {P}_step(&m->cs, {P}_params_default(), &in, &m->co);",

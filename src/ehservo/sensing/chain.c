@@ -54,13 +54,17 @@ static double CHAIN_transduce(double w, int c, double *cs, long long k)
 }
 
 /* chain.acquire: what the chain delivers at sample k from the plant outputs o (x, v, a, p_L, ...); a channel
-   the rig does not have is NaN (no unit reads it: the configuration check guarantees that) */
-static void CHAIN_acquire(double *cs, long long k, const double *o, double *x, double *v, double *a, double *p_L)
+   the rig does not have is NaN (no unit reads it: the configuration check guarantees that). p_A, p_B are the
+   chamber transducers' readings (chambers mode; NaN otherwise), p_L their combination p_A - alpha*p_B */
+static void CHAIN_acquire(double *cs, long long k, const double *o, double *x, double *v, double *a, double *p_L,
+                          double *p_A, double *p_B)
 {
     *x = CHAIN_transduce(o[0], @POS@, cs, k);
     *v = CHAIN_CHAN[@VEL@][@PRESENT@] != 0.0 ? CHAIN_transduce(o[1], @VEL@, cs, k) : NAN;
     *a = CHAIN_CHAN[@ACC@][@PRESENT@] != 0.0 ? CHAIN_transduce(o[2], @ACC@, cs, k) : NAN;
     *p_L = NAN;
+    *p_A = NAN;
+    *p_B = NAN;
     if (CHAIN_PRESSURE_MODE == @LOAD@) {
         *p_L = CHAIN_transduce(o[3], @P_A@, cs, k);
     } else if (CHAIN_PRESSURE_MODE == @CHAMBERS@) {
@@ -75,6 +79,8 @@ static void CHAIN_acquire(double *cs, long long k, const double *o, double *x, d
         ra = CHAIN_transduce(pa, @P_A@, cs, k); /* in Python's order (C leaves the operands' order open) */
         rb = CHAIN_transduce(pb, @P_B@, cs, k);
         *p_L = ra - CHAIN_ALPHA * rb;
+        *p_A = ra;
+        *p_B = rb;
     }
     cs[@STARTED@] = 1.0;
 }

@@ -215,11 +215,15 @@ class SensingConfig:
             out.add("a")
         if self.pressure.mode != "none":
             out.add("p_L")
+        if self.pressure.mode == "chambers":
+            out |= {"p_A", "p_B"}
         return frozenset(out)
 
     def error_std(self, channel: str, alpha: float = 1.0) -> float:
         """Standard deviation of a channel's measurement error [SI]: noise, count and ADC step combined."""
-        cfg = {"x": self.position, "v": self.velocity, "a": self.acceleration, "p_L": self.pressure}[channel]
+        # p_A and p_B are read by two transducers of the same kind (the pressure table's figures)
+        cfg = {"x": self.position, "v": self.velocity, "a": self.acceleration, "p_L": self.pressure,
+               "p_A": self.pressure, "p_B": self.pressure}[channel]
         var = cfg.noise_std**2 + cfg.resolution**2 / 12.0
         if cfg.bits > 0:
             var += ((cfg.range_hi - cfg.range_lo) / 2**cfg.bits) ** 2 / 12.0
@@ -246,7 +250,7 @@ class SensingConfig:
         if self.acceleration.present:
             parts.append("a")
         if self.pressure.mode != "none":
-            parts.append(f"p_L ({self.pressure.mode})")
+            parts.append("p_L, p_A, p_B (chambers)" if self.pressure.mode == "chambers" else "p_L (load)")
         dac = f"{self.dac.bits}-bit DAC" if self.dac.bits else "ideal DAC"
         return f"sensing '{self.profile}': " + ", ".join(parts) + f"; {dac}; delay {self.delay} sample(s)"
 
@@ -435,11 +439,17 @@ def transduce(w: float, c: int, cp: ChainParams, cs: np.ndarray, k: int) -> floa
 
 @jit
 def acquire(cp: ChainParams, cs: np.ndarray, k: int, o: tuple) -> Channels:
-    """What the chain delivers at sample k from the plant outputs ``o`` (x, v, a, p_L, ...)."""
+    """What the chain delivers at sample k from the plant outputs ``o`` (x, v, a, p_L, ...).
+
+    In chambers mode p_A, p_B [Pa] are the two transducers' readings and p_L their
+    combination p_A − alpha·p_B; otherwise p_A, p_B are NaN (not measured).
+    """
     x = transduce(o[0], POS, cp, cs, k)
     v = transduce(o[1], VEL, cp, cs, k) if cp.chan[VEL, PRESENT] != 0.0 else np.nan
     a = transduce(o[2], ACC, cp, cs, k) if cp.chan[ACC, PRESENT] != 0.0 else np.nan
     p_L = np.nan
+    ra = np.nan
+    rb = np.nan
     if cp.pressure_mode == LOAD:
         p_L = transduce(o[3], P_A, cp, cs, k)
     elif cp.pressure_mode == CHAMBERS:
@@ -449,9 +459,11 @@ def acquire(cp: ChainParams, cs: np.ndarray, k: int, o: tuple) -> Channels:
         else:
             pa = 0.5 * (cp.P_split + o[3])
             pb = 0.5 * (cp.P_split - o[3])
-        p_L = transduce(pa, P_A, cp, cs, k) - cp.alpha * transduce(pb, P_B, cp, cs, k)
+        ra = transduce(pa, P_A, cp, cs, k)
+        rb = transduce(pb, P_B, cp, cs, k)
+        p_L = ra - cp.alpha * rb  # the same operations, in the same order, as before p_A and p_B were kept
     cs[STARTED] = 1.0
-    return Channels(float(k), k * cp.Ts, x, v, a, p_L)
+    return Channels(float(k), k * cp.Ts, x, v, a, p_L, ra, rb)
 
 
 @jit
