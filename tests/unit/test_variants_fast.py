@@ -124,3 +124,10 @@ def test_a_monte_carlo_row_is_the_same_built_either_way(monkeypatch: pytest.Monk
 ])
 def test_anything_but_plant_floats_is_rebuilt(overrides: dict[str, Any]) -> None:
     assert variants.plant_variant(load_scenario("paper-disturbance"), overrides) is None
+
+
+@pytest.mark.parametrize(("n", "size"), [(1, 1), (5, 5), (40, 8), (320, 16), (400, 16), (10_000, 56)])
+def test_default_chunks_are_whole_lane_blocks(n: int, size: int) -> None:
+    from ehservo.study.runner import lane_chunk_size
+
+    assert lane_chunk_size(n) == size

@@ -58,6 +58,7 @@ from ehservo.control.composite import SamplingConfig
 from ehservo.errors import ConfigError
 from ehservo.scenario import Scenario, load_scenario
 from ehservo.sim.engine import SimConfig, prepare
+from ehservo.sim.lanes import BLOCK
 from ehservo.study.dask import DaskExecutor, dask_client
 from ehservo.study.directories import StudyLock
 from ehservo.study.execution import (
@@ -98,6 +99,7 @@ __all__ = [
     "PassCriteria",
     "check_base",
     "check_keys",
+    "lane_chunk_size",
     "run_batch",
     "run_chunk",
 ]
@@ -220,6 +222,18 @@ _CROSS_KEYS: dict[str, tuple[str, ...]] = {
     "sim.t_end": ("sim.", "controller.Ts"),
     "sim.log_every": ("sim.", "controller.Ts"),
 }
+
+
+def lane_chunk_size(n: int) -> int:
+    """Default rows per chunk of ``n``: :func:`default_chunk_size` rounded up to whole lane blocks.
+
+    Why: a chunk's variants run as lanes in blocks of :data:`ehservo.sim.lanes.BLOCK`, and a
+    block's padding lanes step the plant like live ones; 320 Monte Carlo rows in chunks of 10
+    stepped 16 lanes per chunk (37 % of the plant's work on padding) and paid the per-chunk
+    cost (prepare, plan, pool round trip) 32 times. Rows do not depend on the chunking (tested).
+    """
+    size = default_chunk_size(n)
+    return min(n, BLOCK * math.ceil(size / BLOCK))
 
 
 def _related(error_key: str, varied: Iterable[str]) -> bool:
@@ -410,7 +424,7 @@ def run_batch(
         Local processes (default: the CPU count; at most
         :data:`~ehservo.study.execution.MAX_WORKERS_PER_CPU` per CPU); ignored with ``dask``.
     chunk_size:
-        Rows per chunk (default :func:`~ehservo.study.execution.default_chunk_size`);
+        Rows per chunk (default :func:`lane_chunk_size`);
         resuming needs the same value.
     out_dir:
         Persist finished chunks in ``out_dir/chunks`` and resume from them.
@@ -460,7 +474,7 @@ def run_batch(
     for name, col in inputs.items():
         if len(col) != n:
             raise ValueError(f"input column {name!r} has {len(col)} values for {n} variants")
-    size = chunk_size if chunk_size is not None else default_chunk_size(n)
+    size = chunk_size if chunk_size is not None else lane_chunk_size(n)
     variants = [dict(v) for v in variants]
     out_cols = output_columns()
     names = tuple(c.name for c in out_cols)
