@@ -43,7 +43,7 @@ def test_primed_step_checks_answer_as_each_check_alone(base: Scenario, h: float)
     alone = [stability._unstable_mode(model, p, h, tab) for p in ps]
     stability._CHECKED.clear()
     stability.prime_unstable_modes(model, ps, h, tab)
-    assert [stability._CHECKED[(model, p, h, tab)] for p in ps] == alone
+    assert [stability._CHECKED[stability._key(model, p, h, tab)] for p in ps] == alone
     assert [stability.unstable_mode(model, p, h, tab) for p in ps] == alone
     if h == 5e-2:
         assert all(a is not None for a in alone)

@@ -61,7 +61,7 @@ def max_stable_step(model: type[PlantModel], p: Any, tab: ButcherTableau) -> tup
 
 def unstable_mode(model: type[PlantModel], p: Any, h: float, tab: ButcherTableau) -> str | None:
     """Name of the first mode on which ``tab`` is unstable at step h, or None (cheap)."""
-    key = (model, p, h, tab)
+    key = _key(model, p, h, tab)
     try:
         return _CHECKED[key]
     except KeyError:
@@ -90,6 +90,22 @@ STEP_CHECK_CACHE = 4096
 _CHECKED: dict[tuple[Any, ...], str | None] = {}
 
 
+#: tableaux the cache keys name by id (held here, so no other object can take one of those ids)
+_TABLEAUX: dict[int, ButcherTableau] = {}
+
+
+def _key(model: type[PlantModel], p: Any, h: float, tab: ButcherTableau) -> tuple[Any, ...]:
+    # the tableau by identity: hashing its Fractions was ~0.1 ms of every Monte Carlo row's
+    # lookups; an equal tableau that is another object only misses the cache (the registry
+    # hands out one object per method)
+    if _TABLEAUX.get(id(tab)) is not tab:
+        if len(_TABLEAUX) >= STEP_CHECK_CACHE:  # many throwaway tableaux: forget them and their answers
+            _TABLEAUX.clear()
+            _CHECKED.clear()
+        _TABLEAUX[id(tab)] = tab
+    return (model, p, h, id(tab))
+
+
 def _remember(key: tuple[Any, ...], answer: str | None) -> None:
     if len(_CHECKED) >= STEP_CHECK_CACHE:
         del _CHECKED[next(iter(_CHECKED))]
@@ -110,7 +126,7 @@ def prime_unstable_modes(model: type[PlantModel], ps: list[Any], h: float, tab: 
     lams: list[np.ndarray] = []
     n = 0
     for p in ps:
-        key = (model, p, h, tab)
+        key = _key(model, p, h, tab)
         try:
             if key in _CHECKED:
                 continue

@@ -346,13 +346,15 @@ def _prime_step_checks(scs: list[Scenario]) -> None:
     Grouped by what the check depends on besides the plant's values (model, step, tableau);
     the later per-variant checks (auto step, :func:`lane_of`) are then lookups with the same answer.
     """
-    groups: dict[tuple[Any, ...], list[Any]] = {}
+    groups: dict[tuple[Any, ...], tuple[Any, list[Any]]] = {}
     for sc in scs:
         try:
-            groups.setdefault((sc.plant_model, sc.sim.h, sc.sim.tableau), []).append(sc.plant.vector())
+            tab = sc.sim.tableau  # by identity in the key: hashing a tableau hashes its Fractions
+            group = groups.setdefault((sc.plant_model, sc.sim.h, id(tab)), (tab, []))
+            group[1].append(sc.plant.vector())
         except (EhservoError, TypeError):  # a variant the ordinary path turns into its error row
             continue
-    for (model, h, tab), ps in groups.items():
+    for (model, h, _), (tab, ps) in groups.items():
         try:
             prime_unstable_modes(model, ps, h, tab)
         except Exception:  # a bad variant's modes: its own check reports it (as an error row)
