@@ -8,6 +8,8 @@ adds a simulation in the engine). It lives here, in the control layer, because
 :func:`check_on_first_use` runs it when a user's law is first compiled
 (:meth:`~ehservo.control.composite.ControllerSpec.compile`): compiled code does not check
 bounds, so a law that writes beyond its signals would silently overwrite the next law's.
+The estimators' counterpart, run at the same point for a user's estimator, is
+:mod:`ehservo.estimators.conformance` (which holds the report and error types both share).
 """
 
 from __future__ import annotations
