@@ -45,6 +45,7 @@ import multiprocessing
 import os
 import re
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Generator, Iterator, Sequence
@@ -147,11 +148,22 @@ def single_threaded_blas() -> Iterator[None]:
     each call, and ``prepare`` makes a few tiny LAPACK calls: with the default thread
     count they spin on the cores the workers need, measured at 2.5x the cost of a run
     on 2 cores.
-    """
-    from threadpoolctl import threadpool_limits
 
-    with threadpool_limits(limits=1, user_api="blas"):
+    The controller (the scan of the process's loaded libraries, ~0.8 ms quiet and 2.5 ms
+    loaded, per chunk) is kept per process and scanned again only when modules were
+    imported since, the way a new BLAS library gets loaded.
+    """
+    global _BLAS_CONTROLLER
+    from threadpoolctl import ThreadpoolController
+
+    if _BLAS_CONTROLLER is None or _BLAS_CONTROLLER[0] != len(sys.modules):
+        _BLAS_CONTROLLER = (len(sys.modules), ThreadpoolController())
+    with _BLAS_CONTROLLER[1].limit(limits=1, user_api="blas"):
         yield
+
+
+#: (number of imported modules when scanned, threadpoolctl controller) of this process
+_BLAS_CONTROLLER: tuple[int, Any] | None = None
 
 
 def warm_up(scenario: Scenario) -> None:
