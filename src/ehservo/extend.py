@@ -23,7 +23,9 @@ What is here, by component kind (SI units throughout):
   the design model (5): :class:`DesignModel`, :class:`DesignVector`, :func:`control_gain`,
   :func:`f_hat`; :func:`check_law` (the conformance check a new law gets on first use);
 - estimator: :class:`Estimator`, :data:`ESTIMATORS`, :class:`Channels`, :class:`Estimate`,
-  :class:`EstimatorContext`;
+  :class:`EstimatorContext`, :data:`PASS_THROUGH` (the measured chamber pressures a law may
+  read unestimated); :func:`check_estimator` (the conformance check a new estimator gets on
+  first use);
 - plant model: :class:`PlantModel`, :data:`PLANTS`, :class:`ParameterSet`,
   :func:`make_vector`, :class:`StateInfo`, :data:`PlantVector`, :class:`OperatingLimits`,
   :data:`MEASURED`; :func:`check_plant`;
@@ -49,7 +51,8 @@ from ehservo.config.registry import COMMANDS, PLUGIN_ENV, PLUGIN_GROUP, Registry
 from ehservo.control.base import LAWS, CompileContext, Law, Meas, signal_slots
 from ehservo.control.composite import COMPOSITES
 from ehservo.errors import ConfigError
-from ehservo.estimators.base import ESTIMATORS, Channels, Estimate, Estimator, EstimatorContext
+from ehservo.estimators.base import ESTIMATORS, PASS_THROUGH, Channels, Estimate, Estimator, EstimatorContext
+from ehservo.estimators.conformance import check_estimator_protocol as check_estimator
 from ehservo.export.c_units import C_TEMPLATES
 from ehservo.inputs.disturbance import DISTURBANCES, Disturbance
 from ehservo.inputs.reference import REFERENCES, Reference
@@ -68,6 +71,7 @@ __all__ = [
     "INTEGRATORS",
     "LAWS",
     "MEASURED",
+    "PASS_THROUGH",
     "PLANTS",
     "PLUGIN_ENV",
     "PLUGIN_GROUP",
@@ -96,6 +100,7 @@ __all__ = [
     "RunContext",
     "Signal",
     "StateInfo",
+    "check_estimator",
     "check_law",
     "check_plant",
     "codes",

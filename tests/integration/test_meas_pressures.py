@@ -223,3 +223,19 @@ def test_the_native_closed_loop_fmu_fills_them(pfb: str, tmp_path: Path) -> None
     # the controller's outputs at a communication point are those of the sample just before it
     assert np.array_equal(res["u_pfb"][1:], r["u_pfb"][:-1])
     assert np.array_equal(res["u_cmd"][1:], r["u_cmd"][:-1])
+
+
+def test_ehservo_laws_names_the_measured_pressures_a_law_reads(pfb: str) -> None:
+    from ehservo.cli.laws import describe_law
+
+    text = "\n".join(describe_law("pfb_user:PressureFeedback"))
+    assert "reads as measured (sensing.pressure.mode = 'chambers'): p_A, p_B" in text
+    assert "reads as measured" not in "\n".join(describe_law("smc"))
+
+
+def test_the_extension_module_offers_the_estimator_check() -> None:
+    from ehservo import extend
+    from ehservo.estimators.direct import Direct
+
+    assert extend.PASS_THROUGH == ("p_A", "p_B")
+    assert extend.check_estimator(Direct).passed

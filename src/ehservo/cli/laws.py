@@ -95,7 +95,7 @@ def list_laws() -> list[str]:
 def describe_law(name: str) -> list[str]:
     from ehservo.control import COMPOSITES, law_class
     from ehservo.control.composite import DEFAULT_TYPE, SamplingConfig
-    from ehservo.estimators.base import ESTIMATORS, QUANTITIES
+    from ehservo.estimators.base import ESTIMATORS, PASS_THROUGH, QUANTITIES
 
     law = law_class(name, "laws")
     prefix = f"controller.{law.name}"
@@ -107,6 +107,9 @@ def describe_law(name: str) -> list[str]:
     lines.append(f"keys ([{prefix}]):")
     lines += ["  " + s for s in _table(_key_rows(law.Config, prefix), KEY_COLUMNS)]
     lines.append(f"needs (from the estimator): {', '.join(q for q in QUANTITIES if q in law.needs) or 'nothing'}")
+    measured = [q for q in PASS_THROUGH if q in law.needs]
+    if measured:
+        lines.append(f"reads as measured (sensing.pressure.mode = 'chambers'): {', '.join(measured)}")
     lines.append("estimator ([controller.estimator], type = ...): " + ", ".join(ESTIMATORS.names())
                  + " (ehservo laws --estimators lists their keys)")
     lines.append("controller keys ([controller]):")
