@@ -227,6 +227,7 @@ def test_run_and_montecarlo_by_import_path(plugin_dir: Path, tmp_path: Path) -> 
     assert out.returncode == 0, out.stderr
 
 
+@pytest.mark.slow  # ~1 min cold: three laws' kernels compile in two pool workers (CI runs the slow set too)
 def test_compare_by_name_and_by_import_path(plugin_dir: Path, tmp_path: Path) -> None:
     out = _ehservo("--plugin", "userplug", "compare", "--laws", "pd-ff", "userplug:PDFF", "pd-ff+fuzzy", "--scenarios",
                    "paper-nominal", "--sensing", "ideal", "--workers", "2", "--no-progress", "--no-figures", *SHORT,
@@ -242,6 +243,7 @@ def test_a_plugin_adds_a_command(plugin_dir: Path, tmp_path: Path) -> None:
     assert out.stdout.strip() == "hello: True True"
 
 
+@pytest.mark.slow  # ~35-60 s cold: the tuner's kernels compile in two pool workers (CI runs the slow set too)
 def test_tune_by_name(plugin_dir: Path, tmp_path: Path) -> None:
     out = _ehservo("--plugin", "userplug", "tune", "pd-ff", "--gain", "pd-ff.Kp=100:800", "--scenarios",
                    "paper-nominal", "--draws", "1", "--maxiter", "1", "--popsize", "1", "--validate", "0",
@@ -251,6 +253,7 @@ def test_tune_by_name(plugin_dir: Path, tmp_path: Path) -> None:
     assert "[controller.pd-ff]" in (tmp_path / "tune" / "tuned.toml").read_text()
 
 
+@pytest.mark.slow  # ~30-60 s cold: a local cluster starts and compiles (CI runs the slow set too)
 def test_dask_local_workers_import_a_plugin_file(plugin_dir: Path, tmp_path: Path) -> None:
     """A Dask worker has no initialiser (and may be restarted): each chunk imports the plugins first."""
     pytest.importorskip("distributed")
