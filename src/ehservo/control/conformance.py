@@ -40,6 +40,8 @@ from ehservo.estimators.conformance import (
     ConformanceError,
     ConformanceReport,
     _guard,
+    guarded_buffers,
+    signal_names_check,
 )
 
 __all__ = ["RESERVED_SIGNALS", "ConformanceError", "ConformanceReport", "check_law_protocol", "check_on_first_use",
@@ -98,10 +100,7 @@ def _drive(law: type[Law], params: Any, config: Any, meas: Sequence[Any]) -> _Tr
     element holds :data:`SENTINEL` (the kernel likewise hands each law a view).
     """
     n_sig, n_state = len(law.signals), int(law.n_state)
-    state_buf = np.full(n_state + 1, SENTINEL)
-    state_buf[:n_state] = np.asarray(law.initial_state(config), dtype=np.float64)
-    sig_buf = np.full(n_sig + 1, SENTINEL)
-    sig_buf[:n_sig] = np.nan  # every declared signal must be written by the first step
+    state_buf, sig_buf = guarded_buffers(n_state, law.initial_state(config), n_sig)
     state, sig = state_buf[:n_state], sig_buf[:n_sig]
     step = law.step
     u_prev = 0.0
@@ -134,15 +133,6 @@ def _default_design() -> Any:
     from ehservo.plant.symmetric import Symmetric, SymmetricParams
 
     return Symmetric.design_model(SymmetricParams.default())
-
-
-def _signal_names_check(law: type[Law]) -> tuple[bool, str]:
-    names = [s.name for s in law.signals]
-    reserved = set(RESERVED_SIGNALS)
-    dup = sorted({n for n in names if names.count(n) > 1})
-    clash = sorted(set(names) & reserved)
-    ok = not dup and not clash and all(isinstance(n, str) and n for n in names)
-    return ok, f"duplicate signal names {dup}, names reserved by the sensor/controller {clash}"
 
 
 def check_law_protocol(
@@ -200,7 +190,7 @@ def check_law_protocol(
         f"compile must return a (Named)tuple (got {type(params).__name__}), initial_state must have n_state = "
         f"{law_cls.n_state} entries (got shape {init.shape}), boundary_layer None or > 0 (got {phi!r})",
     )
-    _guard(checks, "signal names", lambda: _signal_names_check(law_cls))
+    _guard(checks, "signal names", lambda: signal_names_check(law_cls.signals))
     try:
         first = _drive(law_cls, params, config, meas)
         second = _drive(law_cls, params, config, meas)

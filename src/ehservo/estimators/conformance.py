@@ -153,10 +153,7 @@ def _drive(est: type[Estimator], params: Any, config: Any, chans: Sequence[Chann
     element holds :data:`SENTINEL` (the kernel likewise hands the estimator views).
     """
     n_sig, n_state = len(est.signals), int(est.n_state)
-    state_buf = np.full(n_state + 1, SENTINEL)
-    state_buf[:n_state] = np.asarray(est.initial_state(config), dtype=np.float64)
-    sig_buf = np.full(n_sig + 1, SENTINEL)
-    sig_buf[:n_sig] = np.nan  # every declared signal must be written by the first step
+    state_buf, sig_buf = guarded_buffers(n_state, est.initial_state(config), n_sig)
     state, sig = state_buf[:n_state], sig_buf[:n_sig]
     step = est.step
     sig_guard = state_guard = True
@@ -174,8 +171,23 @@ def _drive(est: type[Estimator], params: Any, config: Any, chans: Sequence[Chann
                   np.asarray(sigs, float).reshape(len(chans), n_sig), sig_guard, state_guard, unwritten)
 
 
-def _signal_names_check(est: type[Estimator]) -> tuple[bool, str]:
-    names = [s.name for s in est.signals]
+def guarded_buffers(n_state: int, initial_state: Any, n_sig: int) -> tuple[np.ndarray, np.ndarray]:
+    """(state, signal) buffers of a unit under test, each one element longer than declared.
+
+    The extra element holds :data:`SENTINEL`, so a write beyond the declaration shows; the
+    signals start NaN, so a declared signal the first step does not write shows too. The
+    unit gets views of the declared lengths (as the kernel hands it).
+    """
+    state_buf = np.full(n_state + 1, SENTINEL)
+    state_buf[:n_state] = np.asarray(initial_state, dtype=np.float64)
+    sig_buf = np.full(n_sig + 1, SENTINEL)
+    sig_buf[:n_sig] = np.nan
+    return state_buf, sig_buf
+
+
+def signal_names_check(signals: Sequence[Any]) -> tuple[bool, str]:
+    """A unit's signal names: non-empty strings, none twice, none the sensor stage or controller logs."""
+    names = [s.name for s in signals]
     dup = sorted({n for n in names if names.count(n) > 1})
     clash = sorted(set(names) & set(RESERVED_SIGNALS))
     ok = not dup and not clash and all(isinstance(n, str) and n for n in names)
@@ -227,7 +239,7 @@ def check_estimator_protocol(
         f"{est_cls.n_state} entries (got shape {init.shape}), needs must be of {CHANNELS} (got {sorted(needs)}), "
         f"provides of {QUANTITIES} (got {sorted(provides)})",
     )
-    _guard(checks, "signal names", lambda: _signal_names_check(est_cls))
+    _guard(checks, "signal names", lambda: signal_names_check(est_cls.signals))
     chans = random_channels(rng, n, ctx.Ts)
     u = rng.uniform(-U_RANGE, U_RANGE, n)
     try:
