@@ -4,7 +4,7 @@ Run by hand:  python benchmarks/bench_paper_cold.py
 
 "Cold" points numba at an empty cache directory (NUMBA_CACHE_DIR) and the generated
 kernels at an empty one (EHSERVO_CACHE_DIR), so every compiled function is compiled again,
-as on a fresh install; "warm" reuses both. Target: cold <= 15 s on the 2-core machine.
+as on a fresh install; "warm" reuses both. Target (issue 18): cold <= 10 s on the 2-core machine.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import sys
 import tempfile
 import time
 
-TARGET_S = 15.0
+TARGET_S = 10.0  # issue 18: a cold `ehservo paper` in <= 10 s
 
 
 def run(out_dir: str, cache_dir: str) -> float:

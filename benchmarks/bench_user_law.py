@@ -43,18 +43,26 @@ def measure(sets: list[str], env: dict[str, str]) -> tuple[float, float, float, 
 
 
 def main() -> None:
-    cases = {
-        "user law (test_user_law:SuperTwisting)": ['controller.laws=["test_user_law:SuperTwisting"]', "sim.t_end=0.01"],
-        "built-in SMC+FB": ["sim.t_end=0.01"],
+    user = ['controller.laws=["test_user_law:SuperTwisting"]', "sim.t_end=0.01"]
+    builtin = ["sim.t_end=0.01"]
+    # each sequence shares one kernel cache: a user law on an empty cache, and (issue 18's goal,
+    # <= 5 s) a user law after the package's own run, as after a user's first `ehservo paper`
+    sequences = {
+        "user law (test_user_law:SuperTwisting), empty cache": [("first process", user), ("second process", user)],
+        "built-in SMC+FB, empty cache": [("first process", builtin), ("second process", builtin)],
+        "a new user law after a built-in run (the plant's step cached)": [
+            ("built-in SMC+FB first", builtin), ("user law first process", user), ("user law second", user)],
     }
-    for label, sets in cases.items():
+    for label, steps in sequences.items():
         with tempfile.TemporaryDirectory() as cache:
-            env = {**os.environ, "EHSERVO_CACHE_DIR": cache, "PYTHONPATH": str(ROOT / "tests" / "integration")}
+            path = os.pathsep.join(p for p in (str(ROOT / "tests" / "integration"), os.environ.get("PYTHONPATH")) if p)
+            env = {**os.environ, "EHSERVO_CACHE_DIR": cache, "PYTHONPATH": path}
             print(label)
-            for which in ("first process (empty kernel cache)", "second process (disk cache)"):
+            for which, sets in steps:
                 wall, imp, first, again = measure(sets, env)
                 print(f"  {which:36s} process {wall:6.2f} s; import+load {imp:5.2f} s; first run {first:6.2f} s; "
                       f"next run {1e3 * again:6.2f} ms")
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
 
 
 if __name__ == "__main__":

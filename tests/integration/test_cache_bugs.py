@@ -226,7 +226,9 @@ def test_two_processes_compiling_the_same_kernel_at_once(tmp_path: Path) -> None
         assert float(out.split()[0]) == 0.5
     assert _run(env, d) == (0.5, 1, 0)  # whichever wrote last, the cache serves the next process
     kernels = tmp_path / "cache" / "kernels"
-    assert len(list(kernels.glob("ehservo_kernel_*.py"))) == 1
+    # one kernel and its plant's step module (sim.kernel.step_module_for), each written once
+    files = sorted(f.name for f in kernels.glob("ehservo_kernel_*.py"))
+    assert len(files) == 2 and sum(f.startswith("ehservo_kernel_step_") for f in files) == 1, files
     assert not list((tmp_path / "cache").rglob("*.tmp*"))  # no half-written file left
 
 

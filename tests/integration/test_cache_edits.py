@@ -48,4 +48,6 @@ def test_editing_a_metric_or_a_help_text_recompiles_no_kernel(tmp_path: Path) ->
     with (pkg / "plant" / "symmetric.py").open("a", encoding="utf-8") as fh:
         fh.write("\n# an edit of a file the kernel depends on\n")
     assert _run(env, d) == (0.5, 0, 1)  # compiled again
-    assert len(list((cache / "kernels").glob("ehservo_kernel_*.py"))) == 2
+    # a new kernel and a new step module of the plant (sim.kernel.step_module_for), beside the old two
+    files = sorted(f.name for f in (cache / "kernels").glob("ehservo_kernel_*.py"))
+    assert len(files) == 4 and sum(f.startswith("ehservo_kernel_step_") for f in files) == 2, files

@@ -182,3 +182,19 @@ def test_fixed_step_reference_driver_equals_the_kernel_with_the_rate_limit_activ
     assert np.max(np.abs(a["v_v"])) == pytest.approx(rate, rel=1e-12)  # the limit is reached and held
     for name in ("x", "v", "p_L", "v_v", "u"):
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+def test_kernels_of_one_plant_share_its_compiled_step() -> None:
+    """Two composites of laws on one plant call one rk_step_call (compiled and cached once per plant and
+    tableau), so a new law compiles only its own loop; the lanes keep the inlinable rk_step."""
+    from ehservo.control.pid import PID
+    from ehservo.control.smc import SMC
+    from ehservo.plant.symmetric import Symmetric
+    from ehservo.sim import integrators, kernel
+
+    tab = integrators.INTEGRATORS.get("rk4", "sim.method")
+    a = kernel.kernel_for(Symmetric, (SMC,), tab)
+    b = kernel.kernel_for(Symmetric, (PID,), tab)
+    assert a is not b
+    assert a.rk_step_call is b.rk_step_call and a.rk_step is b.rk_step
+    assert a.rk_step_call.__module__.startswith(kernel.STEP_PREFIX)
