@@ -170,9 +170,9 @@ class Hello:
 #: every component of the plugin by name (the law's signals must appear in the log)
 BY_NAME = ("--set", 'controller.laws=["pd-ff"]', "--set", "sim.method=ssprk3", "--set", "reference.type=ramp-hold",
            "--set", "disturbance.type=pulse")
-#: the same by import path (sim.method takes registered names only: it is a dashboard panel key)
+#: the same by import path (the dashboard's menus offer names only; a file or --set may name a path)
 BY_PATH = ("--set", 'controller.laws=["userplug:PDFF"]', "--set", "reference.type=userplug:RampHold",
-           "--set", "disturbance.type=userplug:Pulse")
+           "--set", "disturbance.type=userplug:Pulse", "--set", "sim.method=userplug:SSPRK3")
 
 
 @pytest.fixture
@@ -222,6 +222,7 @@ def test_run_and_montecarlo_by_import_path(plugin_dir: Path, tmp_path: Path) -> 
     out = _ehservo("run", "paper-nominal", *SHORT, *BY_PATH, "--out", str(tmp_path / "run"), cwd=tmp_path, env=env)
     assert out.returncode == 0, out.stderr
     assert {"u_pd", "u_ff"} <= set(_header(tmp_path / "run" / "signals.csv"))
+    assert '"userplug:SSPRK3"' in (tmp_path / "run" / "run.json").read_text(encoding="utf-8")  # the tableau, by path
     out = _ehservo("montecarlo", "paper-nominal", "--n", "2", "--seed", "1", "--workers", "2", "--chunk-size", "1",
                    "--no-progress", *SHORT, *BY_PATH, "--out", str(tmp_path / "mc"), cwd=tmp_path, env=env)
     assert out.returncode == 0, out.stderr

@@ -44,7 +44,8 @@ def test_variable_step_run_equals_the_fixed_step_run_within_tolerance(method: st
 
 
 def test_unknown_method_names_every_choice() -> None:
-    with pytest.raises(ConfigError, match=r"sim.method: must be one of 'rk4', .*'radau', 'bdf', 'lsoda', got 'rk45'"):
+    with pytest.raises(ConfigError, match=r"sim.method: must be one of 'rk4', .*'radau', 'bdf', 'lsoda', "
+                                          r"or an import path 'package.module:NAME', got 'rk45'"):
         load_scenario("paper-nominal", ["sim.method=rk45"])
 
 

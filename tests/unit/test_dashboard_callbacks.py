@@ -980,3 +980,11 @@ def test_any_json_in_any_argument_is_a_one_line_refusal(model: Model) -> None:
             job._thread.join(timeout=60)
             assert job.error is None or not job.error.startswith("internal"), (name, job.error)
     assert not failures and len(calls) == 25 * 26
+
+
+def test_a_menu_takes_only_what_it_offers(model: Model) -> None:
+    """sim.method takes an import path in a file or --set; the page may send only the menu's names."""
+    with pytest.raises(ConfigError, match=r"^sim\.method: must be one of the menu's 'rk4'") as err:
+        model.settings(SCENARIO, "", {"sim.method": "ehservo.sim.integrators:RK4"})
+    assert "\n" not in str(err.value)
+    assert model.scenario(model.settings(SCENARIO, "", {"sim.method": "heun"})).sim.method == "heun"

@@ -60,6 +60,7 @@ def param(
     doc: str = "",
     key: str | None = None,
     path: bool = False,
+    import_paths: bool = False,
 ) -> Any:
     """Declare a validated dataclass field.
 
@@ -85,6 +86,10 @@ def param(
         For string fields naming a file: :func:`from_mapping` resolves a relative path
         against the directory of the file the table came from (``base_dir``), so a
         scenario refers to its data files the same way in every command.
+    import_paths:
+        With ``choices`` from a registry: an import path ``"package.module:NAME"`` is accepted
+        besides the registered names (the registry resolves it and says in one line if it
+        cannot); a menu (the dashboard's) still offers only ``choices``.
     """
     meta = {
         "unit": unit,
@@ -97,6 +102,7 @@ def param(
         "doc": doc,
         "key": key,
         "path": path,
+        "import_paths": import_paths,
     }
     return dataclasses.field(default=default, metadata={_META: meta})
 
@@ -118,6 +124,7 @@ class FieldInfo:
     source: str
     doc: str
     path: bool = False
+    import_paths: bool = False
 
     @property
     def choices(self) -> tuple[str, ...] | None:
@@ -128,7 +135,8 @@ class FieldInfo:
     def range_text(self) -> str:
         """Human-readable allowed range, e.g. ``(0, inf)`` or ``one of 'a', 'b'``."""
         if self.choices is not None:
-            return "one of " + ", ".join(repr(c) for c in self.choices)
+            return "one of " + ", ".join(repr(c) for c in self.choices) + (
+                ", or an import path 'package.module:NAME'" if self.import_paths else "")
         if self.kind is bool:
             return "true or false"
         if self.kind is str:
@@ -174,6 +182,7 @@ def _fields_of_class(cls: type) -> tuple[FieldInfo, ...]:
                 source=meta["source"],
                 doc=meta["doc"],
                 path=meta.get("path", False),
+                import_paths=meta.get("import_paths", False),
             )
         )
     return tuple(out)
@@ -200,7 +209,7 @@ def check_value(info: FieldInfo, value: Any, where: str) -> Any:
     elif info.kind is str:
         if not isinstance(value, str):
             raise ConfigError(where, f"must be {info.range_text()}, got {value!r}")
-        if info.choices is not None and value not in info.choices:
+        if info.choices is not None and value not in info.choices and not (info.import_paths and ":" in value):
             hint = closest(value, info.choices)
             raise ConfigError(
                 where, f"must be {info.range_text()}, got {value!r}" + (f" (did you mean {hint!r}?)" if hint else "")

@@ -37,8 +37,8 @@ from ehservo.plant.design import DesignModel
 from ehservo.sensing.chain import SensingConfig
 
 #: Composites by name (``controller.type``): their laws, in summation order. A plugin adds one with
-#: ``COMPOSITES.register("pd-ff+fuzzy")(("pd-ff", "fuzzy-pi"))``; registered names only (no import path:
-#: the dashboard offers controller.type from this registry).
+#: ``COMPOSITES.register("pd-ff+fuzzy")(("pd-ff", "fuzzy-pi"))``; ``controller.type`` also takes an import path
+#: ``"package.module:NAME"`` of such a tuple (the dashboard's menu offers the registered names only).
 COMPOSITES: Registry[tuple[str, ...]] = Registry("controller composite")
 for _name, _laws in (("smc", ("smc",)), ("smc+fuzzy", ("smc", "fuzzy-pi")), ("fuzzy-pi", ("fuzzy-pi",)),
                      ("pid", ("pid",)), ("open-loop", ("open-loop",))):
@@ -265,12 +265,14 @@ def _law_refs(table: Mapping[str, Any], prefix: str) -> tuple[str, ...]:
             raise ConfigError(f"{prefix}.laws", f"must be a non-empty list of law names, got {laws!r}")
         if has_type:
             ctype = table["type"]
-            if ctype not in COMPOSITES or COMPOSITES[ctype] != tuple(laws):
+            if not isinstance(ctype, str) or composite_laws(ctype, f"{prefix}.type") != tuple(laws):
                 raise ConfigError(
                     f"{prefix}.type", f"{ctype!r} contradicts {prefix}.laws = {laws!r}; give one of the two"
                 )
         return tuple(laws)
     ctype = table.get("type", DEFAULT_TYPE)
+    if isinstance(ctype, str) and ":" in ctype:
+        return composite_laws(ctype, f"{prefix}.type")
     if not isinstance(ctype, str) or ctype not in COMPOSITES:
         hint = closest(str(ctype), COMPOSITES)
         raise ConfigError(
@@ -280,6 +282,15 @@ def _law_refs(table: Mapping[str, Any], prefix: str) -> tuple[str, ...]:
             + f", or give {prefix}.laws = [...]",
         )
     return COMPOSITES[ctype]
+
+
+def composite_laws(ctype: str, key: str) -> tuple[str, ...]:
+    """The laws of the composite ``ctype``: a registered name or an import path of a tuple of law names."""
+    laws = COMPOSITES.get(ctype, key)
+    if not isinstance(laws, tuple | list) or not laws or not all(isinstance(x, str) and x for x in laws):
+        raise ConfigError(key, f"{ctype!r} must name a non-empty tuple of law names (as COMPOSITES holds), "
+                          f"got {type(laws).__name__}")
+    return tuple(laws)
 
 
 def _unknown(prefix: str, key: Any, law_specs: list[LawSpec], sampling_keys: set[str]) -> ConfigError:

@@ -237,9 +237,14 @@ def parse_page_value(control: Control, raw: Any) -> Any:
             return raw
         raise ConfigError(key, f"must be {control.info.range_text()}, got {raw!r}")
     if kind == "choice":
+        menu = control.info.choices or ()
         if raw is None or raw == "":
-            raise ConfigError(key, f"is empty; must be {control.info.range_text()}")
-        return raw if isinstance(raw, str) else parse_override(f"{key}={raw}")[1]
+            raise ConfigError(key, f"is empty; must be one of {', '.join(repr(c) for c in menu)}")
+        # only what the menu offers (or the scenario's own value, which the server set): a field that
+        # also takes an import path in a file or --set (sim.method) takes none from the page
+        if raw != control.value and raw not in menu:
+            raise ConfigError(key, f"must be one of the menu's {', '.join(repr(c) for c in menu)}")
+        return raw
     if isinstance(raw, bool) or raw is None or (isinstance(raw, str) and not raw.strip()):
         raise ConfigError(key, f"is empty; must be {control.info.range_text()}")
     if kind == "str":  # a file path (only offered with --allow-files; Model.settings checks where it points)

@@ -72,7 +72,7 @@ class SimConfig:
         doc="integration step (controller.Ts must be a multiple)",
     )
     method: str = param(
-        "rk4", choices=integrators.method_names, source="ehservo",
+        "rk4", choices=integrators.method_names, import_paths=True, source="ehservo",
         doc="integrator: a fixed-step explicit Runge-Kutta tableau registered in ehservo.sim.integrators "
             "(a plugin may register more), or a variable-step scipy solver (radau, bdf, lsoda: a single run only, "
             "to sim.rtol and sim.atol_scale)",
@@ -92,6 +92,8 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         validate(self, "sim")
+        if ":" in self.method:  # an import path: resolved now, so a wrong one is refused where it is set
+            integrators.get(self.method)
 
     @property
     def variable_step(self) -> bool:

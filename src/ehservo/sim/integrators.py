@@ -117,12 +117,13 @@ def method_names() -> tuple[str, ...]:
     """Every accepted ``sim.method``: the registered tableaux (plugins' too, as of now), then the scipy solvers.
 
     The field's choices, asked at each check (:func:`ehservo.config.fields.param`), so a tableau
-    a plugin registers is accepted by name. Not an import path: the dashboard offers exactly
-    these names, and ``sim.method`` is one of its panel keys.
+    a plugin registers is accepted by name; an import path ``"package.module:TABLEAU"`` is
+    accepted too (:func:`get`). The dashboard's menu offers exactly these names, and the page
+    may send back only what its menu offers.
     """
     return (*INTEGRATORS.names(), *(n for n in VARIABLE_STEP if n not in INTEGRATORS))
 
 
 def get(name: str, key: str = "sim.method") -> ButcherTableau:
-    """The registered tableau ``name`` (ConfigError naming ``key`` otherwise)."""
-    return INTEGRATORS.get(name, key)
+    """The registered tableau ``name``, or the one an import path names (ConfigError naming ``key`` otherwise)."""
+    return INTEGRATORS.get(name, key)  # the registry checks an imported object is a ButcherTableau
