@@ -171,6 +171,7 @@ def test_plant_fmu_equals_ehservo_run_in_a_process_without_ehservo(plant_fmu: Pa
     assert np.array_equal(res["u_applied"][1:], r["u"][:-1])  # no plant arithmetic
 
 
+@pytest.mark.slow  # ~32 s cold (the single-rod plant's kernel and its FMU compile); CI runs the slow set
 def test_single_rod_plant_fmu_equals_ehservo_run(tmp_path: Path) -> None:
     """The single-rod model's C (two chambers, four edges, cavitation and relief, data-sheet valve) the same way."""
     sc = load_scenario("ident-chirp", [SHORT])

@@ -89,6 +89,7 @@ def test_report_is_complete_and_json(chirp_steps_fit: ident.FitResult) -> None:
     assert all(line.startswith("plant.") for line in rep["set"])
 
 
+@pytest.mark.slow  # ~21 s (a fit over every parameter); CI runs the slow set
 def test_not_identifiable_parameters_are_reported(clean: dict[str, ident.Experiment]) -> None:
     """Q_N and dp_N only act through Q_N/√dp_N (perfectly correlated); the end stops are never reached."""
     exps = ident.add_noise([clean["ident-steps"]], ident.DEFAULT_NOISE, seed=2)

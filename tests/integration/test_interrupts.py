@@ -148,7 +148,10 @@ def _interrupt_trials(name: str, tmp_path: Path, trials: int) -> list[tuple[floa
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="POSIX signals")
-@pytest.mark.parametrize("name", list(STUDIES))
+# montecarlo in the default run; compare and tune (16-18 s each cold) in the slow set, beside their
+# many-signal trials (CI runs both sets)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=() if n == "montecarlo" else pytest.mark.slow)
+                                  for n in STUDIES])
 def test_a_signal_in_any_phase_exits_130_and_the_study_resumes(name: str, tmp_path: Path) -> None:
     # a few delays by default (each trial is two runs); the slow test below spreads 16
     _interrupt_trials(name, tmp_path, trials=3 if name == "montecarlo" else 2)

@@ -210,7 +210,10 @@ def test_each_law_runs_in_a_two_worker_batch_equal_to_single_runs() -> None:
         assert table["rms_e1"][i] == pytest.approx(scalar_metrics(r, r.scenario.context())["rms_e1"], rel=1e-12)
 
 
-@pytest.mark.parametrize("law", LAW_CLASSES, ids=NAMES)
+# the first law's Monte Carlo in the default run, the others in the slow set (~16 s each cold: every law
+# compiles its own lanes kernel; CI runs both sets)
+@pytest.mark.parametrize("law", [pytest.param(law, marks=() if i == 0 else pytest.mark.slow, id=law.name)
+                                 for i, law in enumerate(LAW_CLASSES)])
 def test_each_law_runs_a_monte_carlo(law: type[Law]) -> None:
     study = pytest.importorskip("ehservo.study")
     sets = (f'controller.laws=["{import_path(law)}"]', "sim.t_end=1.2")
