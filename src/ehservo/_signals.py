@@ -47,12 +47,17 @@ def _swallowing(code: Any, gc_callbacks: frozenset[Any]) -> bool:
     A weakref callback or a finaliser run by the garbage collector, a ``__del__``, a
     callback in :data:`gc.callbacks` (hypothesis registers one), and llvmlite's ctypes
     callbacks during a compilation: a KeyboardInterrupt raised there is lost and its
-    traceback printed, so it waits until that code is over.
+    traceback printed, so it waits until that code is over. Likewise numba's unpickling of
+    a compiled function's constants, which compiled code calls back into Python for on its
+    first run: an exception raised there comes out of the compiled call as "SystemError:
+    CPUDispatcher(...) returned a result with an exception set" (seen in a slow compare
+    interrupt trial), not as the interrupt.
     """
     filename = code.co_filename
     return (code.co_name == "__del__" or code in gc_callbacks
             or filename.endswith(("weakref.py", "_weakrefset.py"))
-            or f"llvmlite{os.sep}" in filename)
+            or f"llvmlite{os.sep}" in filename
+            or filename.endswith(f"numba{os.sep}core{os.sep}serialize.py"))
 
 
 def _in_critical_code(frame: Any) -> bool:

@@ -102,3 +102,18 @@ def test_an_ignored_ctrl_c_stays_ignored() -> None:
             assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def test_numbas_unpickling_of_constants_is_code_an_interrupt_waits_for() -> None:
+    """The slow compare trial: a Ctrl-C raised in numba's _numba_unpickle, which compiled code calls on its
+    first run, came out of the compiled call as a SystemError, not as the interrupt."""
+    import gc
+
+    import numba.core.serialize as numba_serialize
+
+    from ehservo import _signals
+
+    code = numba_serialize._numba_unpickle.__code__
+    assert _signals._swallowing(code, frozenset(gc.callbacks))
+    assert not _signals._swallowing(test_numbas_unpickling_of_constants_is_code_an_interrupt_waits_for.__code__,
+                                    frozenset())
