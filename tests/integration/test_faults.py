@@ -1089,9 +1089,11 @@ def _wait_for(cond: Callable[[], bool], timeout: float, step: float = 0.05) -> b
     return cond()
 
 
-#: a study of ~5 s (16 runs of ~0.6 s on 2 workers), so workers are busy when the signal arrives
+#: a study whose two chunks (8 lanes each) keep both workers busy for ~10 s when the signal arrives;
+#: at sim.t_end = 1 s the lane kernel finished both chunks in 0.6 s, before the signal, and a
+#: clean-clone CI found no worker left to kill
 SLOW_STUDY = ("montecarlo", "paper-nominal", "--n", "16", "--seed", "3", "--workers", "2", "--no-progress",
-              "--set", "sim.t_end=1.0", "--set", "sim.h=1e-6", "--set", "controller.Ts=1e-4")
+              "--set", "sim.t_end=20.0", "--set", "sim.h=1e-6", "--set", "controller.Ts=1e-4")
 
 
 def _start_slow_study(d: Path, *extra: str) -> tuple[subprocess.Popen[str], set[int]]:
@@ -1099,7 +1101,9 @@ def _start_slow_study(d: Path, *extra: str) -> tuple[subprocess.Popen[str], set[
     assert _wait_for(lambda: len(_children(proc.pid)) >= 2 or proc.poll() is not None, 60), "no workers started"
     assert proc.poll() is None, proc.communicate()
     time.sleep(0.5)  # into the first chunks
-    return proc, _children(proc.pid)
+    workers = _children(proc.pid)
+    assert len(workers) >= 2 and proc.poll() is None, "the workers finished before the test could signal them"
+    return proc, workers
 
 
 def _no_half_written(out: Path) -> None:
