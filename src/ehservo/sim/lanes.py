@@ -1,14 +1,16 @@
 """The generated ``run_lanes``: many runs as a structure of arrays, the plant stepped over all lanes.
 
-:func:`lanes_source` writes the part of a kernel module (:mod:`ehservo.sim.kernel`) that
-runs many variants of one prepared run (they differ only in the plant's values, so in
-their initial state and limits) in one compiled call:
+:func:`rk_lanes_source` and :func:`run_lanes_source` write the parts of the generated
+modules (:mod:`ehservo.sim.kernel`) that run many variants of one prepared run (they
+differ only in the plant's values, so in their initial state and limits) in one compiled
+call:
 
 - every integration sub-step calls ``rk_lanes`` once per block of :data:`BLOCK` lanes: one
-  loop over the lanes of the block around the kernel's own ``rk_step`` (the same
-  Butcher stages and the plant model's own ``derivatives``/``project``: no copy of the
-  physics), followed by the divergence test and the freeze of a lane that failed, all
-  written as selects so the loop body has no branch of its own;
+  loop over the lanes of the block around the tableau's stages (the text of ``rk_step``,
+  the plant model's own ``derivatives``/``project``: no copy of the physics), followed by
+  the divergence test and the freeze of a lane that failed, all written as selects so the
+  loop body has no branch of its own. It lives in the plant's step module
+  (:func:`ehservo.sim.kernel.step_source`), shared by every composite of laws;
 - at each sample boundary the controller (measurement chain, estimator, laws, actuation)
   and the log run per lane, scalar, on the lane's own state arrays, exactly as ``run``
   runs them;
@@ -80,14 +82,23 @@ def block_layout(n: int, n_par: int) -> dict[str, int]:
     return out
 
 
-def lanes_source(n: int, n_par: int, n_laws: int, has_project: bool, aborted: int, diverged: int,
-                 completed: int) -> list[str]:
-    """Lines of ``rk_lanes`` and ``run_lanes`` (names from the kernel module: ``rk_step``, ``_Vec``, ...)."""
+def rk_lanes_source(n: int, n_par: int, has_project: bool, stages: list[str]) -> list[str]:
+    """Lines of ``rk_lanes``, for the plant's step module (names from it: ``_Vec``, ``_f``, ``_project``).
+
+    ``stages`` are the tableau's stage lines as :func:`ehservo.sim.kernel.step_source` writes them
+    for ``rk_step`` (4-space indent, inputs ``y, u, F, h, p``, ending in ``return (...)``): they are
+    written into the loop body as they are, the return becoming the new state. Why not a call to
+    the inlined ``rk_step``: numba's inliner deep-copies the callee's IR block by block, each with
+    the whole variable scope, and the stages' IR already holds the plant inlined once per stage
+    (~4 s of a cold ``rk_lanes``).
+    """
     B = BLOCK
     o = block_layout(n, n_par)
     oy, oi, ol, op, ou, oa, of = (o[k] for k in ("y", "y_init", "lim", "p", "u", "alive", "fail"))
     vec_l = ", ".join(f"w[{op + j * B} + l]" for j in range(n_par))
     y_l = ", ".join(f"w[{oy + q * B} + l]" for q in range(n))
+    body = ["    " + (line.replace("    return (", "    y = (", 1) if line.startswith("    return (") else line)
+            for line in stages]
     L: list[str] = [
         "", f"BLOCK = {B}", f"BLOCK_SIZE = {o['size']}", "",
         "", "@jit_lanes",
@@ -99,7 +110,8 @@ def lanes_source(n: int, n_par: int, n_laws: int, has_project: bool, aborted: in
         f"        ya = ({y_l},)",
         f"        yi = ({', '.join(f'w[{oi + q * B} + l]' for q in range(n))},)",
         f"        y = ({', '.join(f'ya[{q}] if a else yi[{q}]' for q in range(n))},)",
-        f"        y = rk_step(y, w[{ou} + l], F, h, p)",
+        f"        u = w[{ou} + l]",
+        *body,
     ]
     if has_project:
         L.append("        y = _project(y, p)")
@@ -112,11 +124,23 @@ def lanes_source(n: int, n_par: int, n_laws: int, has_project: bool, aborted: in
         f"        w[{oa} + l] = 1.0 if (a and ok) else 0.0",
         "",
     ]
+    return L
+
+
+def run_lanes_source(n: int, n_par: int, n_laws: int, aborted: int, diverged: int, completed: int) -> list[str]:
+    """Lines of ``run_lanes``, for the kernel module (``rk_lanes`` imported from the plant's step module)."""
+    B = BLOCK
+    o = block_layout(n, n_par)
+    oy, oi, ol, op, ou, oa, of = (o[k] for k in ("y", "y_init", "lim", "p", "u", "alive", "fail"))
+    vec_l = ", ".join(f"w[{op + j * B} + l]" for j in range(n_par))
+    y_l = ", ".join(f"w[{oy + q * B} + l]" for q in range(n))
+    L: list[str] = []
     law_args = "".join(f", P{i}, S{i}" for i in range(n_laws))
     law_lane = "".join(f", P{i}, S{i}[lane]" for i in range(n_laws))
     views = "".join(f", vs[{i + 2}]" for i in range(n_laws))
     L += [
-        "", "@jit",
+        "", "",
+        "@jit",
         f"def run_lanes(Y0, PV, UMAX, sp, SS{law_args}, ref, f_ext, h, n_sub, n_samples, log_every, LIM, LOG,",
         "              SIG, abort, NLOG, FAIL, STATUS, YF, ACC, JCOLS, JK, JPLAN, JMV, LC):",
         "    # lane l: the run() of row l of every per-lane array (see ehservo.sim.lanes); with ACC (judge)",
