@@ -111,7 +111,8 @@ WRONG_ENDPOINTS = [
     ("montecarlo", _silent, "no Dask handshake within"),
     ("montecarlo", _garbage, "not a Dask scheduler"),
     ("montecarlo", _random, "not a Dask scheduler"),
-    ("sweep", _silent, "no Dask handshake within"),
+    # the handshake timeout runs out in full (~11 s): montecarlo-silent stays in the default set
+    pytest.param("sweep", _silent, "no Dask handshake within", marks=pytest.mark.slow),
 ]
 
 
