@@ -23,6 +23,7 @@ import contextlib
 import gc
 import os
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from typing import Any
@@ -102,13 +103,38 @@ def sigterm_as_interrupt() -> Iterator[None]:
     previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, _interrupt_when_safe)}
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         previous[signal.SIGINT] = signal.signal(signal.SIGINT, _interrupt_when_safe)
+    hook = sys.unraisablehook
+    sys.unraisablehook = _redeliver(hook)
     try:
         yield
     finally:
+        sys.unraisablehook = hook
         for s, handler in previous.items():
             signal.signal(s, handler)
         with contextlib.suppress(ValueError, OSError):
             signal.setitimer(signal.ITIMER_REAL, 0.0)
+
+
+def _redeliver(hook: Any) -> Any:
+    """``sys.unraisablehook`` that raises a swallowed interrupt again instead of printing it.
+
+    The safety net behind :func:`_in_critical_code`, which can only name the swallowing code
+    it knows: a weakref callback is any library's function (matplotlib's transform tree
+    drops children from one; a SIGTERM landed there in a slow tune interrupt trial and was
+    printed as "Exception ignored in: <function TransformNode.set_children...>" with its
+    traceback, and lost). Python hands every exception it must ignore to this hook; a
+    KeyboardInterrupt among them is the user's interrupt, so it is raised again, as the
+    postponed one is, once the callback is over.
+    """
+    def redeliver(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            with contextlib.suppress(ValueError, OSError):
+                signal.signal(signal.SIGALRM, _interrupt_when_safe)
+                signal.setitimer(signal.ITIMER_REAL, DEFER_S)
+                return
+        hook(unraisable)
+
+    return redeliver
 
 
 def raises_interrupt(handler: Any) -> bool:

@@ -117,3 +117,37 @@ def test_numbas_unpickling_of_constants_is_code_an_interrupt_waits_for() -> None
     assert _signals._swallowing(code, frozenset(gc.callbacks))
     assert not _signals._swallowing(test_numbas_unpickling_of_constants_is_code_an_interrupt_waits_for.__code__,
                                     frozenset())
+
+
+class _Referent:
+    """An object whose weakref callback (any library's function, unknown to ehservo) receives the signal."""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_an_interrupt_in_an_unknown_weakref_callback_is_raised_after_it(
+        signum: int, capsys: pytest.CaptureFixture[str]) -> None:
+    """matplotlib's transform tree drops children in a weakref callback; a SIGTERM that landed there in a slow
+    tune interrupt trial was printed as "Exception ignored in: <function ...>" with a traceback, and lost."""
+    import weakref
+
+    def callback(_ref: object) -> None:
+        # the handler runs inside the callback (Python checks for signals between bytecodes here)
+        os.kill(os.getpid(), signum)
+        for _ in range(3):
+            time.sleep(0.001)
+
+    raised = False
+    with sigterm_as_interrupt():
+        try:
+            obj = _Referent()
+            ref = weakref.ref(obj, callback)
+            del obj  # the callback runs now, from the deallocation, where an exception cannot propagate
+            for _ in range(500):
+                time.sleep(0.001)
+        except KeyboardInterrupt:
+            raised = True
+    assert raised and ref() is None
+    err = capsys.readouterr().err
+    assert "Exception ignored" not in err and "Traceback" not in err, err
+    assert sys.unraisablehook is sys.__unraisablehook__ or "redeliver" not in repr(sys.unraisablehook)
