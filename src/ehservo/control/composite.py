@@ -261,7 +261,7 @@ def _law_refs(table: Mapping[str, Any], prefix: str) -> tuple[str, ...]:
     has_type, has_laws = "type" in table, "laws" in table
     if has_laws:
         laws = table["laws"]
-        if not isinstance(laws, list) or not laws or not all(isinstance(x, str) and x for x in laws):
+        if not isinstance(laws, list) or not _law_names(laws):
             raise ConfigError(f"{prefix}.laws", f"must be a non-empty list of law names, got {laws!r}")
         if has_type:
             ctype = table["type"]
@@ -284,10 +284,15 @@ def _law_refs(table: Mapping[str, Any], prefix: str) -> tuple[str, ...]:
     return COMPOSITES[ctype]
 
 
+def _law_names(laws: Any) -> bool:
+    """Whether ``laws`` is a non-empty list or tuple of non-empty strings (what a composite holds)."""
+    return isinstance(laws, tuple | list) and bool(laws) and all(isinstance(x, str) and x for x in laws)
+
+
 def composite_laws(ctype: str, key: str) -> tuple[str, ...]:
     """The laws of the composite ``ctype``: a registered name or an import path of a tuple of law names."""
     laws = COMPOSITES.get(ctype, key)
-    if not isinstance(laws, tuple | list) or not laws or not all(isinstance(x, str) and x for x in laws):
+    if not _law_names(laws):
         raise ConfigError(key, f"{ctype!r} must name a non-empty tuple of law names (as COMPOSITES holds), "
                           f"got {type(laws).__name__}")
     return tuple(laws)

@@ -105,6 +105,23 @@ class Scenario:
         """Validate a scenario table strictly and build the :class:`Scenario`."""
         return _build(_checked(table), source, None, set(TABLES))
 
+    def with_plant_numbers(self, symbols: Mapping[str, float]) -> Scenario:
+        """A variant with only plant numbers changed (``{"k_v": 4e-5}``), the design kept as it is.
+
+        For a scenario whose design does not follow the plant (the caller checks
+        ``design_follows_plant``): the plant is checked as :meth:`with_overrides` checks it
+        (each value in range, a finite model (5) and limits; :class:`ConfigError` otherwise),
+        and the design's model (5), already computed, is shared instead of computed again.
+        """
+        plant = self.plant.with_overrides(symbols, prefix="plant")
+        _check_finite_model(self.plant_model, plant, "plant")
+        table = dict(self.table)
+        table["plant"] = {**table.get("plant", {}), **symbols}  # what set_dotted does to a copied plant table
+        out = dataclasses.replace(self, plant=plant, table=table)
+        if "_design_numbers" in self.__dict__:  # the same design parameters: the same model (5)
+            out.__dict__["_design_numbers"] = self.__dict__["_design_numbers"]
+        return out
+
     def with_overrides(self, overrides: Mapping[str, Any]) -> Scenario:
         """A variant: dotted keys set in the table (``{"plant.k_v": 4e-5, "controller.smc.K": 3000}``).
 

@@ -23,7 +23,7 @@ from ehservo.analysis.context import RunContext
 from ehservo.analysis.diagnostics import diagnose, diagnostic_columns
 from ehservo.analysis.metrics import recovery_time, scalar_metrics
 from ehservo.errors import ConfigError, EhservoError
-from ehservo.scenario import PLANT_META, Scenario, _check_finite_model
+from ehservo.scenario import PLANT_META, Scenario
 from ehservo.sim.engine import (
     GRID_RTOL,
     Lane,
@@ -120,18 +120,12 @@ def plant_variant(base: Scenario, overrides: Mapping[str, Any]) -> Scenario | No
             return None
         symbols[name] = value
     try:
-        plant = base.plant.with_overrides(symbols, prefix="plant")
-        _check_finite_model(base.plant_model, plant, "plant")
-        lim = base.plant_model.operating_limits(plant)
+        out = base.with_plant_numbers(symbols)
+        lim = out.plant_model.operating_limits(out.plant)
     except Exception:  # the full rebuild reports it, as it always did
         return None
     if not lim.x_min < base.sim.x0 < lim.x_max:
         return None
-    table = dict(base.table)
-    table["plant"] = {**table.get("plant", {}), **symbols}  # what set_dotted does to a copied plant table
-    out = dataclasses.replace(base, plant=plant, table=table)
-    if "_design_numbers" in base.__dict__:  # the same design parameters: the same model (5)
-        out.__dict__["_design_numbers"] = base.__dict__["_design_numbers"]
     return out
 
 
