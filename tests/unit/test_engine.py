@@ -185,8 +185,8 @@ def test_fixed_step_reference_driver_equals_the_kernel_with_the_rate_limit_activ
 
 
 def test_kernels_of_one_plant_share_its_compiled_step() -> None:
-    """Two composites of laws on one plant call one rk_step_call (compiled and cached once per plant and
-    tableau), so a new law compiles only its own loop; the lanes keep the inlinable rk_step."""
+    """Two composites of laws on one plant call one rk_step_call and one rk_lanes (compiled and cached once per
+    plant and tableau), so a new law compiles only its own loops; each carries the tableau's stages itself."""
     from ehservo.control.pid import PID
     from ehservo.control.smc import SMC
     from ehservo.plant.symmetric import Symmetric
@@ -196,5 +196,10 @@ def test_kernels_of_one_plant_share_its_compiled_step() -> None:
     a = kernel.kernel_for(Symmetric, (SMC,), tab)
     b = kernel.kernel_for(Symmetric, (PID,), tab)
     assert a is not b
-    assert a.rk_step_call is b.rk_step_call and a.rk_step is b.rk_step
+    assert a.rk_step_call is b.rk_step_call and a.rk_step is b.rk_step and a.rk_lanes is b.rk_lanes
     assert a.rk_step_call.__module__.startswith(kernel.STEP_PREFIX)
+    assert a.rk_lanes.__module__ == a.rk_step_call.__module__
+    # the stages are written into each function, not inlined from rk_step (numba's inliner copies the
+    # callee's IR block by block with the whole scope: ~4 s of each cold compile)
+    text = kernel.step_source(Symmetric, tab)
+    assert text.count("k3 = _f(") == 3 and "rk_step(" not in text.split("def rk_step(", 1)[1]
