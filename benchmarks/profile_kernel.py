@@ -94,7 +94,7 @@ def _instruction_mix() -> None:
     for key in ("vdivpd zmm", "vsqrtpd zmm", "vmulpd zmm", "vaddpd zmm", "vsubpd zmm"):
         print(f"  {key:12s} {ops.get(key, 0)}")
     scalar = {k: v for k, v in ops.items() if k.startswith(("vdivsd", "vsqrtsd", "vmulsd", "vaddsd", "call"))}
-    print(f"  scalar arithmetic or calls in the loop: {scalar or 'none'}")
+    print(f"  scalar arithmetic or calls in the function (its prologue included): {scalar or 'none'}")
 
 
 def main() -> None:

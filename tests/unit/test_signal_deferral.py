@@ -138,6 +138,7 @@ def test_an_interrupt_in_an_unknown_weakref_callback_is_raised_after_it(
             time.sleep(0.001)
 
     raised = False
+    hook = sys.unraisablehook
     with sigterm_as_interrupt():
         try:
             obj = _Referent()
@@ -150,4 +151,4 @@ def test_an_interrupt_in_an_unknown_weakref_callback_is_raised_after_it(
     assert raised and ref() is None
     err = capsys.readouterr().err
     assert "Exception ignored" not in err and "Traceback" not in err, err
-    assert sys.unraisablehook is sys.__unraisablehook__ or "redeliver" not in repr(sys.unraisablehook)
+    assert sys.unraisablehook is hook  # restored when the block ends

@@ -80,27 +80,30 @@ def _combination(ks: list[tuple[int, int]], q: int) -> str:
     return " + ".join(terms)
 
 
-def _stage_lines(tab: ButcherTableau, n: int) -> list[str]:
-    lines = ["    k0 = _f(y, u, F, p)"]
+def _update(ws: list[tuple[int, int]], d: int, n: int) -> str:
+    """``(y[q] + (h / d) * Σ w·k_j[q], ...)``: the state plus a weighted sum of stages (integer weights over d)."""
+    c = "h" if d == 1 else f"(h / {float(d)!r})"
+    return "(" + ", ".join(f"y[{q}] + {c} * ({_combination(ws, q)})" if len(ws) > 1 or ws[0][1] != 1
+                           else f"y[{q}] + {c} * k{ws[0][0]}[{q}]" for q in range(n)) + ",)"
+
+
+def _stage_lines(tab: ButcherTableau, n: int, indent: str = "    ", result: str = "return ") -> list[str]:
+    """The tableau's stages on the state tuple ``y`` (inputs ``y, u, F, h, p``), one statement per line.
+
+    The last line is ``result`` followed by the new state: ``return (...)`` for a function body,
+    ``y = (...)`` where the stages are written into a loop (``rk_lanes``).
+    """
+    lines = [f"{indent}k0 = _f(y, u, F, p)"]
     for i in range(1, tab.stages):
-        row = tab.a[i]
-        nz = [(j, a) for j, a in enumerate(row) if a != 0]
+        nz = [(j, a) for j, a in enumerate(tab.a[i]) if a != 0]
         if not nz:
-            lines.append(f"    k{i} = _f(y, u, F, p)")
+            lines.append(f"{indent}k{i} = _f(y, u, F, p)")
             continue
         d = _lcm(a.denominator for _, a in nz)
-        ws = [(j, int(a * d)) for j, a in nz]
-        c = "h" if d == 1 else f"(h / {float(d)!r})"
-        comps = ", ".join(f"y[{q}] + {c} * ({_combination(ws, q)})" if len(ws) > 1 or ws[0][1] != 1
-                          else f"y[{q}] + {c} * k{ws[0][0]}[{q}]" for q in range(n))
-        lines.append(f"    y{i} = ({comps},)")
-        lines.append(f"    k{i} = _f(y{i}, u, F, p)")
+        lines.append(f"{indent}y{i} = {_update([(j, int(a * d)) for j, a in nz], d, n)}")
+        lines.append(f"{indent}k{i} = _f(y{i}, u, F, p)")
     d, w = tab.weights_over_denominator()
-    ws = [(j, wj) for j, wj in enumerate(w) if wj != 0]
-    c = "h" if d == 1 else f"(h / {float(d)!r})"
-    comps = ", ".join(f"y[{q}] + {c} * ({_combination(ws, q)})" if len(ws) > 1 or ws[0][1] != 1
-                      else f"y[{q}] + {c} * k{ws[0][0]}[{q}]" for q in range(n))
-    lines.append(f"    return ({comps},)")
+    lines.append(f"{indent}{result}{_update([(j, wj) for j, wj in enumerate(w) if wj != 0], d, n)}")
     return lines
 
 
@@ -111,13 +114,13 @@ def _lcm(xs: Any) -> int:
 
 
 def step_source(model: type[PlantModel], tab: ButcherTableau) -> str:
-    """The text of the step module of a plant model and tableau: ``rk_step`` and ``rk_step_call``.
+    """The text of the step module of a plant model and tableau: ``rk_step``, ``rk_step_call``, ``rk_lanes``.
 
     Why a module of its own: a kernel that inlines the plant into its loop has LLVM optimise
     the tableau's stages of the plant's equations again for every composite of laws (~13 s
     of a cold kernel's ~20 s); ``rk_step_call`` is one compiled, disk-cached function per
     plant and tableau that every single-run loop calls, so a new law compiles only its own
-    loop. The lanes inline ``rk_step`` instead (a call in the loop over lanes would stop
+    loop; ``rk_lanes`` has the same stages inside its loop over lanes (a call there would stop
     LLVM vectorising it). One text either way: the arithmetic is the same bit for bit.
 
     ``rk_step_call`` carries the stages itself rather than inlining ``rk_step``: numba's
@@ -144,7 +147,8 @@ def step_source(model: type[PlantModel], tab: ButcherTableau) -> str:
         *([f"_project = _Plant{attr}.project"] if model.project is not None else []),
         "", "", "@jit_inline", "def rk_step(y, u, F, h, p):", *stages, "",
         "", "@jit", "def rk_step_call(y, u, F, h, p):", *stages, "",
-        *rk_lanes_source(n, len(vec._fields), model.project is not None, stages),
+        *rk_lanes_source(n, len(vec._fields), model.project is not None,
+                         _stage_lines(tab, n, indent=" " * 8, result="y = ")),
     ])
 
 

@@ -85,10 +85,9 @@ def block_layout(n: int, n_par: int) -> dict[str, int]:
 def rk_lanes_source(n: int, n_par: int, has_project: bool, stages: list[str]) -> list[str]:
     """Lines of ``rk_lanes``, for the plant's step module (names from it: ``_Vec``, ``_f``, ``_project``).
 
-    ``stages`` are the tableau's stage lines as :func:`ehservo.sim.kernel.step_source` writes them
-    for ``rk_step`` (4-space indent, inputs ``y, u, F, h, p``, ending in ``return (...)``): they are
-    written into the loop body as they are, the return becoming the new state. Why not a call to
-    the inlined ``rk_step``: numba's inliner deep-copies the callee's IR block by block, each with
+    ``stages`` are the tableau's stage lines of ``rk_step`` for a loop body (inputs ``y, u, F, h, p``,
+    8-space indent, the last one ``y = (...)``, from :func:`ehservo.sim.kernel.step_source`). Why not
+    a call to the inlined ``rk_step``: numba's inliner deep-copies the callee's IR block by block, each with
     the whole variable scope, and the stages' IR already holds the plant inlined once per stage
     (~4 s of a cold ``rk_lanes``).
     """
@@ -97,8 +96,6 @@ def rk_lanes_source(n: int, n_par: int, has_project: bool, stages: list[str]) ->
     oy, oi, ol, op, ou, oa, of = (o[k] for k in ("y", "y_init", "lim", "p", "u", "alive", "fail"))
     vec_l = ", ".join(f"w[{op + j * B} + l]" for j in range(n_par))
     y_l = ", ".join(f"w[{oy + q * B} + l]" for q in range(n))
-    body = ["    " + (line.replace("    return (", "    y = (", 1) if line.startswith("    return (") else line)
-            for line in stages]
     L: list[str] = [
         "", f"BLOCK = {B}", f"BLOCK_SIZE = {o['size']}", "",
         "", "@jit_lanes",
@@ -111,7 +108,7 @@ def rk_lanes_source(n: int, n_par: int, has_project: bool, stages: list[str]) ->
         f"        yi = ({', '.join(f'w[{oi + q * B} + l]' for q in range(n))},)",
         f"        y = ({', '.join(f'ya[{q}] if a else yi[{q}]' for q in range(n))},)",
         f"        u = w[{ou} + l]",
-        *body,
+        *stages,
     ]
     if has_project:
         L.append("        y = _project(y, p)")
@@ -134,11 +131,10 @@ def run_lanes_source(n: int, n_par: int, n_laws: int, aborted: int, diverged: in
     oy, oi, ol, op, ou, oa, of = (o[k] for k in ("y", "y_init", "lim", "p", "u", "alive", "fail"))
     vec_l = ", ".join(f"w[{op + j * B} + l]" for j in range(n_par))
     y_l = ", ".join(f"w[{oy + q * B} + l]" for q in range(n))
-    L: list[str] = []
     law_args = "".join(f", P{i}, S{i}" for i in range(n_laws))
     law_lane = "".join(f", P{i}, S{i}[lane]" for i in range(n_laws))
     views = "".join(f", vs[{i + 2}]" for i in range(n_laws))
-    L += [
+    L = [
         "", "",
         "@jit",
         f"def run_lanes(Y0, PV, UMAX, sp, SS{law_args}, ref, f_ext, h, n_sub, n_samples, log_every, LIM, LOG,",
